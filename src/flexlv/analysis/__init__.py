@@ -1,0 +1,1 @@
+"""Analysis layer: simulation, linearisation, control design, Monte Carlo."""

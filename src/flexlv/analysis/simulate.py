@@ -1,0 +1,234 @@
+"""Nonlinear 6-DOF flight of a vehicle under its flight computer: one entry point,
+:func:`simulate`, returning an immutable :class:`SimulationResult`."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from flexlv.core.engine import STATUS_CAUSES, STATUS_OK, run_flight
+from flexlv.core.flight_computer import flight_computer_state_size, guidance_quaternion
+from flexlv.core.outputs import OUTPUT_NAMES, flight_outputs
+from flexlv.core.params import (
+    IX_GIMBAL,
+    IX_OMEGA,
+    IX_QUAT,
+    FlightComputerParams,
+    SimulationSettings,
+    VehicleParams,
+    state_size,
+)
+from flexlv.model.allocation import control_effectiveness
+from flexlv.model.build import flight_computer_params, vehicle_params
+from flexlv.model.schema import VehicleFile
+from flexlv.model.vehicle import load_vehicle
+
+R2D = 180.0 / np.pi
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """Options of one nonlinear flight (SI units unless the name says otherwise).
+
+    Attributes
+    ----------
+    t_final : float or None
+        End time [s]; default: the end of the fuel schedule (165 s for Falcon 9).
+    substeps : int
+        Plant RK4 steps per flight-computer period (the plant step divides the period).
+    wind_knots : float or None
+        Constant wind [knots] along north and along east replacing the file's wind.
+    max_attitude_error_deg : float
+        Attitude error beyond which the run is declared diverged.
+    max_rate_deg_s : float
+        Body rate beyond which the run is declared diverged.
+    max_modal : float
+        Modal coordinate beyond which the run is declared diverged [m kg^0.5].
+    max_saturation_s : float
+        Longest continuous gimbal-command saturation accepted [s].
+    """
+
+    t_final: float | None = None
+    substeps: int = 2
+    wind_knots: float | None = None
+    max_attitude_error_deg: float = 30.0
+    max_rate_deg_s: float = 40.0
+    max_modal: float = 1.0e4
+    max_saturation_s: float = 5.0
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time histories and outcome of one flight (immutable; save with :meth:`to_pandas`).
+
+    Attributes
+    ----------
+    status : str
+        ``"ok"`` or ``"diverged"``.
+    cause : str
+        Why it diverged ("" when ok).
+    t_end : float
+        Time of the last sample [s].
+    wall_time_s : float
+        Wall time of the integration itself (compilation excluded) [s].
+    """
+
+    vehicle: str
+    status: str
+    cause: str
+    t_end: float
+    wall_time_s: float
+    times: np.ndarray = field(repr=False)
+    states: np.ndarray = field(repr=False)
+    commands: np.ndarray = field(repr=False)
+    virtual: np.ndarray = field(repr=False)
+    errors: np.ndarray = field(repr=False)
+    measured: np.ndarray = field(repr=False)
+    outputs: np.ndarray = field(repr=False)
+    n_engines: int = 9
+    n_modes: int = 0
+
+    def channel(self, name: str) -> np.ndarray:
+        """One derived output channel by its name in ``OUTPUT_NAMES``."""
+        return self.outputs[:, OUTPUT_NAMES.index(name)]
+
+    def to_pandas(self) -> pd.DataFrame:
+        """All time histories, one row per flight-computer sample; units in column names."""
+        cols: dict[str, np.ndarray] = {"time_s": self.times}
+        for j, name in enumerate(("north_m", "east_m", "down_m")):
+            cols[name] = self.states[:, j]
+        for j, name in enumerate(OUTPUT_NAMES):
+            cols[name] = self.outputs[:, j]
+        for j, axis in enumerate(("roll", "pitch", "yaw")):
+            cols[f"{axis}_error_deg"] = self.errors[:, j] * R2D
+        for j, axis in enumerate(("p", "q", "r")):
+            cols[f"{axis}_true_deg_s"] = self.states[:, IX_OMEGA + j] * R2D
+            cols[f"{axis}_measured_deg_s"] = self.measured[:, 4 + j] * R2D
+        for j, name in enumerate(("delta_a", "delta_e", "delta_r")):
+            cols[f"{name}_cmd_deg"] = self.virtual[:, j] * R2D
+        for i in range(self.n_engines):
+            for j, ang in enumerate(("mu", "eta")):
+                cols[f"{ang}{i}_cmd_deg"] = self.commands[:, 2 * i + j] * R2D
+                cols[f"{ang}{i}_deg"] = self.states[:, IX_GIMBAL + 2 * i + j] * R2D
+        ix_xi = IX_GIMBAL + 4 * self.n_engines
+        for k in range(self.n_modes):
+            cols[f"xi{k + 1}"] = self.states[:, ix_xi + k]
+            cols[f"xi{k + 1}_rate"] = self.states[:, ix_xi + self.n_modes + k]
+        return pd.DataFrame(cols)
+
+    def summary(self, check_after_s: float = 10.0) -> dict:
+        """Key figures of the flight (JSON-ready); errors counted after ``check_after_s``."""
+        after = self.times >= check_after_s
+        if not np.any(after):
+            after = np.ones_like(self.times, dtype=bool)
+        err = np.abs(self.errors[after]) * R2D
+        out = {
+            "vehicle": self.vehicle,
+            "status": self.status,
+            "cause": self.cause,
+            "t_final_s": float(self.t_end),
+            "final_euler_deg": {
+                "roll": float(self.channel("roll_deg")[-1]),
+                "pitch": float(self.channel("pitch_deg")[-1]),
+                "yaw": float(self.channel("yaw_deg")[-1]),
+            },
+            "max_abs_attitude_error_deg": {
+                axis: float(np.nanmax(err[:, j])) for j, axis in
+                enumerate(("roll", "pitch", "yaw"))
+            },
+            "final_altitude_m": float(self.channel("altitude_m")[-1]),
+            "final_speed_mps": float(self.channel("speed_mps")[-1]),
+            "final_mach": float(self.channel("mach")[-1]),
+            "max_qbar_pa": float(np.nanmax(self.channel("qbar_pa"))),
+            "time_of_max_qbar_s": float(self.times[int(np.nanargmax(self.channel("qbar_pa")))]),
+            "max_gimbal_deg": float(np.nanmax(self.channel("max_abs_gimbal_deg"))),
+            "max_alpha_total_deg_after_check": float(
+                np.nanmax(self.channel("alpha_total_deg")[after])),
+            "wall_time_s": float(self.wall_time_s),
+        }
+        return out
+
+
+def _settings(opts: SimulationOptions, t_final: float) -> SimulationSettings:
+    return SimulationSettings(
+        t_final=t_final,
+        substeps=int(opts.substeps),
+        max_attitude_error=opts.max_attitude_error_deg / R2D,
+        max_rate=opts.max_rate_deg_s / R2D,
+        max_modal=opts.max_modal,
+        check_after=0.0,
+        max_saturation_time=opts.max_saturation_s,
+    )
+
+
+def initial_conditions(p: VehicleParams, fcp: FlightComputerParams) -> tuple[np.ndarray,
+                                                                                np.ndarray]:
+    """Plant state and flight-computer state at lift-off: at rest on the pad, on the
+    reference attitude, engines centred."""
+    n_eng = p.engine_lambda.shape[0]
+    x0 = np.zeros(state_size(n_eng, p.n_modes))
+    x0[IX_QUAT : IX_QUAT + 4] = guidance_quaternion(0.0, fcp)
+    z0 = np.zeros(flight_computer_state_size(fcp))
+    return x0, z0
+
+
+def fly(p: VehicleParams, fcp: FlightComputerParams, opts: SimulationOptions,
+        name: str = "") -> SimulationResult:
+    """Fly prepared parameter records (the form Monte-Carlo workers use)."""
+    if opts.substeps < 1:
+        raise ValueError("substeps must be >= 1")
+    t_final = p.burn_time if opts.t_final is None else float(opts.t_final)
+    s = _settings(opts, t_final)
+    x0, z0 = initial_conditions(p, fcp)
+    # compile (or load from the cache) before timing
+    run_flight(x0, z0, p, fcp, s._replace(t_final=fcp.dt))
+    start = time.perf_counter()
+    times, states, commands, virtual, errors, meas, status, _ = run_flight(x0, z0, p, fcp, s)
+    wall = time.perf_counter() - start
+    G = control_effectiveness(p.engine_lambda, p.engine_radius, p.gimbal_station,
+                              float(np.mean(p.xcg_nodes)))
+    outputs = flight_outputs(times, states, p, fcp, G)
+    return SimulationResult(
+        vehicle=name,
+        status="ok" if status == STATUS_OK else "diverged",
+        cause=STATUS_CAUSES[int(status)],
+        t_end=float(times[-1]),
+        wall_time_s=wall,
+        times=times,
+        states=states,
+        commands=commands,
+        virtual=virtual,
+        errors=errors,
+        measured=meas,
+        outputs=outputs,
+        n_engines=int(p.engine_lambda.shape[0]),
+        n_modes=int(p.n_modes),
+    )
+
+
+def simulate(vehicle: VehicleFile | str | Path, options: SimulationOptions | None = None
+             ) -> SimulationResult:
+    """Fly the nonlinear 6-DOF ascent of a vehicle under its flight computer.
+
+    Parameters
+    ----------
+    vehicle : VehicleFile, str or Path
+        A validated vehicle, a bundled vehicle name (``"falcon9"``) or a file path.
+    options : SimulationOptions, optional
+        Run options (defaults: the file's wind, to the end of the fuel schedule).
+
+    Returns
+    -------
+    SimulationResult
+        Immutable time histories and outcome; a diverging flight is a result with
+        ``status == "diverged"``, never an exception.
+    """
+    opts = options or SimulationOptions()
+    vf = vehicle if isinstance(vehicle, VehicleFile) else load_vehicle(vehicle)
+    p = vehicle_params(vf, wind_knots=opts.wind_knots)
+    fcp = flight_computer_params(vf)
+    return fly(p, fcp, opts, name=vf.vehicle.name)

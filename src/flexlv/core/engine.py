@@ -1,0 +1,164 @@
+"""Fixed-step simulation engine (compiled): RK4 plant under a zero-order-hold flight computer.
+
+The plant is integrated with the classical fourth-order Runge-Kutta method at
+``dt_fc / substeps``; the flight computer samples the sensors at each of its periods and
+holds its gimbal commands until the next one (zero-order hold). The run stops early, with
+a status code, when the state diverges.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from flexlv.core.dynamics import derivatives, sensor_measurement
+from flexlv.core.flight_computer import flight_computer_step
+from flexlv.core.params import (
+    IX_GIMBAL,
+    IX_OMEGA,
+    IX_POS,
+    IX_QUAT,
+    FlightComputerParams,
+    SimulationSettings,
+    VehicleParams,
+)
+
+STATUS_OK = 0
+STATUS_NONFINITE = 1
+STATUS_ATTITUDE_RUNAWAY = 2
+STATUS_RATE_RUNAWAY = 3
+STATUS_MODAL_RUNAWAY = 4
+STATUS_GROUND_IMPACT = 5
+STATUS_SATURATION_HELD = 6
+
+STATUS_CAUSES = {
+    STATUS_OK: "",
+    STATUS_NONFINITE: "non-finite state",
+    STATUS_ATTITUDE_RUNAWAY: "attitude runaway",
+    STATUS_RATE_RUNAWAY: "angular-rate runaway",
+    STATUS_MODAL_RUNAWAY: "modal amplitude runaway",
+    STATUS_GROUND_IMPACT: "ground impact",
+    STATUS_SATURATION_HELD: "gimbal saturation held",
+}
+
+
+@njit(cache=True, inline="always")
+def _all_finite(x: np.ndarray) -> bool:
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return False
+    return True
+
+
+@njit(cache=True, inline="always")
+def _max_abs(x: np.ndarray, start: int, count: int) -> float:
+    m = 0.0
+    for i in range(start, start + count):
+        m = max(m, abs(x[i]))
+    return m
+
+
+@njit(cache=True)
+def rk4_step(t: float, x: np.ndarray, u: np.ndarray, h: float, p: VehicleParams) -> np.ndarray:
+    """One classical Runge-Kutta step of ``xdot = f(t, x, u, p)`` with ``u`` held; the
+    attitude quaternion is renormalised afterwards."""
+    n = x.shape[0]
+    xs = np.empty(n)
+    k1 = derivatives(t, x, u, p)
+    for i in range(n):
+        xs[i] = x[i] + 0.5 * h * k1[i]
+    k2 = derivatives(t + 0.5 * h, xs, u, p)
+    for i in range(n):
+        xs[i] = x[i] + 0.5 * h * k2[i]
+    k3 = derivatives(t + 0.5 * h, xs, u, p)
+    for i in range(n):
+        xs[i] = x[i] + h * k3[i]
+    k4 = derivatives(t + h, xs, u, p)
+    xn = np.empty(n)
+    for i in range(n):
+        xn[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    q = xn[IX_QUAT : IX_QUAT + 4]
+    xn[IX_QUAT : IX_QUAT + 4] = q / np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+    return xn
+
+
+@njit(cache=True)
+def run_flight(
+    x0: np.ndarray, z0: np.ndarray, p: VehicleParams, fcp: FlightComputerParams,
+    s: SimulationSettings,
+):
+    """Fly from ``t = 0`` to ``s.t_final`` (or divergence), logging at the flight-computer rate.
+
+    Returns
+    -------
+    times : ndarray (n,)
+        Sample times [s].
+    states : ndarray (n, n_x)
+        Plant state at each sample.
+    commands : ndarray (n, n_u)
+        Gimbal commands held from each sample [rad].
+    virtual : ndarray (n, 3)
+        Virtual commands (delta_A, delta_E, delta_R) [rad].
+    errors : ndarray (n, 3)
+        Measured attitude errors (roll, pitch, yaw) [rad].
+    meas : ndarray (n, 7)
+        Measured quaternion (4) and measured body rates (3) [rad/s].
+    status : int
+        Status code (``STATUS_*``).
+    n : int
+        Number of valid samples.
+    """
+    n_steps = int(np.round(s.t_final / fcp.dt))
+    n_x = x0.shape[0]
+    n_u = fcp.allocation.shape[0]
+    n_eng = n_u // 2
+    ix_xi = IX_GIMBAL + 4 * n_eng
+    times = np.empty(n_steps + 1)
+    states = np.empty((n_steps + 1, n_x))
+    commands = np.empty((n_steps + 1, n_u))
+    virtual = np.empty((n_steps + 1, 3))
+    errors = np.empty((n_steps + 1, 3))
+    meas = np.empty((n_steps + 1, 7))
+    h = fcp.dt / s.substeps
+    x = x0.copy()
+    z = z0.copy()
+    status = STATUS_OK
+    saturated_since = -1.0
+    k = 0
+    while True:
+        t = k * fcp.dt
+        qm, wm = sensor_measurement(x, p)
+        u, v, z, err = flight_computer_step(t, qm, wm, z, fcp)
+        times[k] = t
+        states[k] = x
+        commands[k] = u
+        virtual[k] = v
+        errors[k] = err
+        meas[k, 0:4] = qm
+        meas[k, 4:7] = wm
+        # divergence checks on the sample just logged
+        if not _all_finite(x):
+            status = STATUS_NONFINITE
+        elif t >= s.check_after and _max_abs(err, 0, 3) > s.max_attitude_error:
+            status = STATUS_ATTITUDE_RUNAWAY
+        elif _max_abs(x, IX_OMEGA, 3) > s.max_rate:
+            status = STATUS_RATE_RUNAWAY
+        elif p.n_modes > 0 and _max_abs(x, ix_xi, p.n_modes) > s.max_modal:
+            status = STATUS_MODAL_RUNAWAY
+        elif t > 1.0 and x[IX_POS + 2] > 0.0:
+            status = STATUS_GROUND_IMPACT
+        else:
+            if _max_abs(u, 0, n_u) >= fcp.gimbal_limit * (1.0 - 1e-9):
+                if saturated_since < 0.0:
+                    saturated_since = t
+                elif t - saturated_since > s.max_saturation_time:
+                    status = STATUS_SATURATION_HELD
+            else:
+                saturated_since = -1.0
+        if status != STATUS_OK or k >= n_steps:
+            break
+        for j in range(s.substeps):
+            x = rk4_step(t + j * h, x, u, h, p)
+        k += 1
+    n = k + 1
+    return times[:n], states[:n], commands[:n], virtual[:n], errors[:n], meas[:n], status, n

@@ -1,0 +1,116 @@
+"""Discrete flight computer: guidance reference, attitude control law, bending filters,
+and control allocation (compiled).
+
+The flight computer state ``z`` is an explicit array (no hidden state):
+``z = [integral of error (3), previous error (3), filter states (3 * n_sec * 2)]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from flexlv.core.params import FlightComputerParams
+from flexlv.core.rotations import attitude_error, quat_from_euler_zyx
+
+N_FC_FIXED = 6  # integral (3) + previous error (3)
+
+
+def flight_computer_state_size(fcp: FlightComputerParams) -> int:
+    """Length of the flight-computer state for the filters in ``fcp``."""
+    return N_FC_FIXED + 3 * fcp.filter_sos.shape[1] * 2
+
+
+@njit(cache=True, inline="always")
+def guidance_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
+    """Reference yaw, pitch, roll [rad] at ``t`` [s] (the paper's pitch programme).
+
+    Vertical until ``t_vertical``; then the pitch falls linearly from ``pitch_start`` to
+    ``pitch_end`` at ``t_pitch_end`` and is held; yaw (launch azimuth) and roll are held.
+    """
+    if t <= fcp.t_vertical:
+        theta = fcp.pitch_start
+    elif t >= fcp.t_pitch_end:
+        theta = fcp.pitch_end
+    else:
+        w = (t - fcp.t_vertical) / (fcp.t_pitch_end - fcp.t_vertical)
+        theta = fcp.pitch_start + w * (fcp.pitch_end - fcp.pitch_start)
+    return np.array([fcp.yaw_ref, theta, fcp.roll_ref])
+
+
+@njit(cache=True, inline="always")
+def guidance_quaternion(t: float, fcp: FlightComputerParams) -> np.ndarray:
+    """Reference attitude quaternion (body -> inertial) at ``t`` [s]."""
+    e = guidance_euler(t, fcp)
+    return quat_from_euler_zyx(e[0], e[1], e[2])
+
+
+@njit(cache=True, inline="always")
+def sos_step(sos: np.ndarray, state: np.ndarray, x: float) -> float:
+    """One sample through a cascade of second-order sections (direct form II transposed).
+
+    ``sos[k] = (b0, b1, b2, a0, a1, a2)`` as in ``scipy.signal``; ``state`` (n_sec, 2) is
+    updated in place (it belongs to the flight-computer state array passed in).
+    """
+    y = x
+    for k in range(sos.shape[0]):
+        b0, b1, b2 = sos[k, 0] / sos[k, 3], sos[k, 1] / sos[k, 3], sos[k, 2] / sos[k, 3]
+        a1, a2 = sos[k, 4] / sos[k, 3], sos[k, 5] / sos[k, 3]
+        out = b0 * y + state[k, 0]
+        state[k, 0] = b1 * y - a1 * out + state[k, 1]
+        state[k, 1] = b2 * y - a2 * out
+        y = out
+    return y
+
+
+@njit(cache=True)
+def flight_computer_step(
+    t: float, q_meas: np.ndarray, omega_meas: np.ndarray, z: np.ndarray,
+    fcp: FlightComputerParams,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """One flight-computer cycle at time ``t`` [s].
+
+    Per channel (roll, pitch, yaw), with ``e`` the quaternion attitude error (reference
+    minus measured, body axes) and ``omega_m`` the measured rate:
+    ``v = F(z) [ k_att (e + k_int * integral(e)) - k_rate omega_m ]`` (PI on the attitude
+    error, P on the rate, bending filter ``F`` in the forward path; the integral is
+    trapezoidal, i.e. Tustin). The virtual commands (delta_A, delta_E, delta_R) are
+    allocated to the gimbals by ``delta = G^+ v`` (Eq. G-dagger) and limited.
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    q_meas : ndarray
+        Measured attitude quaternion.
+    omega_meas : ndarray
+        Measured body rates [rad/s].
+    z : ndarray
+        Flight-computer state (not modified).
+    fcp : FlightComputerParams
+        Frozen flight-computer parameters.
+
+    Returns
+    -------
+    gimbal_cmd, virtual_cmd, z_next, error : ndarray
+        Gimbal commands [rad], virtual commands [rad], next state, attitude error [rad].
+    """
+    z_next = z.copy()
+    q_ref = guidance_quaternion(t, fcp)
+    err = attitude_error(q_ref, q_meas)
+    n_sec = fcp.filter_sos.shape[1]
+    v = np.empty(3)
+    for c in range(3):
+        integral = z[c] + 0.5 * fcp.dt * (err[c] + z[3 + c])
+        z_next[c] = integral
+        z_next[3 + c] = err[c]
+        raw = fcp.k_att[c] * (err[c] + fcp.k_int[c] * integral) - fcp.k_rate[c] * omega_meas[c]
+        base = N_FC_FIXED + c * n_sec * 2
+        fstate = z_next[base : base + n_sec * 2].reshape((n_sec, 2))
+        filtered = sos_step(fcp.filter_sos[c], fstate, raw)
+        z_next[base : base + n_sec * 2] = fstate.ravel()
+        v[c] = min(max(filtered, -fcp.virtual_limit), fcp.virtual_limit)
+    gimbal = fcp.allocation @ v
+    for j in range(gimbal.shape[0]):
+        gimbal[j] = min(max(gimbal[j], -fcp.gimbal_limit), fcp.gimbal_limit)
+    return gimbal, v, z_next, err

@@ -1,0 +1,93 @@
+"""Derived output channels of a flight, computed from logged states (compiled, pure).
+
+``OUTPUT_NAMES`` (with units) gives the column order of :func:`flight_outputs`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from flexlv.core.dynamics import air_data, engine_thrust, vehicle_mass_properties
+from flexlv.core.flight_computer import guidance_euler
+from flexlv.core.params import (
+    IX_GIMBAL,
+    IX_QUAT,
+    IX_VEL,
+    FlightComputerParams,
+    VehicleParams,
+)
+from flexlv.core.rotations import euler_zyx_from_quat, quat_to_dcm
+
+OUTPUT_NAMES = (
+    "altitude_m", "downrange_m", "vel_north_mps", "vel_east_mps", "vel_down_mps", "speed_mps",
+    "airspeed_mps", "mach", "qbar_pa", "alpha_deg", "beta_deg", "alpha_total_deg",
+    "yaw_deg", "pitch_deg", "roll_deg", "yaw_ref_deg", "pitch_ref_deg", "roll_ref_deg",
+    "mass_kg", "xcg_m", "thrust_per_engine_n", "max_abs_gimbal_deg",
+    "delta_a_actual_deg", "delta_e_actual_deg", "delta_r_actual_deg",
+)
+
+
+@njit(cache=True)
+def flight_outputs(times: np.ndarray, states: np.ndarray, p: VehicleParams,
+                   fcp: FlightComputerParams, G: np.ndarray) -> np.ndarray:
+    """Derived quantities per sample, columns as ``OUTPUT_NAMES``.
+
+    Parameters
+    ----------
+    times : ndarray (n,)
+        [s]
+    states : ndarray (n, n_x)
+        Plant states.
+    G : ndarray (3, 2 n_eng)
+        Normalised control effectiveness; ``G delta`` gives the achieved virtual commands.
+    """
+    n = times.shape[0]
+    n_eng = p.engine_lambda.shape[0]
+    out = np.empty((n, len(OUTPUT_NAMES)))
+    r2d = 180.0 / np.pi
+    for k in range(n):
+        t = times[k]
+        x = states[k]
+        C = quat_to_dcm(x[IX_QUAT : IX_QUAT + 4])
+        v_i = C @ x[IX_VEL : IX_VEL + 3]
+        (vx, vy, vz), alt, pressure, rho, a = air_data(x, C, p.wind_alt, p.wind_ned)
+        v_air = np.array([vx, vy, vz])
+        airspeed = np.sqrt(vx * vx + vy * vy + vz * vz)
+        if airspeed > 1e-9:
+            alpha = np.arctan2(v_air[2], v_air[0])
+            beta = np.arcsin(min(max(v_air[1] / airspeed, -1.0), 1.0))
+            alpha_t = np.arctan2(np.sqrt(v_air[1] ** 2 + v_air[2] ** 2), v_air[0])
+        else:
+            alpha = beta = alpha_t = 0.0
+        eul = euler_zyx_from_quat(x[IX_QUAT : IX_QUAT + 4])
+        ref = guidance_euler(t, fcp)
+        m, xcg, _, _ = vehicle_mass_properties(t, p)
+        gim = x[IX_GIMBAL : IX_GIMBAL + 2 * n_eng]
+        achieved = G @ gim
+        out[k, 0] = alt
+        out[k, 1] = np.sqrt(x[0] ** 2 + x[1] ** 2)
+        out[k, 2] = v_i[0]
+        out[k, 3] = v_i[1]
+        out[k, 4] = v_i[2]
+        out[k, 5] = np.sqrt(v_i[0] ** 2 + v_i[1] ** 2 + v_i[2] ** 2)
+        out[k, 6] = airspeed
+        out[k, 7] = airspeed / a
+        out[k, 8] = 0.5 * rho * airspeed * airspeed
+        out[k, 9] = alpha * r2d
+        out[k, 10] = beta * r2d
+        out[k, 11] = alpha_t * r2d
+        out[k, 12] = eul[0] * r2d
+        out[k, 13] = eul[1] * r2d
+        out[k, 14] = eul[2] * r2d
+        out[k, 15] = ref[0] * r2d
+        out[k, 16] = ref[1] * r2d
+        out[k, 17] = ref[2] * r2d
+        out[k, 18] = m
+        out[k, 19] = xcg
+        out[k, 20] = engine_thrust(pressure, t, p.thrust_vac, p.exit_area, p.burn_time)
+        out[k, 21] = np.max(np.abs(gim)) * r2d
+        out[k, 22] = achieved[0] * r2d
+        out[k, 23] = achieved[1] * r2d
+        out[k, 24] = achieved[2] * r2d
+    return out

@@ -1,0 +1,116 @@
+"""Frozen parameter records and the state layout of the compiled core.
+
+The dynamics ``f(t, x, u, p)`` and the flight computer take these immutable records
+(``typing.NamedTuple`` of floats and numpy arrays, which numba compiles natively). Every
+quantity is SI: metres, kilograms, seconds, radians, newtons.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+# --- state vector layout -------------------------------------------------------------
+# x = [r_I (3), V_B (3), q (4), omega_B (3), gimbal angles (2 n_eng),
+#      gimbal rates (2 n_eng), modal displacements xi (n_f), modal rates (n_f)]
+IX_POS = 0  # inertial position of the CG, NED at the launch point [m]
+IX_VEL = 3  # CG velocity w.r.t. the inertial frame, in body axes [m/s]
+IX_QUAT = 6  # attitude quaternion, body -> inertial, scalar first
+IX_OMEGA = 10  # angular velocity of the body w.r.t. inertial, body axes [rad/s]
+IX_GIMBAL = 13  # gimbal angles (mu_0, eta_0, mu_1, eta_1, ...) [rad]
+
+
+def state_size(n_engines: int, n_modes: int) -> int:
+    """Length of the state vector for ``n_engines`` engines and ``n_modes`` bending modes."""
+    return IX_GIMBAL + 4 * n_engines + 2 * n_modes
+
+
+class VehicleParams(NamedTuple):
+    """Everything the plant dynamics need, in SI units (frozen)."""
+
+    # fuel schedule: fuel fraction falls linearly from fuel_start to fuel_end over burn_time
+    burn_time: float  # [s]
+    fuel_start: float  # [-]
+    fuel_end: float  # [-]
+    # mass properties versus fuel fraction (ascending fuel fraction)
+    fuel_nodes: np.ndarray  # [-]
+    mass_nodes: np.ndarray  # [kg]
+    xcg_nodes: np.ndarray  # CG station from the nose [m]
+    inertia_nodes: np.ndarray  # (n, 3) principal moments Jxx, Jyy, Jzz [kg m^2]
+    # geometry
+    length: float  # [m]
+    ref_area: float  # aerodynamic reference area [m^2]
+    ref_length: float  # pitch/yaw damping reference length [m]
+    roll_ref_length: float  # roll damping reference length [m]
+    gimbal_station: float  # nozzle gimbal station from the nose [m]
+    sensor_station: float  # IMU station from the nose [m]
+    # engines
+    engine_lambda: np.ndarray  # (n_eng,) angular position about the roll axis [rad]
+    engine_radius: np.ndarray  # (n_eng,) radial distance of the gimbal from the axis [m]
+    engine_cos_lambda: np.ndarray  # (n_eng,) cos(lambda_i), precomputed for speed
+    engine_sin_lambda: np.ndarray  # (n_eng,) sin(lambda_i)
+    thrust_vac: float  # vacuum thrust per engine [N]
+    exit_area: float  # nozzle exit area per engine [m^2]
+    # TVC actuator (second order, per gimbal axis)
+    act_wn: float  # [rad/s]
+    act_zeta: float  # [-]
+    act_rate_limit: float  # [rad/s]
+    act_pos_limit: float  # [rad]
+    # aerodynamics (body of revolution: tables on total angle of attack x Mach)
+    aero_alpha: np.ndarray  # total angle of attack grid [rad], from 0
+    aero_mach: np.ndarray  # Mach grid [-]
+    aero_ca: np.ndarray  # axial-force coefficient table (n_alpha, n_mach)
+    aero_cn: np.ndarray  # normal-force coefficient table (n_alpha, n_mach)
+    aero_xcp: np.ndarray  # centre-of-pressure station from the nose [m] (n_alpha, n_mach)
+    cmq: float  # pitch damping derivative per rad (q L / 2V)
+    cnr: float  # yaw damping derivative per rad (r L / 2V)
+    clp: float  # roll damping derivative per rad (p D / 2V)
+    # environment
+    gravity: float  # [m/s^2], flat non-rotating Earth, along inertial +z (down)
+    wind_alt: np.ndarray  # altitude grid of the wind profile [m]
+    wind_ned: np.ndarray  # (n, 3) wind velocity (air mass velocity) N, E, D [m/s]
+    # bending (n_modes may be 0 for a rigid vehicle)
+    n_modes: int
+    mode_omega: np.ndarray  # (n_f,) [rad/s]
+    mode_zeta: np.ndarray  # (n_f,) [-]
+    phi_nozzle: np.ndarray  # (n_f, 3) mass-normalised displacement at the nozzle [1/kg^0.5]
+    # (n_f, 3) section rotation about body x, y, z at the nozzle [rad/(m kg^0.5)]
+    sigma_nozzle: np.ndarray
+    sigma_sensor: np.ndarray  # (n_f, 3) modal slope at the sensor about body axes
+
+
+class FlightComputerParams(NamedTuple):
+    """Guidance, attitude control law and allocation of the discrete flight computer."""
+
+    dt: float  # flight-computer period [s]
+    # guidance: vertical, then pitch linear in time; yaw and roll held
+    t_vertical: float  # [s]
+    pitch_start: float  # [rad]
+    pitch_end: float  # [rad]
+    t_pitch_end: float  # [s]
+    yaw_ref: float  # [rad]
+    roll_ref: float  # [rad]
+    # control law per channel (roll, pitch, yaw):
+    #   v = F(z) [ k_att (1 + k_int / s) e - k_rate omega_m ]
+    k_att: np.ndarray  # (3,) [rad of command per rad of error]
+    k_int: np.ndarray  # (3,) integral-to-proportional ratio [1/s]
+    k_rate: np.ndarray  # (3,) [rad of command per rad/s]
+    virtual_limit: float  # saturation of each virtual command [rad]
+    # bending filter per channel as second-order sections (3, n_sec, 6): b0 b1 b2 a0 a1 a2
+    filter_sos: np.ndarray
+    # allocation: gimbal angles = G^+ [delta_A, delta_E, delta_R]
+    allocation: np.ndarray  # (2 n_eng, 3)
+    gimbal_limit: float  # commanded gimbal angle limit [rad]
+
+
+class SimulationSettings(NamedTuple):
+    """Integration and termination settings of one run."""
+
+    t_final: float  # [s]
+    substeps: int  # plant RK4 steps per flight-computer period
+    max_attitude_error: float  # attitude runaway threshold [rad]
+    max_rate: float  # angular-rate runaway threshold [rad/s]
+    max_modal: float  # modal-amplitude runaway threshold (|xi|) [m kg^0.5]
+    check_after: float  # time after which attitude-runaway is checked [s]
+    max_saturation_time: float  # longest continuous gimbal saturation accepted [s]

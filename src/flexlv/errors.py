@@ -1,0 +1,26 @@
+"""Exceptions that the command line turns into one clear message and exit status 2."""
+
+from __future__ import annotations
+
+
+class FlexlvInputError(Exception):
+    """Bad user input: a file or an option that cannot be used. The message says why."""
+
+
+class VehicleFileError(FlexlvInputError):
+    """A vehicle file that cannot be read or is not physically possible.
+
+    Attributes
+    ----------
+    path : str
+        The file.
+    field : str
+        Dotted path of the offending field ("" when the file as a whole is unreadable).
+    """
+
+    def __init__(self, path: str, field: str, reason: str) -> None:
+        self.path = path
+        self.field = field
+        self.reason = reason
+        where = f"field '{field}': " if field else ""
+        super().__init__(f"{path}: {where}{reason}")

@@ -1,0 +1,1 @@
+"""Model layer: vehicle files, their validation, and the frozen parameters they build."""

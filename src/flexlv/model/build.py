@@ -1,0 +1,133 @@
+"""Build the frozen SI parameter records of the core from a validated vehicle file.
+
+This is the one place where file units (mm, kN, deg, knots) become SI.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flexlv.core.params import FlightComputerParams, VehicleParams
+from flexlv.model.allocation import allocation_matrix, control_effectiveness
+from flexlv.model.schema import VehicleFile
+
+KNOT_MPS = 1852.0 / 3600.0  # international knot [m/s]
+DEG = np.pi / 180.0
+
+
+def _identity_sos(n_channels: int = 3) -> np.ndarray:
+    sos = np.zeros((n_channels, 1, 6))
+    sos[:, 0, 0] = 1.0
+    sos[:, 0, 3] = 1.0
+    return sos
+
+
+def vehicle_params(vf: VehicleFile, *, wind_knots: float | None = None) -> VehicleParams:
+    """Plant parameters of a vehicle (rigid: no bending modes).
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    wind_knots : float, optional
+        If given, replaces the file's wind by a constant wind of this speed [knots] along
+        north and the same along east (the paper's pattern: 10 knots each).
+    """
+    mp = vf.mass_properties
+    order = np.argsort(mp.fuel_fraction)
+    geo = vf.geometry
+    env = vf.environment
+    if wind_knots is None:
+        w = env.wind
+        down = w.down_knots if w.down_knots is not None else [0.0] * len(w.altitude_m)
+        wind_alt = np.asarray(w.altitude_m, dtype=float)
+        wind_ned = np.column_stack([w.north_knots, w.east_knots, down]).astype(float) * KNOT_MPS
+    else:
+        wind_alt = np.zeros(1)
+        wind_ned = np.array([[wind_knots, wind_knots, 0.0]]) * KNOT_MPS
+    aero = vf.aerodynamics
+    prop = vf.propulsion
+    act = vf.actuator
+    return VehicleParams(
+        burn_time=vf.fuel_schedule.burn_time_s,
+        fuel_start=vf.fuel_schedule.start_fraction,
+        fuel_end=vf.fuel_schedule.end_fraction,
+        fuel_nodes=np.asarray(mp.fuel_fraction, dtype=float)[order],
+        mass_nodes=np.asarray(mp.mass_kg, dtype=float)[order],
+        xcg_nodes=np.asarray(mp.cg_from_nose_mm, dtype=float)[order] / 1000.0,
+        inertia_nodes=np.column_stack([mp.jxx_kgm2, mp.jyy_kgm2, mp.jzz_kgm2])[order].astype(
+            float),
+        length=geo.length_m,
+        ref_area=geo.reference_area_m2,
+        ref_length=geo.damping_reference_length_m or geo.length_m,
+        roll_ref_length=geo.roll_reference_length_m or geo.diameter_m,
+        gimbal_station=geo.nozzle_station_m,
+        sensor_station=geo.sensor_station_m,
+        engine_lambda=np.array([e.lambda_deg for e in prop.engines]) * DEG,
+        engine_radius=np.array([e.radius_m for e in prop.engines], dtype=float),
+        engine_cos_lambda=np.cos(np.array([e.lambda_deg for e in prop.engines]) * DEG),
+        engine_sin_lambda=np.sin(np.array([e.lambda_deg for e in prop.engines]) * DEG),
+        thrust_vac=prop.vacuum_thrust_kN * 1e3,
+        exit_area=prop.exit_area_m2,
+        act_wn=act.natural_frequency_rad_s,
+        act_zeta=act.damping_ratio,
+        act_rate_limit=act.rate_limit_deg_s * DEG,
+        act_pos_limit=act.position_limit_deg * DEG,
+        aero_alpha=np.asarray(aero.alpha_deg, dtype=float) * DEG,
+        aero_mach=np.asarray(aero.mach, dtype=float),
+        aero_ca=np.asarray(aero.axial_force_coefficient, dtype=float),
+        aero_cn=np.asarray(aero.normal_force_coefficient, dtype=float),
+        aero_xcp=np.asarray(aero.center_of_pressure_from_nose_m, dtype=float),
+        cmq=aero.cmq_per_rad,
+        cnr=aero.cnr_per_rad,
+        clp=aero.clp_per_rad,
+        gravity=env.gravity_mps2,
+        wind_alt=wind_alt,
+        wind_ned=np.ascontiguousarray(wind_ned),
+        n_modes=0,
+        mode_omega=np.zeros(0),
+        mode_zeta=np.zeros(0),
+        phi_nozzle=np.zeros((0, 3)),
+        sigma_nozzle=np.zeros((0, 3)),
+        sigma_sensor=np.zeros((0, 3)),
+    )
+
+
+def flight_computer_params(vf: VehicleFile, *, filter_sos: np.ndarray | None = None
+                           ) -> FlightComputerParams:
+    """Flight-computer parameters: guidance, gains (deg/rad in the file -> rad/rad),
+    allocation ``G^+`` and the discrete bending filters.
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    filter_sos : ndarray, optional
+        (3, n_sec, 6) discrete second-order sections per channel (roll, pitch, yaw);
+        identity (no filter) by default.
+    """
+    g = vf.guidance
+    c = vf.control
+    prop = vf.propulsion
+    lam = np.array([e.lambda_deg for e in prop.engines]) * DEG
+    radius = np.array([e.radius_m for e in prop.engines], dtype=float)
+    xcg_mid = float(np.mean(vf.mass_properties.cg_from_nose_mm)) / 1000.0
+    G = control_effectiveness(lam, radius, vf.geometry.nozzle_station_m, xcg_mid)
+    chans = (c.roll, c.pitch_yaw, c.pitch_yaw)
+    sos = _identity_sos() if filter_sos is None else np.ascontiguousarray(filter_sos, float)
+    return FlightComputerParams(
+        dt=1.0 / c.flight_computer_rate_hz,
+        t_vertical=g.vertical_time_s,
+        pitch_start=g.pitch_start_deg * DEG,
+        pitch_end=g.pitch_end_deg * DEG,
+        t_pitch_end=g.pitch_end_time_s,
+        yaw_ref=g.yaw_deg * DEG,
+        roll_ref=g.roll_deg * DEG,
+        k_att=np.array([ch.attitude_gain_deg_per_rad for ch in chans]) * DEG,
+        k_int=np.array([ch.integral_ratio_per_s for ch in chans], dtype=float),
+        k_rate=np.array([ch.rate_gain_deg_per_rad_s for ch in chans]) * DEG,
+        virtual_limit=c.virtual_command_limit_deg * DEG,
+        filter_sos=sos,
+        allocation=np.ascontiguousarray(allocation_matrix(G)),
+        gimbal_limit=c.gimbal_command_limit_deg * DEG,
+    )

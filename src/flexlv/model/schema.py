@@ -1,0 +1,262 @@
+"""Schema of a flexlv vehicle file (TOML), validated with pydantic.
+
+Units are part of the field names (``length_m``, ``vacuum_thrust_kN``...); an unknown field,
+for instance one with another unit suffix, is refused. Physical consistency (monotonic
+tables, CG inside the body, positive masses, table shapes...) is checked here too, so a
+model built from a validated file is always physically possible. The field reference is
+``docs/vehicle-file.md``.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
+
+
+def _strictly_monotonic(values: list[float]) -> bool:
+    d = np.diff(np.asarray(values, dtype=float))
+    return bool(np.all(d > 0) or np.all(d < 0))
+
+
+def _strictly_increasing(name: str, values: list[float]) -> None:
+    if len(values) > 1 and not np.all(np.diff(np.asarray(values, dtype=float)) > 0):
+        raise ValueError(f"{name} must be strictly increasing")
+
+
+class VehicleInfo(_Section):
+    name: str = Field(min_length=1)
+    description: str = ""
+
+
+class Geometry(_Section):
+    length_m: Annotated[float, Field(gt=0.0, le=500.0, allow_inf_nan=False)]
+    diameter_m: Annotated[float, Field(gt=0.0, le=50.0, allow_inf_nan=False)]
+    reference_area_m2: Annotated[float, Field(gt=0.0, le=2000.0, allow_inf_nan=False)]
+    nozzle_station_m: NonNegative
+    sensor_station_m: NonNegative
+    damping_reference_length_m: Positive | None = None
+    roll_reference_length_m: Positive | None = None
+
+    @model_validator(mode="after")
+    def _stations_inside(self) -> Geometry:
+        for name in ("nozzle_station_m", "sensor_station_m"):
+            if getattr(self, name) > self.length_m:
+                raise ValueError(f"{name} = {getattr(self, name)} lies outside the body "
+                                 f"(length_m = {self.length_m})")
+        if self.diameter_m >= self.length_m:
+            raise ValueError("diameter_m must be smaller than length_m")
+        return self
+
+
+class MassProperties(_Section):
+    fuel_fraction: list[Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]] = Field(
+        min_length=2)
+    mass_kg: list[Positive]
+    cg_from_nose_mm: list[NonNegative]
+    jxx_kgm2: list[Positive]
+    jyy_kgm2: list[Positive]
+    jzz_kgm2: list[Positive]
+
+    @model_validator(mode="after")
+    def _consistent(self) -> MassProperties:
+        n = len(self.fuel_fraction)
+        for name in ("mass_kg", "cg_from_nose_mm", "jxx_kgm2", "jyy_kgm2", "jzz_kgm2"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"{name} has {len(getattr(self, name))} values but "
+                                 f"fuel_fraction has {n}")
+        if not _strictly_monotonic(self.fuel_fraction):
+            raise ValueError("fuel_fraction must be strictly monotonic")
+        order = np.argsort(self.fuel_fraction)
+        if not np.all(np.diff(np.asarray(self.mass_kg)[order]) > 0):
+            raise ValueError("mass_kg must increase with fuel_fraction")
+        for jx, jy, jz in zip(self.jxx_kgm2, self.jyy_kgm2, self.jzz_kgm2, strict=True):
+            if jx > jy + jz or jy > jx + jz or jz > jx + jy:
+                raise ValueError("principal inertias violate the triangle inequality "
+                                 f"(Jxx={jx}, Jyy={jy}, Jzz={jz})")
+        return self
+
+
+class FuelSchedule(_Section):
+    burn_time_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)]
+    start_fraction: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 1.0
+    end_fraction: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 0.0
+
+    @model_validator(mode="after")
+    def _burns(self) -> FuelSchedule:
+        if self.end_fraction >= self.start_fraction:
+            raise ValueError("end_fraction must be below start_fraction")
+        return self
+
+
+class Engine(_Section):
+    radius_m: NonNegative
+    lambda_deg: Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)]
+
+
+class Propulsion(_Section):
+    vacuum_thrust_kN: Annotated[float, Field(gt=0.0, le=20000.0, allow_inf_nan=False)]  # noqa: N815
+    exit_area_m2: Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)]
+    engines: list[Engine] = Field(min_length=1, max_length=64)
+
+    @model_validator(mode="after")
+    def _positive_at_sea_level(self) -> Propulsion:
+        if self.vacuum_thrust_kN * 1e3 - self.exit_area_m2 * 101325.0 <= 0.0:
+            raise ValueError("sea-level thrust (vacuum_thrust_kN - exit_area_m2 * 101.325 kPa) "
+                             "must be positive")
+        return self
+
+
+class Actuator(_Section):
+    natural_frequency_rad_s: Annotated[float, Field(gt=0.0, le=1000.0, allow_inf_nan=False)]
+    damping_ratio: Annotated[float, Field(gt=0.0, le=5.0, allow_inf_nan=False)]
+    rate_limit_deg_s: Annotated[float, Field(gt=0.0, le=1000.0, allow_inf_nan=False)]
+    position_limit_deg: Annotated[float, Field(gt=0.0, le=45.0, allow_inf_nan=False)]
+
+
+class Aerodynamics(_Section):
+    alpha_deg: list[Annotated[float, Field(ge=0.0, le=180.0, allow_inf_nan=False)]] = Field(
+        min_length=2)
+    mach: list[NonNegative] = Field(min_length=1)
+    axial_force_coefficient: list[list[Finite]]
+    normal_force_coefficient: list[list[Finite]]
+    center_of_pressure_from_nose_m: list[list[Finite]]
+    cmq_per_rad: Annotated[float, Field(le=0.0, allow_inf_nan=False)]
+    cnr_per_rad: Annotated[float, Field(le=0.0, allow_inf_nan=False)]
+    clp_per_rad: Annotated[float, Field(le=0.0, allow_inf_nan=False)]
+
+    @field_validator("alpha_deg")
+    @classmethod
+    def _alpha_grid(cls, v: list[float]) -> list[float]:
+        _strictly_increasing("alpha_deg", v)
+        if v[0] != 0.0:
+            raise ValueError("alpha_deg must start at 0 (negative angles follow by symmetry)")
+        return v
+
+    @field_validator("mach")
+    @classmethod
+    def _mach_grid(cls, v: list[float]) -> list[float]:
+        _strictly_increasing("mach", v)
+        return v
+
+    @model_validator(mode="after")
+    def _shapes(self) -> Aerodynamics:
+        shape = (len(self.alpha_deg), len(self.mach))
+        for name in ("axial_force_coefficient", "normal_force_coefficient",
+                     "center_of_pressure_from_nose_m"):
+            table = getattr(self, name)
+            if len(table) != shape[0] or any(len(row) != shape[1] for row in table):
+                raise ValueError(f"{name} must have {shape[0]} rows (alpha_deg) of "
+                                 f"{shape[1]} values (mach)")
+        if any(abs(c) > 1e-9 for c in self.normal_force_coefficient[0]):
+            raise ValueError("normal_force_coefficient must be 0 at alpha 0 (axisymmetric body)")
+        if any(c < 0 for row in self.normal_force_coefficient for c in row):
+            raise ValueError("normal_force_coefficient must be non-negative (it acts against "
+                             "the cross-flow)")
+        return self
+
+
+class Wind(_Section):
+    altitude_m: list[Finite] = Field(min_length=1)
+    north_knots: list[Finite]
+    east_knots: list[Finite]
+    down_knots: list[Finite] | None = None
+
+    @model_validator(mode="after")
+    def _shapes(self) -> Wind:
+        _strictly_increasing("altitude_m", self.altitude_m)
+        n = len(self.altitude_m)
+        for name in ("north_knots", "east_knots", "down_knots"):
+            v = getattr(self, name)
+            if v is not None and len(v) != n:
+                raise ValueError(f"{name} has {len(v)} values but altitude_m has {n}")
+            if v is not None and any(abs(x) > 500.0 for x in v):
+                raise ValueError(f"{name} above 500 knots is not a wind")
+        return self
+
+
+class Environment(_Section):
+    gravity_mps2: Annotated[float, Field(gt=0.0, le=100.0, allow_inf_nan=False)] = 9.80665
+    wind: Wind = Wind(altitude_m=[0.0], north_knots=[0.0], east_knots=[0.0])
+
+
+class Guidance(_Section):
+    vertical_time_s: NonNegative
+    pitch_start_deg: Annotated[float, Field(ge=-90.0, le=90.0, allow_inf_nan=False)]
+    pitch_end_deg: Annotated[float, Field(ge=-90.0, le=90.0, allow_inf_nan=False)]
+    pitch_end_time_s: Positive
+    yaw_deg: Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)]
+    roll_deg: Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)] = 0.0
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Guidance:
+        if self.pitch_end_time_s <= self.vertical_time_s:
+            raise ValueError("pitch_end_time_s must be after vertical_time_s")
+        return self
+
+
+class ChannelGains(_Section):
+    attitude_gain_deg_per_rad: Finite
+    integral_ratio_per_s: NonNegative
+    rate_gain_deg_per_rad_s: Finite
+
+
+class Control(_Section):
+    flight_computer_rate_hz: Annotated[float, Field(gt=0.0, le=10000.0, allow_inf_nan=False)]
+    gimbal_command_limit_deg: Annotated[float, Field(gt=0.0, le=45.0, allow_inf_nan=False)]
+    virtual_command_limit_deg: Annotated[float, Field(gt=0.0, le=45.0, allow_inf_nan=False)]
+    pitch_yaw: ChannelGains
+    roll: ChannelGains
+
+
+class VehicleFile(_Section):
+    """The whole vehicle file."""
+
+    vehicle: VehicleInfo
+    geometry: Geometry
+    mass_properties: MassProperties
+    fuel_schedule: FuelSchedule
+    propulsion: Propulsion
+    actuator: Actuator
+    aerodynamics: Aerodynamics
+    environment: Environment = Environment()
+    guidance: Guidance
+    control: Control
+
+    @model_validator(mode="after")
+    def _cross_checks(self) -> VehicleFile:
+        L = self.geometry.length_m
+        cg = np.asarray(self.mass_properties.cg_from_nose_mm) / 1000.0
+        if np.any(cg <= 0.0) or np.any(cg >= L):
+            raise ValueError(f"mass_properties.cg_from_nose_mm: CG outside the body "
+                             f"(0 .. {L * 1000:g} mm)")
+        if np.any(cg >= self.geometry.nozzle_station_m):
+            raise ValueError("geometry.nozzle_station_m must lie aft of the CG")
+        xcp = np.asarray(self.aerodynamics.center_of_pressure_from_nose_m)
+        if np.any(xcp < 0.0) or np.any(xcp > L):
+            raise ValueError("aerodynamics.center_of_pressure_from_nose_m must lie on the body "
+                             f"(0 .. {L:g} m)")
+        r_max = 0.5 * self.geometry.diameter_m
+        for i, e in enumerate(self.propulsion.engines):
+            if e.radius_m > r_max:
+                raise ValueError(f"propulsion.engines[{i}].radius_m = {e.radius_m} exceeds the "
+                                 f"body radius {r_max:g} m")
+        ff = self.mass_properties.fuel_fraction
+        lo, hi = min(ff), max(ff)
+        for name in ("start_fraction", "end_fraction"):
+            v = getattr(self.fuel_schedule, name)
+            if v < lo - 1e-12 or v > hi + 1e-12:
+                raise ValueError(f"fuel_schedule.{name} = {v} is outside the mass table "
+                                 f"({lo:g} .. {hi:g})")
+        if sum(e.radius_m for e in self.propulsion.engines) <= 0.0:
+            raise ValueError("propulsion.engines: no engine off the axis, so no roll control")
+        return self

@@ -1,0 +1,105 @@
+"""Loading a vehicle file by bundled name or by path."""
+
+from __future__ import annotations
+
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from flexlv.errors import VehicleFileError
+from flexlv.model.schema import VehicleFile
+
+_BUNDLED = "flexlv.model.vehicles"
+
+
+def bundled_vehicles() -> list[str]:
+    """Names of the vehicle files shipped with flexlv."""
+    files = resources.files(_BUNDLED).iterdir()
+    return sorted(f.name[:-5] for f in files if f.name.endswith(".toml"))
+
+
+def resolve_vehicle_path(name_or_path: str | Path) -> Path:
+    """Path of a bundled vehicle (by name) or of a user file.
+
+    Raises
+    ------
+    VehicleFileError
+        If neither a bundled name nor an existing file.
+    """
+    text = str(name_or_path)
+    if text in bundled_vehicles():
+        return Path(str(resources.files(_BUNDLED).joinpath(f"{text}.toml")))
+    path = Path(text)
+    if not path.is_file():
+        raise VehicleFileError(text, "", "no such vehicle file, and not a bundled vehicle "
+                               f"({', '.join(bundled_vehicles())})")
+    return path
+
+
+def _field_path(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part in ("list[float]",) or str(part).startswith(("function-", "constrained-")):
+            continue
+        else:
+            out += ("." if out else "") + str(part)
+    return out
+
+
+def parse_vehicle(data: dict, source: str) -> VehicleFile:
+    """Validate a vehicle description already read into a dict.
+
+    Raises
+    ------
+    VehicleFileError
+        Naming ``source`` and the first offending field.
+    """
+    try:
+        return VehicleFile.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors(include_url=False)[0]
+        field = _field_path(err["loc"])
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown field (check its name and unit suffix, docs/vehicle-file.md)"
+        elif err["type"] == "missing":
+            msg = "required field is missing"
+        elif msg.startswith("Value error, "):
+            msg = msg[len("Value error, "):]
+        if "input" in err and err["type"] not in ("missing",) and not isinstance(
+                err["input"], dict | list):
+            msg += f" (got {err['input']!r})"
+        raise VehicleFileError(source, field, msg) from None
+
+
+def load_vehicle(name_or_path: str | Path) -> VehicleFile:
+    """Read and validate a vehicle file.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A bundled vehicle name (``"falcon9"``) or the path of a TOML file.
+
+    Returns
+    -------
+    VehicleFile
+        The validated, immutable vehicle description (file units, as written).
+
+    Raises
+    ------
+    VehicleFileError
+        The file is missing, not TOML, or fails validation; the message names the file and
+        the field.
+    """
+    path = resolve_vehicle_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise VehicleFileError(str(path), "", f"not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise VehicleFileError(str(path), "", f"cannot be read: {exc}") from None
+    return parse_vehicle(data, str(path))
