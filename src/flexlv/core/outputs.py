@@ -17,7 +17,7 @@ from flexlv.core.params import (
     FlightComputerParams,
     VehicleParams,
 )
-from flexlv.core.rotations import euler_zyx_from_quat, quat_to_dcm
+from flexlv.core.rotations import euler_zyx_display, quat_to_dcm
 
 OUTPUT_NAMES = (
     "altitude_m", "downrange_m", "vel_north_mps", "vel_east_mps", "vel_down_mps", "speed_mps",
@@ -60,8 +60,13 @@ def flight_outputs(times: np.ndarray, states: np.ndarray, p: VehicleParams,
             alpha_t = np.arctan2(np.sqrt(v_air[1] ** 2 + v_air[2] ** 2), v_air[0])
         else:
             alpha = beta = alpha_t = 0.0
-        eul = euler_zyx_from_quat(x[IX_QUAT : IX_QUAT + 4])
         ref = guidance_euler(t, fcp)
+        eul = euler_zyx_display(x[IX_QUAT : IX_QUAT + 4], ref[2], 0.02)
+        # unwrap the displayed yaw next to its reference (e.g. 180 / -180)
+        if eul[0] - ref[0] > np.pi:
+            eul[0] -= 2.0 * np.pi
+        elif eul[0] - ref[0] < -np.pi:
+            eul[0] += 2.0 * np.pi
         m, xcg, _, _ = vehicle_mass_properties(t, p)
         gim = x[IX_GIMBAL : IX_GIMBAL + 2 * n_eng]
         achieved = G @ gim

@@ -96,6 +96,25 @@ def euler_zyx_from_quat(q: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
+def euler_zyx_display(q: np.ndarray, roll_hint: float, lock_cos: float) -> np.ndarray:
+    """Yaw, pitch, roll [rad] for display, regularised near the gimbal lock.
+
+    Within ``cos(pitch) < lock_cos`` of vertical, yaw and roll are ill-conditioned (only
+    ``psi -/+ phi`` is defined), so the roll is set to ``roll_hint`` (the reference roll)
+    and the yaw follows from the defined combination. Elsewhere equal to
+    :func:`euler_zyx_from_quat`.
+    """
+    e = euler_zyx_from_quat(q)
+    if np.cos(e[1]) >= lock_cos:
+        return e
+    C = quat_to_dcm(q)
+    combo = np.arctan2(-C[0, 1], C[1, 1])  # psi - phi (pitch +90) or psi + phi (pitch -90)
+    psi = combo + roll_hint if e[1] > 0.0 else combo - roll_hint
+    psi = np.arctan2(np.sin(psi), np.cos(psi))
+    return np.array([psi, e[1], roll_hint])
+
+
+@njit(cache=True, inline="always")
 def rotation_vector_from_quat(q: np.ndarray) -> np.ndarray:
     """Rotation vector [rad] (axis times angle, angle in [0, pi]) of the unit quaternion ``q``."""
     w = q[0]

@@ -1,0 +1,78 @@
+"""Benchmark: the nominal 165-s Falcon 9 ascent against JSBSim's J246 rocket (the peer).
+
+Both are timed in the same process, compile and set-up excluded, as the median of several
+runs. flexlv: :func:`flexlv.core.engine.run_flight` (the compiled loop that
+:func:`flexlv.analysis.simulate.simulate` times as ``wall_time_s``) for the rigid vehicle
+at the default plant step (flight computer 100 Hz, RK4 at 200 Hz). Peer: JSBSim's bundled
+J246 script stepped to 165 s at its own 120 Hz (see ``jsbsim_peer.py``).
+
+Run: ``make bench`` (installs the ``bench`` extra: jsbsim) or
+``python benchmarks/bench_simulate.py [--repeats N] [--json out.json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from flexlv.analysis.simulate import SimulationOptions, _settings, initial_conditions  # noqa: E402
+from flexlv.core.engine import run_flight  # noqa: E402
+from flexlv.model.build import flight_computer_params, vehicle_params  # noqa: E402
+from flexlv.model.vehicle import load_vehicle  # noqa: E402
+
+
+def time_flexlv(repeats: int, substeps: int = 2, t_final: float = 165.0) -> dict:
+    """Median wall time of the compiled 165-s flight (compile excluded by a warm-up)."""
+    vf = load_vehicle("falcon9")
+    p = vehicle_params(vf)
+    fcp = flight_computer_params(vf)
+    s = _settings(SimulationOptions(substeps=substeps), t_final)
+    x0, z0 = initial_conditions(p, fcp)
+    run_flight(x0, z0, p, fcp, s)  # warm-up: compile or load the cache
+    runs = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = run_flight(x0, z0, p, fcp, s)
+        runs.append(time.perf_counter() - start)
+    return {"median_s": statistics.median(runs), "runs_s": runs, "status": int(out[6]),
+            "plant_dt_s": fcp.dt / substeps, "t_final_s": t_final}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    args = parser.parse_args()
+    from jsbsim_peer import time_jsbsim_j246
+
+    flex = time_flexlv(args.repeats)
+    peer = time_jsbsim_j246(165.0, args.repeats)
+    ratio = flex["median_s"] / peer["median_s"]
+    report = {
+        "machine": f"{platform.machine()} {platform.processor()} python {platform.python_version()}",
+        "flexlv_rigid_165s_median_s": flex["median_s"],
+        "flexlv_plant_dt_s": flex["plant_dt_s"],
+        "jsbsim_j246_165s_median_s": peer["median_s"],
+        "jsbsim_dt_s": peer["dt_s"],
+        "jsbsim_version": peer["jsbsim_version"],
+        "ratio_flexlv_over_jsbsim": ratio,
+        "repeats": args.repeats,
+    }
+    print(f"flexlv rigid 165-s ascent : {flex['median_s'] * 1e3:8.1f} ms (median of "
+          f"{args.repeats}, plant step {flex['plant_dt_s'] * 1e3:g} ms)")
+    print(f"JSBSim J246 165-s         : {peer['median_s'] * 1e3:8.1f} ms (median of "
+          f"{args.repeats}, step {peer['dt_s'] * 1e3:.3f} ms, JSBSim {peer['jsbsim_version']})")
+    print(f"ratio flexlv / JSBSim     : {ratio:8.2f}  (target <= 1)")
+    if args.json:
+        args.json.write_text(json.dumps(report, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,147 @@
+"""The ``flexlv`` command line.
+
+Bad input (a vehicle file, an option, an output folder) ends with one clear message on
+standard error and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from flexlv.errors import FlexlvInputError
+
+app = typer.Typer(
+    name="flexlv",
+    help="Flight dynamics and attitude control of flexible launch vehicles.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+err_console = Console(stderr=True, soft_wrap=True)
+console = Console(soft_wrap=True)
+
+VehicleOpt = Annotated[str, typer.Option(
+    "--vehicle", "-v", help="Bundled vehicle name (e.g. falcon9) or path of a vehicle TOML file.")]
+OutOpt = Annotated[Path, typer.Option("--out", "-o", help="Output folder (created if missing).")]
+
+
+@app.callback()
+def _root() -> None:
+    """flexlv: ascent flight dynamics and attitude control of flexible launch vehicles."""
+
+
+def _fail(message: str) -> None:
+    err_console.print(f"[bold red]error:[/bold red] {message}", highlight=False)
+    raise typer.Exit(code=2)
+
+
+def _out_dir(path: Path) -> Path:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        _fail(f"--out {path}: cannot create the folder ({exc.strerror})")
+    return path
+
+
+@app.command()
+def simulate(
+    out: OutOpt,
+    vehicle: VehicleOpt = "falcon9",
+    rigid: Annotated[bool, typer.Option(
+        "--rigid", help="Rigid vehicle: no bending modes.")] = False,
+    wind_knots: Annotated[float | None, typer.Option(
+        "--wind-knots", help="Constant wind [knots] along north and the same along east "
+        "(the paper: 10). Default: the vehicle file's wind.")] = None,
+    t_final: Annotated[float | None, typer.Option(
+        "--t-final", help="End time [s]. Default: end of the fuel schedule (165 s).")] = None,
+    substeps: Annotated[int, typer.Option(
+        "--substeps", min=1, max=100,
+        help="Plant RK4 steps per flight-computer period.")] = 2,
+) -> None:
+    """Fly the nonlinear 6-DOF ascent and write timeseries.csv, summary.json and plots."""
+    from flexlv.analysis.simulate import SimulationOptions, simulate as run_simulation
+    from flexlv.model.vehicle import load_vehicle
+    from flexlv.plots.flight import (
+        plot_controller_commands,
+        plot_euler_angles,
+        plot_trajectory,
+        save_figure,
+    )
+
+    if t_final is not None and not (0.0 < t_final <= 3600.0):
+        _fail(f"--t-final {t_final}: must be in (0, 3600] s")
+    if wind_knots is not None and not (abs(wind_knots) <= 500.0):
+        _fail(f"--wind-knots {wind_knots}: must be within +/-500 knots")
+    vf = load_vehicle(vehicle)
+    if not rigid:
+        err_console.print("note: this vehicle has no structural model yet; flying it rigid",
+                          highlight=False)
+    out = _out_dir(out)
+    opts = SimulationOptions(t_final=t_final, wind_knots=wind_knots, substeps=substeps)
+    with console.status(f"simulating {vf.vehicle.name} (compiling on first use)"):
+        result = run_simulation(vf, opts)
+    df = result.to_pandas()
+    summary = result.summary()
+    try:
+        df.to_csv(out / "timeseries.csv", index=False, float_format="%.9g")
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        title = f"{vf.vehicle.name}: "
+        save_figure(plot_euler_angles(df, title + "Euler angles and attitude errors"),
+                    str(out / "euler_angles.png"))
+        save_figure(plot_controller_commands(df, title + "controller commands"),
+                    str(out / "controller_commands.png"))
+        save_figure(plot_trajectory(df, title + "trajectory"), str(out / "trajectory.png"))
+    except OSError as exc:
+        _fail(f"--out {out}: cannot write results ({exc.strerror})")
+    colour = "green" if result.status == "ok" else "red"
+    err = summary["max_abs_attitude_error_deg"]
+    console.print(
+        f"[{colour}]status {result.status}[/{colour}]"
+        + (f" ({result.cause} at t = {result.t_end:.2f} s)" if result.cause else "")
+        + f"  t = {result.t_end:.1f} s  altitude {summary['final_altitude_m'] / 1000:.1f} km"
+        f"  speed {summary['final_speed_mps']:.0f} m/s  max q {summary['max_qbar_pa'] / 1000:.1f}"
+        f" kPa  max |error| roll/pitch/yaw {err['roll']:.3f}/{err['pitch']:.3f}/{err['yaw']:.3f}"
+        f" deg  (wall {result.wall_time_s:.3f} s)  -> {out}",
+        highlight=False,
+    )
+
+
+@app.command()
+def check(vehicle: VehicleOpt = "falcon9") -> None:
+    """Validate a vehicle file and print its key figures (exit status 2 if invalid)."""
+    from flexlv.model.vehicle import load_vehicle, resolve_vehicle_path
+
+    vf = load_vehicle(vehicle)
+    mp = vf.mass_properties
+    console.print(
+        f"{resolve_vehicle_path(vehicle)}: ok - {vf.vehicle.name}, "
+        f"{len(vf.propulsion.engines)} engines, lift-off mass {max(mp.mass_kg) / 1000:.1f} t, "
+        f"length {vf.geometry.length_m:g} m", highlight=False)
+
+
+@app.command()
+def vehicles() -> None:
+    """List the bundled vehicle files."""
+    from flexlv.model.vehicle import bundled_vehicles, load_vehicle
+
+    for name in bundled_vehicles():
+        console.print(f"{name}: {load_vehicle(name).vehicle.description}", highlight=False)
+
+
+def main() -> None:
+    """Entry point: run the app, turning input errors into exit status 2."""
+    try:
+        app(standalone_mode=True)
+    except FlexlvInputError as exc:
+        err_console.print(f"[bold red]error:[/bold red] {exc}", highlight=False)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Thin plotting functions (edge layer): they take result tables and return figures."""

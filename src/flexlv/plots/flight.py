@@ -1,0 +1,93 @@
+"""Figures of a nonlinear flight: the paper's nominal-performance figures."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+AXES = ("roll", "pitch", "yaw")
+
+
+def plot_euler_angles(df: pd.DataFrame, title: str = "") -> Figure:
+    """Euler angles with their references, and the attitude errors (paper: "Nominal
+    performance: Euler angles and attitude errors").
+
+    Parameters
+    ----------
+    df : DataFrame
+        :meth:`SimulationResult.to_pandas` output.
+    """
+    fig, axes = plt.subplots(3, 2, figsize=(10, 7.5), sharex=True)
+    t = df["time_s"]
+    for i, axis in enumerate(AXES):
+        ax = axes[i, 0]
+        ax.plot(t, df[f"{axis}_deg"], label="actual")
+        ax.plot(t, df[f"{axis}_ref_deg"], "--", label="reference")
+        ax.set_ylabel(f"{axis} [deg]")
+        ax.grid(True, alpha=0.3)
+        ax = axes[i, 1]
+        ax.plot(t, df[f"{axis}_error_deg"], color="C3")
+        ax.set_ylabel(f"{axis} error [deg]")
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(loc="best")
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[-1, 1].set_xlabel("time [s]")
+    fig.suptitle(title or "Euler angles (yaw-pitch-roll) and attitude errors")
+    fig.tight_layout()
+    return fig
+
+
+def plot_controller_commands(df: pd.DataFrame, title: str = "") -> Figure:
+    """Virtual controller commands delta_A, delta_E, delta_R and the largest gimbal angle
+    (paper: "Nominal performance: Controller commands")."""
+    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    t = df["time_s"]
+    for ax, name, label in zip(axes[:3], ("delta_a", "delta_e", "delta_r"),
+                               ("delta_A (roll)", "delta_E (pitch)", "delta_R (yaw)"),
+                               strict=True):
+        ax.plot(t, df[f"{name}_cmd_deg"], label="command")
+        ax.plot(t, df[f"{name}_actual_deg"], "--", label="achieved by gimbals")
+        ax.set_ylabel(f"{label} [deg]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best")
+    axes[3].plot(t, df["max_abs_gimbal_deg"], color="C2")
+    axes[3].set_ylabel("max |gimbal| [deg]")
+    axes[3].set_xlabel("time [s]")
+    axes[3].grid(True, alpha=0.3)
+    fig.suptitle(title or "Controller commands")
+    fig.tight_layout()
+    return fig
+
+
+def plot_trajectory(df: pd.DataFrame, title: str = "") -> Figure:
+    """Altitude, speed, Mach, dynamic pressure and angle of attack versus time."""
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    t = df["time_s"]
+    axes[0, 0].plot(t, df["altitude_m"] / 1000.0)
+    axes[0, 0].set_ylabel("altitude [km]")
+    axes[0, 1].plot(t, df["speed_mps"], label="inertial speed")
+    axes[0, 1].plot(t, df["airspeed_mps"], "--", label="airspeed")
+    axes[0, 1].set_ylabel("speed [m/s]")
+    axes[0, 1].legend(loc="best")
+    axes[1, 0].plot(t, df["qbar_pa"] / 1000.0)
+    axes[1, 0].set_ylabel("dynamic pressure [kPa]")
+    axes[1, 1].plot(t, df["alpha_total_deg"])
+    axes[1, 1].set_ylabel("total angle of attack [deg]")
+    axes[1, 1].set_ylim(0, 15)
+    for ax in axes.ravel():
+        ax.grid(True, alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle(title or "Trajectory")
+    fig.tight_layout()
+    return fig
+
+
+def save_figure(fig: Figure, path: str) -> None:
+    """Write a figure as PNG and release it."""
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
