@@ -23,9 +23,9 @@ from flexlv.core.params import (
     state_size,
 )
 from flexlv.model.allocation import control_effectiveness
-from flexlv.model.build import flight_computer_params, vehicle_params
+from flexlv.model.build import flight_computer_params, vehicle_modes, vehicle_params
 from flexlv.model.schema import VehicleFile
-from flexlv.model.vehicle import load_vehicle
+from flexlv.model.vehicle import load_vehicle, resolve_vehicle_path
 
 R2D = 180.0 / np.pi
 
@@ -46,18 +46,22 @@ class SimulationOptions:
         Attitude error beyond which the run is declared diverged.
     max_rate_deg_s : float
         Body rate beyond which the run is declared diverged.
-    max_modal : float
-        Modal coordinate beyond which the run is declared diverged [m kg^0.5].
     max_saturation_s : float
         Longest continuous gimbal-command saturation accepted [s].
+    rigid : bool
+        Fly without bending modes even if the vehicle has them.
+    max_deflection_m : float
+        Bending deflection at the nozzle or the sensor beyond which the run is declared
+        diverged (modal amplitude runaway) [m].
     """
 
     t_final: float | None = None
+    rigid: bool = False
+    max_deflection_m: float = 1.0
     substeps: int = 2
     wind_knots: float | None = None
     max_attitude_error_deg: float = 30.0
     max_rate_deg_s: float = 40.0
-    max_modal: float = 1.0e4
     max_saturation_s: float = 5.0
 
 
@@ -128,6 +132,8 @@ class SimulationResult:
         err = np.abs(self.errors[after]) * R2D
         out = {
             "vehicle": self.vehicle,
+            "model": "flexible" if self.n_modes else "rigid",
+            "n_modes": int(self.n_modes),
             "status": self.status,
             "cause": self.cause,
             "t_final_s": float(self.t_end),
@@ -148,18 +154,28 @@ class SimulationResult:
             "max_gimbal_deg": float(np.nanmax(self.channel("max_abs_gimbal_deg"))),
             "max_alpha_total_deg_after_check": float(
                 np.nanmax(self.channel("alpha_total_deg")[after])),
+            "max_abs_sensor_deflection_m": float(np.nanmax(np.hypot(
+                self.channel("sensor_deflection_y_m"), self.channel("sensor_deflection_z_m")))),
+            "max_abs_nozzle_deflection_m": float(np.nanmax(np.hypot(
+                self.channel("nozzle_deflection_y_m"), self.channel("nozzle_deflection_z_m")))),
             "wall_time_s": float(self.wall_time_s),
         }
         return out
 
 
-def _settings(opts: SimulationOptions, t_final: float) -> SimulationSettings:
+def _settings(opts: SimulationOptions, t_final: float, p: VehicleParams | None = None
+              ) -> SimulationSettings:
+    # the modal-coordinate limit that gives max_deflection_m at the nozzle or sensor
+    peak = 0.0
+    if p is not None and p.n_modes > 0:
+        peak = float(max(np.max(np.abs(p.phi_nozzle)), np.max(np.abs(p.phi_sensor))))
+    max_modal = opts.max_deflection_m / peak if peak > 0.0 else np.inf
     return SimulationSettings(
         t_final=t_final,
         substeps=int(opts.substeps),
         max_attitude_error=opts.max_attitude_error_deg / R2D,
         max_rate=opts.max_rate_deg_s / R2D,
-        max_modal=opts.max_modal,
+        max_modal=max_modal,
         check_after=0.0,
         max_saturation_time=opts.max_saturation_s,
     )
@@ -182,7 +198,7 @@ def fly(p: VehicleParams, fcp: FlightComputerParams, opts: SimulationOptions,
     if opts.substeps < 1:
         raise ValueError("substeps must be >= 1")
     t_final = p.burn_time if opts.t_final is None else float(opts.t_final)
-    s = _settings(opts, t_final)
+    s = _settings(opts, t_final, p)
     x0, z0 = initial_conditions(p, fcp)
     # compile (or load from the cache) before timing
     run_flight(x0, z0, p, fcp, s._replace(t_final=fcp.dt))
@@ -228,7 +244,12 @@ def simulate(vehicle: VehicleFile | str | Path, options: SimulationOptions | Non
         ``status == "diverged"``, never an exception.
     """
     opts = options or SimulationOptions()
-    vf = vehicle if isinstance(vehicle, VehicleFile) else load_vehicle(vehicle)
-    p = vehicle_params(vf, wind_knots=opts.wind_knots)
+    source = ""
+    if not isinstance(vehicle, VehicleFile):
+        source = str(resolve_vehicle_path(vehicle))
+        vehicle = load_vehicle(vehicle)
+    vf = vehicle
+    modes = None if opts.rigid else vehicle_modes(vf, source)
+    p = vehicle_params(vf, wind_knots=opts.wind_knots, modes=modes)
     fcp = flight_computer_params(vf)
     return fly(p, fcp, opts, name=vf.vehicle.name)

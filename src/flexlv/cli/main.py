@@ -13,6 +13,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from flexlv.errors import FlexlvInputError
 
@@ -37,7 +38,7 @@ def _root() -> None:
 
 
 def _fail(message: str) -> None:
-    err_console.print(f"[bold red]error:[/bold red] {message}", highlight=False)
+    err_console.print(f"[bold red]error:[/bold red] {escape(message)}", highlight=False)
     raise typer.Exit(code=2)
 
 
@@ -54,12 +55,13 @@ def simulate(
     out: OutOpt,
     vehicle: VehicleOpt = "falcon9",
     rigid: Annotated[bool, typer.Option(
-        "--rigid", help="Rigid vehicle: no bending modes.")] = False,
+        "--rigid", help="Rigid vehicle: turn the bending modes off (default: flexible when "
+        "the vehicle file has modes).")] = False,
     wind_knots: Annotated[float | None, typer.Option(
-        "--wind-knots", help="Constant wind [knots] along north and the same along east "
+        "--wind-knots", help="Constant wind \\[knots] along north and the same along east "
         "(the paper: 10). Default: the vehicle file's wind.")] = None,
     t_final: Annotated[float | None, typer.Option(
-        "--t-final", help="End time [s]. Default: end of the fuel schedule (165 s).")] = None,
+        "--t-final", help="End time \\[s]. Default: end of the fuel schedule (165 s).")] = None,
     substeps: Annotated[int, typer.Option(
         "--substeps", min=1, max=100,
         help="Plant RK4 steps per flight-computer period.")] = 2,
@@ -79,19 +81,20 @@ def simulate(
     if wind_knots is not None and not (abs(wind_knots) <= 500.0):
         _fail(f"--wind-knots {wind_knots}: must be within +/-500 knots")
     vf = load_vehicle(vehicle)
-    if not rigid:
-        err_console.print("note: this vehicle has no structural model yet; flying it rigid",
+    if not rigid and vf.modes is None:
+        err_console.print("note: this vehicle has no bending modes; flying it rigid",
                           highlight=False)
     out = _out_dir(out)
-    opts = SimulationOptions(t_final=t_final, wind_knots=wind_knots, substeps=substeps)
-    with console.status(f"simulating {vf.vehicle.name} (compiling on first use)"):
+    opts = SimulationOptions(t_final=t_final, wind_knots=wind_knots, substeps=substeps,
+                             rigid=rigid)
+    with console.status(f"simulating {escape(vf.vehicle.name)} (compiling on first use)"):
         result = run_simulation(vf, opts)
     df = result.to_pandas()
     summary = result.summary()
     try:
         df.to_csv(out / "timeseries.csv", index=False, float_format="%.9g")
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        title = f"{vf.vehicle.name}: "
+        title = vf.vehicle.name.replace("$", r"\$") + ": "  # no mathtext from user text
         save_figure(plot_euler_angles(df, title + "Euler angles and attitude errors"),
                     str(out / "euler_angles.png"))
         save_figure(plot_controller_commands(df, title + "controller commands"),
@@ -107,9 +110,40 @@ def simulate(
         + f"  t = {result.t_end:.1f} s  altitude {summary['final_altitude_m'] / 1000:.1f} km"
         f"  speed {summary['final_speed_mps']:.0f} m/s  max q {summary['max_qbar_pa'] / 1000:.1f}"
         f" kPa  max |error| roll/pitch/yaw {err['roll']:.3f}/{err['pitch']:.3f}/{err['yaw']:.3f}"
-        f" deg  (wall {result.wall_time_s:.3f} s)  -> {out}",
+        f" deg  (wall {result.wall_time_s:.3f} s)  -> {escape(str(out))}",
         highlight=False,
     )
+
+
+@app.command()
+def modes(
+    out: OutOpt,
+    vehicle: VehicleOpt = "falcon9",
+    fuel: Annotated[float | None, typer.Option(
+        "--fuel", help="Fuel fraction 0..1 of the analysis. Default: the vehicle's "
+        "modes.reference_fuel_fraction.")] = None,
+) -> None:
+    """Free-free modal analysis: writes modes.json, modes.csv and the mode-shape plots."""
+    from flexlv.analysis.modal import modal_analysis
+    from flexlv.plots.flight import save_figure
+    from flexlv.plots.modes import plot_bending_shapes, plot_displacement_and_slope
+
+    if fuel is not None and not (0.0 <= fuel <= 1.0):
+        _fail(f"--fuel {fuel}: must be a fraction in [0, 1]")
+    res = modal_analysis(vehicle, fuel)
+    out = _out_dir(out)
+    data = res.to_dict()
+    try:
+        (out / "modes.json").write_text(json.dumps(data, indent=2) + "\n")
+        res.to_pandas().to_csv(out / "modes.csv", index=False, float_format="%.9g")
+        save_figure(plot_bending_shapes(res), str(out / "bending_shapes.png"))
+        save_figure(plot_displacement_and_slope(res), str(out / "displacement_slope.png"))
+    except OSError as exc:
+        _fail(f"--out {out}: cannot write results ({exc.strerror})")
+    freqs = ", ".join(f"{m['frequency_hz']:.3f}" for m in data["modes"] if m["plane"] == "y")
+    console.print(f"{res.vehicle} at fuel {res.fuel_fraction:g}: bending modes {freqs} Hz "
+                  f"(each in y and z), orthonormality error {res.orthonormality_error:.1e}"
+                  f"  -> {out}", highlight=False)
 
 
 @app.command()
@@ -122,7 +156,7 @@ def check(vehicle: VehicleOpt = "falcon9") -> None:
     console.print(
         f"{resolve_vehicle_path(vehicle)}: ok - {vf.vehicle.name}, "
         f"{len(vf.propulsion.engines)} engines, lift-off mass {max(mp.mass_kg) / 1000:.1f} t, "
-        f"length {vf.geometry.length_m:g} m", highlight=False)
+        f"length {vf.geometry.length_m:g} m", highlight=False, markup=False)
 
 
 @app.command()
@@ -131,7 +165,8 @@ def vehicles() -> None:
     from flexlv.model.vehicle import bundled_vehicles, load_vehicle
 
     for name in bundled_vehicles():
-        console.print(f"{name}: {load_vehicle(name).vehicle.description}", highlight=False)
+        console.print(f"{name}: {load_vehicle(name).vehicle.description}", highlight=False,
+                      markup=False)
 
 
 def main() -> None:
@@ -139,7 +174,7 @@ def main() -> None:
     try:
         app(standalone_mode=True)
     except FlexlvInputError as exc:
-        err_console.print(f"[bold red]error:[/bold red] {exc}", highlight=False)
+        err_console.print(f"[bold red]error:[/bold red] {escape(str(exc))}", highlight=False)
         sys.exit(2)
 
 

@@ -159,9 +159,27 @@ def engine_arm(lam: float, radius: float, gimbal_station: float, xcg: float):
 
 
 @njit(cache=True, inline="always")
+def modal_value(table: np.ndarray, i: int, w: float, k: int, j: int) -> float:
+    """Component ``j`` of mode ``k`` of a (n_n, n_f, 3) modal table, linear between the
+    fuel nodes ``i`` and ``i + 1`` with fraction ``w`` (a single node is constant)."""
+    if table.shape[0] == 1:
+        return table[0, k, j]
+    return table[i, k, j] + w * (table[i + 1, k, j] - table[i, k, j])
+
+
+@njit(cache=True, inline="always")
+def modal_frequency(omega: np.ndarray, i: int, w: float, k: int) -> float:
+    """Natural frequency [rad/s] of mode ``k`` from the (n_n, n_f) table (see modal_value)."""
+    if omega.shape[0] == 1:
+        return omega[0, k]
+    return omega[i, k] + w * (omega[i + 1, k] - omega[i, k])
+
+
+@njit(cache=True, inline="always")
 def propulsion_loads(gimbals: np.ndarray, xi: np.ndarray, thrust: float, xcg: float,
                      cos_lam: np.ndarray, sin_lam: np.ndarray, radius: np.ndarray,
-                     gimbal_station: float, phi_nozzle: np.ndarray, sigma_nozzle: np.ndarray):
+                     gimbal_station: float, phi_nozzle: np.ndarray, sigma_nozzle: np.ndarray,
+                     mode_node: int, mode_weight: float):
     """Total engine force and moment about the CG in body axes, with bending.
 
     Eq. ContForces for the rigid vehicle; with bending modes, the flexible forms
@@ -182,8 +200,10 @@ def propulsion_loads(gimbals: np.ndarray, xi: np.ndarray, thrust: float, xcg: fl
         cos/sin of the engine angular positions lambda_i and their radii [m].
     gimbal_station : float
         Gimbal station from the nose [m].
-    phi_nozzle, sigma_nozzle : ndarray (n_f, 3)
-        Modal displacement and section rotation at the nozzle.
+    phi_nozzle, sigma_nozzle : ndarray (n_n, n_f, 3)
+        Modal displacement and section rotation at the nozzle, tabulated on fuel fraction.
+    mode_node, mode_weight : int, float
+        Interval and fraction of the current fuel fraction in that table.
 
     Returns
     -------
@@ -193,12 +213,13 @@ def propulsion_loads(gimbals: np.ndarray, xi: np.ndarray, thrust: float, xcg: fl
     """
     th_y = th_z = 0.0
     dx = dy = dz = 0.0
+    i, w = mode_node, mode_weight
     for k in range(xi.shape[0]):
-        th_y += sigma_nozzle[k, 1] * xi[k]
-        th_z += sigma_nozzle[k, 2] * xi[k]
-        dx += phi_nozzle[k, 0] * xi[k]
-        dy += phi_nozzle[k, 1] * xi[k]
-        dz += phi_nozzle[k, 2] * xi[k]
+        th_y += modal_value(sigma_nozzle, i, w, k, 1) * xi[k]
+        th_z += modal_value(sigma_nozzle, i, w, k, 2) * xi[k]
+        dx += modal_value(phi_nozzle, i, w, k, 0) * xi[k]
+        dy += modal_value(phi_nozzle, i, w, k, 1) * xi[k]
+        dz += modal_value(phi_nozzle, i, w, k, 2) * xi[k]
     cz, sz = np.cos(th_z), np.sin(th_z)
     cy, sy = np.cos(th_y), np.sin(th_y)
     Fx = Fy = Fz = 0.0
@@ -394,9 +415,10 @@ def derivatives(t: float, x: np.ndarray, u: np.ndarray, p: VehicleParams) -> np.
                                p.roll_ref_length, p.aero_alpha, p.aero_mach, p.aero_ca,
                                p.aero_cn, p.aero_xcp, p.cmq, p.cnr, p.clp)
     thrust = engine_thrust(pressure, t, p.thrust_vac, p.exit_area, p.burn_time)
+    mi, mw = grid_index(p.mode_fuel_nodes, f)
     Ft, Mt, Fu = propulsion_loads(x[IX_GIMBAL:ig_rate], x[ix_xi : ix_xi + nf], thrust, xcg,
                                   p.engine_cos_lambda, p.engine_sin_lambda, p.engine_radius,
-                                  p.gimbal_station, p.phi_nozzle, p.sigma_nozzle)
+                                  p.gimbal_station, p.phi_nozzle, p.sigma_nozzle, mi, mw)
 
     xdot = np.empty_like(x)
     for i in range(3):
@@ -424,19 +446,20 @@ def derivatives(t: float, x: np.ndarray, u: np.ndarray, p: VehicleParams) -> np.
         xdot[IX_GIMBAL + j] = d_angle
         xdot[ig_rate + j] = d_rate
     for k in range(nf):
-        gen_force = p.phi_nozzle[k, 0] * Fu[0] + p.phi_nozzle[k, 1] * Fu[1] + (
-            p.phi_nozzle[k, 2] * Fu[2])
+        gen_force = (modal_value(p.phi_nozzle, mi, mw, k, 0) * Fu[0]
+                     + modal_value(p.phi_nozzle, mi, mw, k, 1) * Fu[1]
+                     + modal_value(p.phi_nozzle, mi, mw, k, 2) * Fu[2])
+        om = modal_frequency(p.mode_omega, mi, mw, k)
         xdot[ix_xi + k] = x[ix_xi + nf + k]
         xdot[ix_xi + nf + k] = (
-            -p.mode_omega[k] ** 2 * x[ix_xi + k]
-            - 2.0 * p.mode_zeta[k] * p.mode_omega[k] * x[ix_xi + nf + k]
-            + gen_force
+            -om * om * x[ix_xi + k] - 2.0 * p.mode_zeta[k] * om * x[ix_xi + nf + k] + gen_force
         )
     return xdot
 
 
 @njit(cache=True)
-def sensor_measurement(x: np.ndarray, p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+def sensor_measurement(t: float, x: np.ndarray, p: VehicleParams
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """Attitude quaternion and body rates seen by the IMU at the sensor station.
 
     Eqs. R_Bf and omega_m: the sensor frame is the body frame turned by the local bending
@@ -457,12 +480,15 @@ def sensor_measurement(x: np.ndarray, p: VehicleParams) -> tuple[np.ndarray, np.
     omega = x[IX_OMEGA : IX_OMEGA + 3].copy()
     if nf == 0:
         return q, omega
+    f, _ = fuel_fraction(t, p.burn_time, p.fuel_start, p.fuel_end)
+    mi, mw = grid_index(p.mode_fuel_nodes, f)
     theta = np.zeros(3)
     rate = np.zeros(3)
     for k in range(nf):
         for j in range(3):
-            theta[j] += p.sigma_sensor[k, j] * x[ix_xi + k]
-            rate[j] += p.sigma_sensor[k, j] * x[ix_xi + nf + k]
+            sig = modal_value(p.sigma_sensor, mi, mw, k, j)
+            theta[j] += sig * x[ix_xi + k]
+            rate[j] += sig * x[ix_xi + nf + k]
     dq = np.array([1.0, 0.5 * theta[0], 0.5 * theta[1], 0.5 * theta[2]])
     qm = quat_multiply(q, dq)
     qm = qm / np.sqrt(qm[0] ** 2 + qm[1] ** 2 + qm[2] ** 2 + qm[3] ** 2)

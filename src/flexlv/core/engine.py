@@ -127,7 +127,7 @@ def run_flight(
     k = 0
     while True:
         t = k * fcp.dt
-        qm, wm = sensor_measurement(x, p)
+        qm, wm = sensor_measurement(t, x, p)
         u, v, z, err = flight_computer_step(t, qm, wm, z, fcp)
         times[k] = t
         states[k] = x

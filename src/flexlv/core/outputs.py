@@ -8,8 +8,15 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from flexlv.core.dynamics import air_data, engine_thrust, vehicle_mass_properties
-from flexlv.core.flight_computer import guidance_euler
+from flexlv.core.dynamics import (
+    air_data,
+    engine_thrust,
+    fuel_fraction,
+    modal_value,
+    vehicle_mass_properties,
+)
+from flexlv.core.interpolation import grid_index
+from flexlv.core.flight_computer import guidance_euler, guidance_quaternion
 from flexlv.core.params import (
     IX_GIMBAL,
     IX_QUAT,
@@ -17,7 +24,7 @@ from flexlv.core.params import (
     FlightComputerParams,
     VehicleParams,
 )
-from flexlv.core.rotations import euler_zyx_display, quat_to_dcm
+from flexlv.core.rotations import attitude_error, euler_zyx_display, quat_to_dcm
 
 OUTPUT_NAMES = (
     "altitude_m", "downrange_m", "vel_north_mps", "vel_east_mps", "vel_down_mps", "speed_mps",
@@ -25,6 +32,10 @@ OUTPUT_NAMES = (
     "yaw_deg", "pitch_deg", "roll_deg", "yaw_ref_deg", "pitch_ref_deg", "roll_ref_deg",
     "mass_kg", "xcg_m", "thrust_per_engine_n", "max_abs_gimbal_deg",
     "delta_a_actual_deg", "delta_e_actual_deg", "delta_r_actual_deg",
+    "roll_true_error_deg", "pitch_true_error_deg", "yaw_true_error_deg",
+    "nozzle_deflection_y_m", "nozzle_deflection_z_m",
+    "sensor_deflection_y_m", "sensor_deflection_z_m",
+    "sensor_bending_rotation_y_deg", "sensor_bending_rotation_z_deg",
 )
 
 
@@ -95,4 +106,26 @@ def flight_outputs(times: np.ndarray, states: np.ndarray, p: VehicleParams,
         out[k, 22] = achieved[0] * r2d
         out[k, 23] = achieved[1] * r2d
         out[k, 24] = achieved[2] * r2d
+        true_err = attitude_error(guidance_quaternion(t, fcp), x[IX_QUAT : IX_QUAT + 4])
+        out[k, 25] = true_err[0] * r2d
+        out[k, 26] = true_err[1] * r2d
+        out[k, 27] = true_err[2] * r2d
+        f, _ = fuel_fraction(t, p.burn_time, p.fuel_start, p.fuel_end)
+        mi, mw = grid_index(p.mode_fuel_nodes, f)
+        ix_xi = IX_GIMBAL + 4 * n_eng
+        ny = nz = sy = sz = ry = rz = 0.0
+        for j in range(p.n_modes):
+            xi = x[ix_xi + j]
+            ny += modal_value(p.phi_nozzle, mi, mw, j, 1) * xi
+            nz += modal_value(p.phi_nozzle, mi, mw, j, 2) * xi
+            sy += modal_value(p.phi_sensor, mi, mw, j, 1) * xi
+            sz += modal_value(p.phi_sensor, mi, mw, j, 2) * xi
+            ry += modal_value(p.sigma_sensor, mi, mw, j, 1) * xi
+            rz += modal_value(p.sigma_sensor, mi, mw, j, 2) * xi
+        out[k, 28] = ny
+        out[k, 29] = nz
+        out[k, 30] = sy
+        out[k, 31] = sz
+        out[k, 32] = ry * r2d
+        out[k, 33] = rz * r2d
     return out

@@ -70,14 +70,16 @@ class VehicleParams(NamedTuple):
     gravity: float  # [m/s^2], flat non-rotating Earth, along inertial +z (down)
     wind_alt: np.ndarray  # altitude grid of the wind profile [m]
     wind_ned: np.ndarray  # (n, 3) wind velocity (air mass velocity) N, E, D [m/s]
-    # bending (n_modes may be 0 for a rigid vehicle)
+    # bending (n_modes may be 0 for a rigid vehicle), tabulated on fuel fraction
     n_modes: int
-    mode_omega: np.ndarray  # (n_f,) [rad/s]
-    mode_zeta: np.ndarray  # (n_f,) [-]
-    phi_nozzle: np.ndarray  # (n_f, 3) mass-normalised displacement at the nozzle [1/kg^0.5]
-    # (n_f, 3) section rotation about body x, y, z at the nozzle [rad/(m kg^0.5)]
+    mode_fuel_nodes: np.ndarray  # (n_n,) ascending fuel fractions (1 node: fixed modes)
+    mode_omega: np.ndarray  # (n_n, n_f) natural frequencies [rad/s]
+    mode_zeta: np.ndarray  # (n_f,) damping ratios [-]
+    phi_nozzle: np.ndarray  # (n_n, n_f, 3) mass-normalised displacement at the nozzle [1/kg^0.5]
+    # (n_n, n_f, 3) section rotation about body x, y, z at the nozzle [rad/(m kg^0.5)]
     sigma_nozzle: np.ndarray
-    sigma_sensor: np.ndarray  # (n_f, 3) modal slope at the sensor about body axes
+    phi_sensor: np.ndarray  # (n_n, n_f, 3) displacement at the sensor [1/kg^0.5]
+    sigma_sensor: np.ndarray  # (n_n, n_f, 3) section rotation at the sensor [rad/(m kg^0.5)]
 
 
 class FlightComputerParams(NamedTuple):

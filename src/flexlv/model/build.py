@@ -5,11 +5,14 @@ This is the one place where file units (mm, kN, deg, knots) become SI.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from flexlv.core.params import FlightComputerParams, VehicleParams
 from flexlv.model.allocation import allocation_matrix, control_effectiveness
 from flexlv.model.schema import VehicleFile
+from flexlv.model.structure import ModeSet, beam_mode_set
 
 KNOT_MPS = 1852.0 / 3600.0  # international knot [m/s]
 DEG = np.pi / 180.0
@@ -22,8 +25,9 @@ def _identity_sos(n_channels: int = 3) -> np.ndarray:
     return sos
 
 
-def vehicle_params(vf: VehicleFile, *, wind_knots: float | None = None) -> VehicleParams:
-    """Plant parameters of a vehicle (rigid: no bending modes).
+def vehicle_params(vf: VehicleFile, *, wind_knots: float | None = None,
+                   modes: ModeSet | None = None) -> VehicleParams:
+    """Plant parameters of a vehicle.
 
     Parameters
     ----------
@@ -32,6 +36,8 @@ def vehicle_params(vf: VehicleFile, *, wind_knots: float | None = None) -> Vehic
     wind_knots : float, optional
         If given, replaces the file's wind by a constant wind of this speed [knots] along
         north and the same along east (the paper's pattern: 10 knots each).
+    modes : ModeSet, optional
+        Bending modes to couple into the dynamics (:func:`vehicle_modes`); rigid if None.
     """
     mp = vf.mass_properties
     order = np.argsort(mp.fuel_fraction)
@@ -84,13 +90,43 @@ def vehicle_params(vf: VehicleFile, *, wind_knots: float | None = None) -> Vehic
         gravity=env.gravity_mps2,
         wind_alt=wind_alt,
         wind_ned=np.ascontiguousarray(wind_ned),
-        n_modes=0,
-        mode_omega=np.zeros(0),
-        mode_zeta=np.zeros(0),
-        phi_nozzle=np.zeros((0, 3)),
-        sigma_nozzle=np.zeros((0, 3)),
-        sigma_sensor=np.zeros((0, 3)),
+        **_modal_fields(modes),
     )
+
+
+def _modal_fields(modes: ModeSet | None) -> dict:
+    if modes is None:
+        empty = np.zeros((1, 0, 3))
+        return dict(n_modes=0, mode_fuel_nodes=np.zeros(1), mode_omega=np.zeros((1, 0)),
+                    mode_zeta=np.zeros(0), phi_nozzle=empty, sigma_nozzle=empty.copy(),
+                    phi_sensor=empty.copy(), sigma_sensor=empty.copy())
+    c = np.ascontiguousarray
+    return dict(n_modes=modes.n_modes, mode_fuel_nodes=c(modes.fuel_nodes, float),
+                mode_omega=c(modes.omega, float), mode_zeta=c(modes.damping, float),
+                phi_nozzle=c(modes.phi_nozzle, float), sigma_nozzle=c(modes.sigma_nozzle, float),
+                phi_sensor=c(modes.phi_sensor, float), sigma_sensor=c(modes.sigma_sensor, float))
+
+
+def vehicle_modes(vf: VehicleFile, source: str = "") -> ModeSet | None:
+    """The bending modes the vehicle file asks for (``[modes]``), or None if it has none.
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    source : str
+        Path of the vehicle file (relative ``modes.file`` paths are resolved against its
+        folder, and error messages name it).
+    """
+    if vf.modes is None:
+        return None
+    if vf.modes.source == "beam":
+        return beam_mode_set(vf, source)
+    from flexlv.model.modes_io import load_mode_file
+
+    base = Path(source).parent if source else Path.cwd()
+    path = Path(vf.modes.file)
+    return load_mode_file(path if path.is_absolute() else base / path, vf)
 
 
 def flight_computer_params(vf: VehicleFile, *, filter_sos: np.ndarray | None = None
