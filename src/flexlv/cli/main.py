@@ -67,7 +67,8 @@ def simulate(
         help="Plant RK4 steps per flight-computer period.")] = 2,
 ) -> None:
     """Fly the nonlinear 6-DOF ascent and write timeseries.csv, summary.json and plots."""
-    from flexlv.analysis.simulate import SimulationOptions, simulate as run_simulation
+    from flexlv.analysis.simulate import SimulationOptions
+    from flexlv.analysis.simulate import simulate as run_simulation
     from flexlv.model.vehicle import load_vehicle
     from flexlv.plots.flight import (
         plot_controller_commands,
@@ -143,7 +144,7 @@ def modes(
     freqs = ", ".join(f"{m['frequency_hz']:.3f}" for m in data["modes"] if m["plane"] == "y")
     console.print(f"{res.vehicle} at fuel {res.fuel_fraction:g}: bending modes {freqs} Hz "
                   f"(each in y and z), orthonormality error {res.orthonormality_error:.1e}"
-                  f"  -> {out}", highlight=False)
+                  f"  -> {out}", highlight=False, markup=False)
 
 
 @app.command()

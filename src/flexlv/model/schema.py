@@ -19,6 +19,18 @@ NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 
 
+class FieldError(ValueError):
+    """A consistency error raised by a model validator, about one field of the model.
+
+    ``field`` is the dotted path of that field relative to the model being validated; the
+    loader appends it to the model's location so the message names the field, not the section.
+    """
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(message)
+        self.field = field
+
+
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, strict=False)
 
@@ -51,10 +63,10 @@ class Geometry(_Section):
     def _stations_inside(self) -> Geometry:
         for name in ("nozzle_station_m", "sensor_station_m"):
             if getattr(self, name) > self.length_m:
-                raise ValueError(f"{name} = {getattr(self, name)} lies outside the body "
-                                 f"(length_m = {self.length_m})")
+                raise FieldError(name, f"{name} = {getattr(self, name)} lies outside the body "
+                                       f"(length_m = {self.length_m})")
         if self.diameter_m >= self.length_m:
-            raise ValueError("diameter_m must be smaller than length_m")
+            raise FieldError("diameter_m", "diameter_m must be smaller than length_m")
         return self
 
 
@@ -72,17 +84,19 @@ class MassProperties(_Section):
         n = len(self.fuel_fraction)
         for name in ("mass_kg", "cg_from_nose_mm", "jxx_kgm2", "jyy_kgm2", "jzz_kgm2"):
             if len(getattr(self, name)) != n:
-                raise ValueError(f"{name} has {len(getattr(self, name))} values but "
-                                 f"fuel_fraction has {n}")
+                raise FieldError(name, f"{name} has {len(getattr(self, name))} values but "
+                                       f"fuel_fraction has {n}")
         if not _strictly_monotonic(self.fuel_fraction):
-            raise ValueError("fuel_fraction must be strictly monotonic")
+            raise FieldError("fuel_fraction", "fuel_fraction must be strictly monotonic")
         order = np.argsort(self.fuel_fraction)
         if not np.all(np.diff(np.asarray(self.mass_kg)[order]) > 0):
-            raise ValueError("mass_kg must increase with fuel_fraction")
-        for jx, jy, jz in zip(self.jxx_kgm2, self.jyy_kgm2, self.jzz_kgm2, strict=True):
+            raise FieldError("mass_kg", "mass_kg must increase with fuel_fraction")
+        for i, (jx, jy, jz) in enumerate(zip(self.jxx_kgm2, self.jyy_kgm2, self.jzz_kgm2,
+                                             strict=True)):
             if jx > jy + jz or jy > jx + jz or jz > jx + jy:
-                raise ValueError("principal inertias violate the triangle inequality "
-                                 f"(Jxx={jx}, Jyy={jy}, Jzz={jz})")
+                name = "jxx_kgm2" if jx > jy + jz else "jyy_kgm2" if jy > jx + jz else "jzz_kgm2"
+                raise FieldError(f"{name}[{i}]", "principal inertias violate the triangle "
+                                 f"inequality (Jxx={jx}, Jyy={jy}, Jzz={jz})")
         return self
 
 
@@ -94,7 +108,7 @@ class FuelSchedule(_Section):
     @model_validator(mode="after")
     def _burns(self) -> FuelSchedule:
         if self.end_fraction >= self.start_fraction:
-            raise ValueError("end_fraction must be below start_fraction")
+            raise FieldError("end_fraction", "end_fraction must be below start_fraction")
         return self
 
 
@@ -111,8 +125,8 @@ class Propulsion(_Section):
     @model_validator(mode="after")
     def _positive_at_sea_level(self) -> Propulsion:
         if self.vacuum_thrust_kN * 1e3 - self.exit_area_m2 * 101325.0 <= 0.0:
-            raise ValueError("sea-level thrust (vacuum_thrust_kN - exit_area_m2 * 101.325 kPa) "
-                             "must be positive")
+            raise FieldError("exit_area_m2", "sea-level thrust (vacuum_thrust_kN - "
+                             "exit_area_m2 * 101.325 kPa) must be positive")
         return self
 
 
@@ -155,13 +169,14 @@ class Aerodynamics(_Section):
                      "center_of_pressure_from_nose_m"):
             table = getattr(self, name)
             if len(table) != shape[0] or any(len(row) != shape[1] for row in table):
-                raise ValueError(f"{name} must have {shape[0]} rows (alpha_deg) of "
-                                 f"{shape[1]} values (mach)")
+                raise FieldError(name, f"{name} must have {shape[0]} rows (alpha_deg) of "
+                                       f"{shape[1]} values (mach)")
         if any(abs(c) > 1e-9 for c in self.normal_force_coefficient[0]):
-            raise ValueError("normal_force_coefficient must be 0 at alpha 0 (axisymmetric body)")
+            raise FieldError("normal_force_coefficient[0]", "normal_force_coefficient must be "
+                             "0 at alpha 0 (axisymmetric body)")
         if any(c < 0 for row in self.normal_force_coefficient for c in row):
-            raise ValueError("normal_force_coefficient must be non-negative (it acts against "
-                             "the cross-flow)")
+            raise FieldError("normal_force_coefficient", "normal_force_coefficient must be "
+                             "non-negative (it acts against the cross-flow)")
         return self
 
 
@@ -171,16 +186,21 @@ class Wind(_Section):
     east_knots: list[Finite]
     down_knots: list[Finite] | None = None
 
+    @field_validator("altitude_m")
+    @classmethod
+    def _altitude_grid(cls, v: list[float]) -> list[float]:
+        _strictly_increasing("altitude_m", v)
+        return v
+
     @model_validator(mode="after")
     def _shapes(self) -> Wind:
-        _strictly_increasing("altitude_m", self.altitude_m)
         n = len(self.altitude_m)
         for name in ("north_knots", "east_knots", "down_knots"):
             v = getattr(self, name)
             if v is not None and len(v) != n:
-                raise ValueError(f"{name} has {len(v)} values but altitude_m has {n}")
+                raise FieldError(name, f"{name} has {len(v)} values but altitude_m has {n}")
             if v is not None and any(abs(x) > 500.0 for x in v):
-                raise ValueError(f"{name} above 500 knots is not a wind")
+                raise FieldError(name, f"{name} above 500 knots is not a wind")
         return self
 
 
@@ -200,7 +220,8 @@ class Guidance(_Section):
     @model_validator(mode="after")
     def _ordered(self) -> Guidance:
         if self.pitch_end_time_s <= self.vertical_time_s:
-            raise ValueError("pitch_end_time_s must be after vertical_time_s")
+            raise FieldError("pitch_end_time_s", "pitch_end_time_s must be after "
+                             "vertical_time_s")
         return self
 
 
@@ -218,6 +239,80 @@ class Control(_Section):
     roll: ChannelGains
 
 
+class MassSegment(_Section):
+    start_m: NonNegative
+    end_m: NonNegative
+    line_density_kg_m: NonNegative
+
+    @model_validator(mode="after")
+    def _ordered(self) -> MassSegment:
+        if self.end_m <= self.start_m:
+            raise FieldError("end_m", "end_m must be aft of start_m")
+        return self
+
+
+class Tank(_Section):
+    name: str = ""
+    start_m: NonNegative
+    end_m: NonNegative
+    propellant_kg: Positive
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Tank:
+        if self.end_m <= self.start_m:
+            raise FieldError("end_m", "end_m must be aft of start_m")
+        return self
+
+
+class PointMass(_Section):
+    name: str = ""
+    station_m: NonNegative
+    mass_kg: Positive
+
+
+class Structure(_Section):
+    """Beam model of the vehicle for the modal analysis."""
+
+    n_elements: Annotated[int, Field(ge=4, le=2000)] = 140
+    stiffness_station_m: list[NonNegative] = Field(min_length=1)
+    bending_stiffness_Nm2: list[Positive]  # noqa: N815
+    segment: list[MassSegment] = Field(min_length=1)
+    tank: list[Tank] = Field(default_factory=list)
+    point_mass: list[PointMass] = Field(default_factory=list)
+
+    @model_validator(mode="after")
+    def _tables(self) -> Structure:
+        try:
+            _strictly_increasing("stiffness_station_m", self.stiffness_station_m)
+        except ValueError as exc:
+            raise FieldError("stiffness_station_m", str(exc)) from None
+        if len(self.bending_stiffness_Nm2) != len(self.stiffness_station_m):
+            raise FieldError("bending_stiffness_Nm2", "bending_stiffness_Nm2 must have one "
+                             "value per stiffness_station_m")
+        return self
+
+
+class Modes(_Section):
+    """Where the bending modes come from and how they vary along the flight."""
+
+    source: Annotated[str, Field(pattern="^(beam|file)$")] = "beam"
+    file: str | None = None
+    variation: Annotated[str, Field(pattern="^(fixed|fuel)$")] = "fixed"
+    reference_fuel_fraction: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 1.0
+    modes_per_plane: Annotated[int, Field(ge=1, le=10)] = 2
+    damping: list[Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)]] = Field(
+        min_length=1)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Modes:
+        if self.source == "file" and not self.file:
+            raise FieldError("file", "source = 'file' needs file = 'path of the modes file'")
+        if len(self.damping) < self.modes_per_plane and self.source == "beam":
+            raise FieldError("damping", f"damping needs {self.modes_per_plane} values (one "
+                             "per bending mode of a plane)")
+        return self
+
+
 class VehicleFile(_Section):
     """The whole vehicle file."""
 
@@ -231,32 +326,50 @@ class VehicleFile(_Section):
     environment: Environment = Environment()
     guidance: Guidance
     control: Control
+    structure: Structure | None = None
+    modes: Modes | None = None
 
     @model_validator(mode="after")
     def _cross_checks(self) -> VehicleFile:
         L = self.geometry.length_m
         cg = np.asarray(self.mass_properties.cg_from_nose_mm) / 1000.0
         if np.any(cg <= 0.0) or np.any(cg >= L):
-            raise ValueError(f"mass_properties.cg_from_nose_mm: CG outside the body "
-                             f"(0 .. {L * 1000:g} mm)")
+            raise FieldError("mass_properties.cg_from_nose_mm",
+                             f"CG outside the body (0 .. {L * 1000:g} mm)")
         if np.any(cg >= self.geometry.nozzle_station_m):
-            raise ValueError("geometry.nozzle_station_m must lie aft of the CG")
+            raise FieldError("geometry.nozzle_station_m", "nozzle_station_m must lie aft of "
+                             "the CG")
         xcp = np.asarray(self.aerodynamics.center_of_pressure_from_nose_m)
         if np.any(xcp < 0.0) or np.any(xcp > L):
-            raise ValueError("aerodynamics.center_of_pressure_from_nose_m must lie on the body "
-                             f"(0 .. {L:g} m)")
+            raise FieldError("aerodynamics.center_of_pressure_from_nose_m",
+                             f"center of pressure must lie on the body (0 .. {L:g} m)")
         r_max = 0.5 * self.geometry.diameter_m
         for i, e in enumerate(self.propulsion.engines):
             if e.radius_m > r_max:
-                raise ValueError(f"propulsion.engines[{i}].radius_m = {e.radius_m} exceeds the "
-                                 f"body radius {r_max:g} m")
+                raise FieldError(f"propulsion.engines[{i}].radius_m",
+                                 f"radius_m = {e.radius_m} exceeds the body radius {r_max:g} m")
         ff = self.mass_properties.fuel_fraction
         lo, hi = min(ff), max(ff)
         for name in ("start_fraction", "end_fraction"):
             v = getattr(self.fuel_schedule, name)
             if v < lo - 1e-12 or v > hi + 1e-12:
-                raise ValueError(f"fuel_schedule.{name} = {v} is outside the mass table "
-                                 f"({lo:g} .. {hi:g})")
+                raise FieldError(f"fuel_schedule.{name}", f"{name} = {v} is outside the "
+                                 f"mass table ({lo:g} .. {hi:g})")
         if sum(e.radius_m for e in self.propulsion.engines) <= 0.0:
-            raise ValueError("propulsion.engines: no engine off the axis, so no roll control")
+            raise FieldError("propulsion.engines", "no engine off the axis, so no roll "
+                             "control")
+        if self.structure is not None:
+            st = self.structure
+            items = ([(f"segment[{i}].end_m", x.end_m) for i, x in enumerate(st.segment)]
+                     + [(f"tank[{i}].end_m", x.end_m) for i, x in enumerate(st.tank)]
+                     + [(f"point_mass[{i}].station_m", x.station_m)
+                        for i, x in enumerate(st.point_mass)]
+                     + [(f"stiffness_station_m[{i}]", x)
+                        for i, x in enumerate(st.stiffness_station_m)])
+            for name, x in items:
+                if x > L:
+                    raise FieldError(f"structure.{name}", f"{x:g} m lies outside the body "
+                                     f"(length_m = {L:g})")
+        if self.modes is not None and self.modes.source == "beam" and self.structure is None:
+            raise FieldError("modes.source", "source = 'beam' needs a [structure] section")
         return self

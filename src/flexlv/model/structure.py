@@ -122,11 +122,18 @@ def mass_distribution(vf: VehicleFile, fuel_fraction: float, source: str = "") -
         return np.array([m0, m1, m2])
 
     A = np.column_stack([moments(basis_e[k], basis_n[k]) for k in range(3)])
-    coef = np.linalg.solve(A, np.array([m_t, 0.0, j_target]))
+    try:
+        coef = np.linalg.solve(A, np.array([m_t, 0.0, j_target]))
+    except np.linalg.LinAlgError:
+        coef = np.full(3, np.nan)
+    if not np.all(np.isfinite(coef)):
+        raise VehicleFileError(source or vf.vehicle.name, "structure.segment",
+                               "the mass layout has too little mass or extent to be matched to "
+                               f"the mass table at fuel fraction {fuel_fraction:g}")
     uu = np.linspace(-xcg_t / L, (L - xcg_t) / L, 201)
     factor = coef[0] + coef[1] * uu + coef[2] * uu**2
     if factor.min() <= 0.05:
-        raise VehicleFileError(source or vf.vehicle.name, "structure",
+        raise VehicleFileError(source or vf.vehicle.name, "structure.segment",
                                f"the mass distribution cannot be matched to the mass table at "
                                f"fuel fraction {fuel_fraction:g} with a positive correction "
                                f"(factor down to {factor.min():.2f}); revise the segments/tanks")

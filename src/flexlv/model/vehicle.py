@@ -9,7 +9,7 @@ from pathlib import Path
 from pydantic import ValidationError
 
 from flexlv.errors import VehicleFileError
-from flexlv.model.schema import VehicleFile
+from flexlv.model.schema import FieldError, VehicleFile
 
 _BUNDLED = "flexlv.model.vehicles"
 
@@ -61,8 +61,13 @@ def parse_vehicle(data: dict, source: str) -> VehicleFile:
     try:
         return VehicleFile.model_validate(data)
     except ValidationError as exc:
-        err = exc.errors(include_url=False)[0]
+        errors = exc.errors(include_url=False)
+        # A renamed field (other unit suffix) is both unknown and missing: name the unknown one.
+        err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
         field = _field_path(err["loc"])
+        cause = err.get("ctx", {}).get("error")
+        if isinstance(cause, FieldError):
+            field = f"{field}.{cause.field}" if field else cause.field
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = "unknown field (check its name and unit suffix, docs/vehicle-file.md)"

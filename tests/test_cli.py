@@ -1,0 +1,220 @@
+"""The ``flexlv`` command line: bad input gives one clear message and exit status 2.
+
+A few cases go through the installed entry point in a subprocess (what a user runs); the
+property test calls ``flexlv.cli.main.main`` in-process on mutated vehicle files.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import io
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+
+from flexlv.cli.main import main
+from test_vehicle_file import BASE, mutate, mutations, write_toml
+
+FLEXLV = Path(sys.executable).with_name("flexlv")
+COMMAND = [str(FLEXLV)] if FLEXLV.exists() else [sys.executable, "-m", "flexlv.cli.main"]
+
+
+def run_cli(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ, MPLBACKEND="Agg", COLUMNS="200")
+    return subprocess.run([*COMMAND, *args], capture_output=True, text=True, timeout=timeout,
+                          env=env, check=False)
+
+
+def run_in_process(*args: str) -> tuple[int, str, str]:
+    """``main()`` with ``sys.argv`` patched: (exit status, stdout, stderr)."""
+    out, err = io.StringIO(), io.StringIO()
+    old_argv = sys.argv
+    sys.argv = ["flexlv", *args]
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                main()
+                code = 0
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    finally:
+        sys.argv = old_argv
+    return code, out.getvalue(), err.getvalue()
+
+
+def assert_clear_error(proc: subprocess.CompletedProcess[str], *needles: str) -> None:
+    """Exit status 2, one message on stderr containing ``needles``, no traceback."""
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    assert "Traceback" not in proc.stderr + proc.stdout, proc.stderr
+    message = proc.stderr.strip()
+    assert message.startswith("error:"), message
+    assert "\n" not in message, message
+    for needle in needles:
+        assert needle in message, (needle, message)
+
+
+@pytest.fixture
+def bad_file(tmp_path: Path) -> Path:
+    """A vehicle file with a CG behind the tail."""
+    data = copy.deepcopy(BASE)
+    data["mass_properties"]["cg_from_nose_mm"][1] = 80000.0
+    return write_toml(data, tmp_path, "bad_vehicle.toml")
+
+
+# --------------------------------------------------------------------------------------------
+# Through the installed entry point
+# --------------------------------------------------------------------------------------------
+
+
+def test_check_bad_file(bad_file: Path) -> None:
+    proc = run_cli("check", "--vehicle", str(bad_file))
+    assert_clear_error(proc, str(bad_file), "field 'mass_properties.cg_from_nose_mm'")
+
+
+def test_simulate_bad_file(bad_file: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    proc = run_cli("simulate", "--vehicle", str(bad_file), "--out", str(out))
+    assert_clear_error(proc, str(bad_file), "mass_properties.cg_from_nose_mm")
+    assert not out.exists()  # refused before anything is written
+
+
+def test_nonexistent_vehicle(tmp_path: Path) -> None:
+    missing = tmp_path / "no_such_vehicle.toml"
+    proc = run_cli("check", "--vehicle", str(missing))
+    assert_clear_error(proc, str(missing), "no such vehicle file")
+
+
+def test_negative_t_final(tmp_path: Path) -> None:
+    proc = run_cli("simulate", "--rigid", "--t-final", "-5", "--out", str(tmp_path / "o"))
+    assert_clear_error(proc, "--t-final")
+
+
+def test_unwritable_out(tmp_path: Path) -> None:
+    regular = tmp_path / "a_file"
+    regular.write_text("not a folder\n")
+    out = regular / "results"
+    proc = run_cli("simulate", "--rigid", "--t-final", "1", "--out", str(out))
+    assert_clear_error(proc, "--out", str(out))
+
+
+def test_markup_in_path_and_name_is_printed_verbatim(tmp_path: Path) -> None:
+    """User text ([/b], $...$) is neither rich markup nor mathtext: no crash, shown as is."""
+    folder = tmp_path / "odd[/b]dir[red]"
+    folder.mkdir(parents=True)
+    data = copy.deepcopy(BASE)
+    data["geometry"]["length_mm"] = data["geometry"].pop("length_m")
+    bad = write_toml(data, folder, "v[bold].toml")
+    assert_clear_error(run_cli("check", "--vehicle", str(bad)), str(bad),
+                       "field 'geometry.length_mm'", "unknown field")
+
+    data = copy.deepcopy(BASE)
+    data["vehicle"]["name"] = "f9 [/b] $\\frac{a$"
+    good = write_toml(data, folder, "named.toml")
+    code, out, err = run_in_process("check", "--vehicle", str(good))
+    assert code == 0, err
+    assert "f9 [/b] $\\frac{a$" in out and str(good) in out
+    proc = run_cli("simulate", "--rigid", "--t-final", "0.5", "--vehicle", str(good),
+                   "--out", str(folder / "out"))
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert (folder / "out" / "euler_angles.png").stat().st_size > 1000
+
+
+def test_help() -> None:
+    proc = run_cli("--help")
+    assert proc.returncode == 0, proc.stderr
+    for word in ("simulate", "check", "vehicles"):
+        assert word in proc.stdout
+    proc = run_cli("simulate", "--help")
+    assert proc.returncode == 0, proc.stderr
+    for option in ("--out", "--vehicle", "--rigid", "--wind-knots", "--t-final", "--substeps",
+                   "[knots]", "[s]"):
+        assert option in proc.stdout, option
+
+
+def test_simulate_end_to_end(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = run_cli("simulate", "--rigid", "--t-final", "20", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert "status ok" in proc.stdout
+
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    for column in ("time_s", "altitude_m", "pitch_deg", "roll_deg", "yaw_deg", "speed_mps",
+                   "qbar_pa", "mass_kg"):
+        assert column in header, column
+    rows = (out / "timeseries.csv").read_text().splitlines()[1:]
+    assert len(rows) > 100
+    assert math.isclose(float(rows[-1].split(",")[header.index("time_s")]), 20.0, abs_tol=0.02)
+
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("status", "t_final_s", "final_euler_deg", "max_abs_attitude_error_deg",
+                "final_altitude_m", "final_speed_mps", "max_qbar_pa", "max_gimbal_deg",
+                "wall_time_s"):
+        assert key in summary, key
+    assert summary["status"] == "ok"
+    assert math.isclose(summary["t_final_s"], 20.0, abs_tol=0.02)
+    for key in ("final_euler_deg", "max_abs_attitude_error_deg"):
+        assert set(summary[key]) >= {"roll", "pitch", "yaw"}
+        assert all(math.isfinite(v) for v in summary[key].values())
+    assert summary["final_altitude_m"] > 100.0
+    assert summary["final_speed_mps"] > 10.0
+    assert summary["max_qbar_pa"] > 0.0
+    assert summary["max_gimbal_deg"] >= 0.0
+
+    for png in ("euler_angles.png", "controller_commands.png"):
+        data = (out / png).read_bytes()
+        assert data.startswith(b"\x89PNG\r\n\x1a\n"), png
+        assert len(data) > 5000, png
+
+
+# --------------------------------------------------------------------------------------------
+# In-process
+# --------------------------------------------------------------------------------------------
+
+
+def test_in_process_check_and_vehicles() -> None:
+    code, out, err = run_in_process("check")
+    assert code == 0, err
+    assert "falcon9" in out and "9 engines" in out
+    code, out, err = run_in_process("vehicles")
+    assert code == 0, err
+    assert "falcon9" in out
+
+
+def test_in_process_bad_option_is_a_usage_error() -> None:
+    code, out, err = run_in_process("simulate", "--out", "x", "--substeps", "0")
+    assert code == 2
+    assert "Traceback" not in out + err
+    code, out, err = run_in_process("no-such-command")
+    assert code == 2
+
+
+# Brackets in the folder name exercise the escaping of user text in the messages.
+_CLI_TMP = Path(tempfile.mkdtemp(prefix="flexlv_cli_[bold]_")) / "x[/b]y"
+_CLI_TMP.mkdir(parents=True)
+
+
+@settings(max_examples=40, deadline=None)
+@given(mutations)
+def test_check_on_mutated_files(mutation: tuple) -> None:
+    place, kind, choice = mutation
+    path = write_toml(mutate(BASE, place, kind, choice), _CLI_TMP, "mutated.toml")
+    code, out, err = run_in_process("check", "--vehicle", str(path))
+    assert code in (0, 2), (code, out, err)
+    assert "Traceback" not in out + err
+    if code == 2:
+        message = err.strip()
+        assert message.startswith("error:") and "\n" not in message, message
+        assert str(path) in message, message
+        assert "field '" in message, message
+    else:
+        assert "ok" in out

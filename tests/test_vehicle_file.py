@@ -1,0 +1,414 @@
+"""Vehicle files: the bundled Falcon 9 loads; malformed or impossible files are refused.
+
+Every refusal is a ``VehicleFileError`` whose message names the file and the field. A
+hypothesis property test feeds mutated copies of the bundled file to the loader.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import tempfile
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import tomli_w
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from flexlv.errors import VehicleFileError
+from flexlv.model.build import flight_computer_params, vehicle_modes, vehicle_params
+from flexlv.model.schema import VehicleFile
+from flexlv.model.vehicle import bundled_vehicles, load_vehicle, resolve_vehicle_path
+
+FALCON9 = resolve_vehicle_path("falcon9")
+BASE: dict[str, Any] = tomllib.loads(FALCON9.read_text(encoding="utf-8"))
+
+
+# --------------------------------------------------------------------------------------------
+# Mutation helper (shared with tests/test_cli.py)
+# --------------------------------------------------------------------------------------------
+
+MUTATIONS = (
+    "delete", "negative", "zero", "huge", "string", "empty_list", "wrong_length", "swap",
+    "rename_unit", "table_to_number", "extra_key",
+)
+_UNIT_SUFFIXES = ("_m", "_mm", "_km", "_kg", "_g", "_s", "_ms", "_deg", "_rad", "_kN", "_N",
+                  "_pa", "_knots", "_mps")
+
+
+def _paths(node: Any, prefix: tuple = ()) -> list[tuple]:
+    """Every key / list-index path below ``node`` (tables, lists and leaves alike)."""
+    out: list[tuple] = []
+    if isinstance(node, dict):
+        for k, v in node.items():
+            out.append(prefix + (k,))
+            out.extend(_paths(v, prefix + (k,)))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            out.append(prefix + (i,))
+            out.extend(_paths(v, prefix + (i,)))
+    return out
+
+
+ALL_PATHS = _paths(BASE)
+# Grouped by their first two keys, so the 600 aerodynamic table entries do not crowd out
+# the other fields: hypothesis picks a group, then a place in it.
+_GROUPS: dict[tuple, list[tuple]] = {}
+for _p in ALL_PATHS:
+    _GROUPS.setdefault(_p[:2], []).append(_p)
+places = st.sampled_from(sorted(_GROUPS)).flatmap(lambda g: st.sampled_from(_GROUPS[g]))
+
+
+def _get(data: Any, path: tuple) -> Any:
+    for p in path:
+        data = data[p]
+    return data
+
+
+def _rename_unit(key: str, choice: int) -> str:
+    stem = key
+    for suffix in sorted(_UNIT_SUFFIXES, key=len, reverse=True):
+        if key.endswith(suffix):
+            stem = key[: -len(suffix)]
+            break
+    others = [s for s in _UNIT_SUFFIXES if stem + s != key]
+    return stem + others[choice % len(others)]
+
+
+def mutate(data: dict, path: tuple, kind: str, choice: int = 0) -> dict:
+    """A deep copy of ``data`` with one mutation of ``kind`` applied at ``path``."""
+    out = copy.deepcopy(data)
+    parent = _get(out, path[:-1])
+    key = path[-1]
+    value = parent[key]
+    if kind == "delete":
+        del parent[key]
+    elif kind == "negative":
+        parent[key] = -(abs(value) if isinstance(value, int | float) else 1.0) - 1.0
+    elif kind == "zero":
+        parent[key] = 0.0
+    elif kind == "huge":
+        parent[key] = 1e30
+    elif kind == "string":
+        parent[key] = "abc"
+    elif kind == "empty_list":
+        parent[key] = []
+    elif kind == "wrong_length":
+        if isinstance(value, list) and value:
+            parent[key] = value[:-1] if choice % 2 else value + [value[-1]]
+        else:
+            parent[key] = [value, value]
+    elif kind == "swap":
+        if isinstance(value, list) and len(value) > 1:
+            i = choice % len(value)
+            j = (i + 1 + choice // len(value) % (len(value) - 1)) % len(value)
+            value[i], value[j] = value[j], value[i]
+        elif isinstance(parent, list) and len(parent) > 1:
+            j = (key + 1) % len(parent)
+            parent[key], parent[j] = parent[j], parent[key]
+    elif kind == "rename_unit":
+        if isinstance(key, str):
+            parent[_rename_unit(key, choice)] = parent.pop(key)
+        else:
+            parent[key] = {"value_mm": value}
+    elif kind == "table_to_number":
+        parent[key] = 42.0 if isinstance(value, dict | list) else {"value": value}
+    elif kind == "extra_key":
+        target = value if isinstance(value, dict) else parent
+        if isinstance(target, dict):
+            target["unexpected_field_m"] = 1.0
+        else:
+            parent[key] = {"unexpected_field_m": 1.0}
+    else:  # pragma: no cover - guarded by MUTATIONS
+        raise AssertionError(kind)
+    return out
+
+
+mutations = st.tuples(places, st.sampled_from(MUTATIONS), st.integers(0, 1000))
+
+
+def write_toml(data: dict, directory: Path, name: str = "vehicle.toml") -> Path:
+    path = directory / name
+    path.write_bytes(tomli_w.dumps(data).encode("utf-8"))
+    return path
+
+
+def assert_clear_refusal(exc: VehicleFileError, path: Path, field: str | None = None) -> None:
+    """The message names the file and (when given) the field, on one line."""
+    msg = str(exc)
+    assert str(path) in msg, msg
+    assert "\n" not in msg.strip() or "not valid TOML" in msg, msg
+    if field is not None:
+        assert f"field '{field}" in msg, msg
+        assert exc.field.startswith(field), (exc.field, field)
+    assert "Traceback" not in msg
+
+
+# --------------------------------------------------------------------------------------------
+# The bundled vehicle
+# --------------------------------------------------------------------------------------------
+
+
+def test_bundled_falcon9_loads() -> None:
+    assert "falcon9" in bundled_vehicles()
+    vf = load_vehicle("falcon9")
+    assert isinstance(vf, VehicleFile)
+    assert vf.vehicle.name == "falcon9"
+    assert vf.geometry.length_m == 70.0
+    assert len(vf.propulsion.engines) == 9
+    assert len(vf.mass_properties.mass_kg) == len(vf.mass_properties.fuel_fraction)
+
+
+def test_load_by_path_matches_bundled(tmp_path: Path) -> None:
+    by_name = load_vehicle("falcon9")
+    assert load_vehicle(FALCON9) == by_name
+    assert load_vehicle(str(FALCON9)) == by_name
+    copy_path = tmp_path / "my_falcon.toml"
+    copy_path.write_text(FALCON9.read_text(encoding="utf-8"), encoding="utf-8")
+    assert load_vehicle(copy_path) == by_name
+    # A round trip through tomli_w gives the same vehicle.
+    assert load_vehicle(write_toml(BASE, tmp_path)) == by_name
+
+
+def test_bundled_vehicle_builds() -> None:
+    vf = load_vehicle("falcon9")
+    _assert_builds(vf)
+
+
+# --------------------------------------------------------------------------------------------
+# Targeted refusals
+# --------------------------------------------------------------------------------------------
+
+
+def _set(path: tuple, value: Any):
+    def f(d: dict) -> None:
+        _get(d, path[:-1])[path[-1]] = value
+    return f
+
+
+def _delete(path: tuple):
+    def f(d: dict) -> None:
+        del _get(d, path[:-1])[path[-1]]
+    return f
+
+
+def _rename(section: str, old: str, new: str):
+    def f(d: dict) -> None:
+        d[section][new] = d[section].pop(old)
+    return f
+
+
+def _swap_mach(d: dict) -> None:
+    m = d["aerodynamics"]["mach"]
+    m[3], m[4] = m[4], m[3]
+
+
+def _fuel_not_monotonic(d: dict) -> None:
+    d["mass_properties"]["fuel_fraction"] = [1.0, 0.5, 0.75, 0.25, 0.0]
+
+
+def _short_mass_table(d: dict) -> None:
+    d["mass_properties"]["mass_kg"].pop()
+
+
+def _short_aero_row(d: dict) -> None:
+    d["aerodynamics"]["normal_force_coefficient"][3].pop()
+
+
+def _missing_aero_row(d: dict) -> None:
+    d["aerodynamics"]["axial_force_coefficient"].pop()
+
+
+def _cn_at_alpha0(d: dict) -> None:
+    d["aerodynamics"]["normal_force_coefficient"][0][2] = 0.1
+
+
+def _mass_not_increasing(d: dict) -> None:
+    d["mass_properties"]["mass_kg"][1] = 600000.0
+
+
+def _all_engines_on_axis(d: dict) -> None:
+    for e in d["propulsion"]["engines"]:
+        e["radius_m"] = 0.0
+
+
+REFUSALS = {
+    "missing_field": (_delete(("geometry", "length_m")), "geometry.length_m"),
+    "missing_section": (_delete(("propulsion",)), "propulsion"),
+    "wrong_unit": (_rename("geometry", "length_m", "length_mm"), "geometry.length_mm"),
+    "wrong_unit_thrust": (_rename("propulsion", "vacuum_thrust_kN", "vacuum_thrust_N"),
+                          "propulsion.vacuum_thrust_N"),
+    "unknown_field": (_set(("actuator", "bandwidth_hz"), 3.0), "actuator.bandwidth_hz"),
+    "negative_mass": (_set(("mass_properties", "mass_kg", 2), -1.0), "mass_properties.mass_kg[2]"),
+    "mass_not_increasing": (_mass_not_increasing, "mass_properties.mass_kg"),
+    "fuel_not_monotonic": (_fuel_not_monotonic, "mass_properties.fuel_fraction"),
+    "mass_table_length": (_short_mass_table, "mass_properties.mass_kg"),
+    "cg_outside_body": (_set(("mass_properties", "cg_from_nose_mm", 1), 80000.0),
+                        "mass_properties.cg_from_nose_mm"),
+    "cg_at_nose": (_set(("mass_properties", "cg_from_nose_mm", 0), 0.0),
+                     "mass_properties.cg_from_nose_mm"),
+    "sensor_outside_body": (_set(("geometry", "sensor_station_m"), 80.0),
+                            "geometry.sensor_station_m"),
+    "nozzle_ahead_of_cg": (_set(("geometry", "nozzle_station_m"), 30.0),
+                           "geometry.nozzle_station_m"),
+    "aero_row_wrong_length": (_short_aero_row, "aerodynamics.normal_force_coefficient"),
+    "aero_table_wrong_rows": (_missing_aero_row, "aerodynamics.axial_force_coefficient"),
+    "mach_not_increasing": (_swap_mach, "aerodynamics.mach"),
+    "cn_nonzero_at_alpha0": (_cn_at_alpha0, "aerodynamics.normal_force_coefficient"),
+    "xcp_outside_body": (_set(("aerodynamics", "center_of_pressure_from_nose_m", 0, 0), 90.0),
+                         "aerodynamics.center_of_pressure_from_nose_m"),
+    "string_for_number": (_set(("geometry", "diameter_m"), "abc"), "geometry.diameter_m"),
+    "string_in_table": (_set(("mass_properties", "jyy_kgm2", 1), "big"),
+                        "mass_properties.jyy_kgm2[1]"),
+    "nan": (_set(("geometry", "diameter_m"), math.nan), "geometry.diameter_m"),
+    "inf": (_set(("mass_properties", "jxx_kgm2", 0), math.inf), "mass_properties.jxx_kgm2[0]"),
+    "nan_in_aero": (_set(("aerodynamics", "axial_force_coefficient", 2, 3), math.nan),
+                    "aerodynamics.axial_force_coefficient[2][3]"),
+    "engine_outside_body": (_set(("propulsion", "engines", 1, "radius_m"), 5.0),
+                            "propulsion.engines[1].radius_m"),
+    "no_roll_control": (_all_engines_on_axis, "propulsion.engines"),
+    "table_replaced_by_number": (_set(("geometry",), 3.0), "geometry"),
+    "engines_empty": (_set(("propulsion", "engines"), []), "propulsion.engines"),
+    "inertia_triangle": (_set(("mass_properties", "jxx_kgm2", 0), 1e9),
+                         "mass_properties.jxx_kgm2[0]"),
+    "burn_ends_before_start": (_set(("fuel_schedule", "end_fraction"), 1.0),
+                               "fuel_schedule.end_fraction"),
+    "schedule_outside_table": (_set(("mass_properties", "fuel_fraction", 0), 0.9),
+                               "fuel_schedule.start_fraction"),
+    "no_sea_level_thrust": (_set(("propulsion", "exit_area_m2"), 50.0),
+                            "propulsion.exit_area_m2"),
+    "wind_table_length": (_set(("environment", "wind", "north_knots"), [1.0, 2.0]),
+                          "environment.wind.north_knots"),
+    "guidance_order": (_set(("guidance", "pitch_end_time_s"), 5.0),
+                       "guidance.pitch_end_time_s"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REFUSALS))
+def test_refused_with_file_and_field(case: str, tmp_path: Path) -> None:
+    change, field = REFUSALS[case]
+    data = copy.deepcopy(BASE)
+    change(data)
+    path = write_toml(data, tmp_path)
+    with pytest.raises(VehicleFileError) as info:
+        load_vehicle(path)
+    assert info.value.path == str(path)
+    assert_clear_refusal(info.value, path, field)
+
+
+def test_wrong_unit_names_the_unknown_field(tmp_path: Path) -> None:
+    path = write_toml(mutate(BASE, ("geometry", "length_m"), "rename_unit", 0), tmp_path)
+    with pytest.raises(VehicleFileError, match="unknown field"):
+        load_vehicle(path)
+
+
+def test_not_toml(tmp_path: Path) -> None:
+    path = tmp_path / "garbage.toml"
+    path.write_text("this is [not toml = at all\n\x00 ]]]", encoding="utf-8")
+    with pytest.raises(VehicleFileError, match="not valid TOML") as info:
+        load_vehicle(path)
+    assert_clear_refusal(info.value, path)
+    assert info.value.field == ""
+
+
+def test_binary_file(tmp_path: Path) -> None:
+    path = tmp_path / "binary.toml"
+    path.write_bytes(b"\xff\xfe\x00\x81" * 50)
+    with pytest.raises(VehicleFileError) as info:
+        load_vehicle(path)
+    assert_clear_refusal(info.value, path)
+
+
+def test_empty_file(tmp_path: Path) -> None:
+    path = tmp_path / "empty.toml"
+    path.write_text("", encoding="utf-8")
+    with pytest.raises(VehicleFileError, match="missing") as info:
+        load_vehicle(path)
+    assert_clear_refusal(info.value, path, "vehicle")
+
+
+def test_nonexistent_path(tmp_path: Path) -> None:
+    path = tmp_path / "nowhere" / "vehicle.toml"
+    with pytest.raises(VehicleFileError, match="no such vehicle file") as info:
+        load_vehicle(path)
+    assert str(path) in str(info.value)
+    assert "falcon9" in str(info.value)  # lists the bundled vehicles
+
+
+def test_directory_is_not_a_vehicle(tmp_path: Path) -> None:
+    with pytest.raises(VehicleFileError, match="no such vehicle file"):
+        load_vehicle(tmp_path)
+
+
+def test_unknown_bundled_name() -> None:
+    with pytest.raises(VehicleFileError, match="not a bundled vehicle"):
+        load_vehicle("saturn5")
+
+
+# --------------------------------------------------------------------------------------------
+# Property test: mutated files either load (and build) or are refused clearly
+# --------------------------------------------------------------------------------------------
+
+
+def _assert_builds(vf: VehicleFile, path: Path | None = None) -> None:
+    # the bending modes are built from the file too: either they build, or the refusal is a
+    # clear VehicleFileError naming the file and a field (e.g. a mass layout that cannot be
+    # matched to the mass table)
+    try:
+        vehicle_modes(vf, str(path) if path else "")
+    except VehicleFileError as exc:
+        assert exc.field, str(exc)
+        if path is not None:
+            assert str(path) in str(exc)
+    vp = vehicle_params(vf)
+    fp = flight_computer_params(vf)
+    for record in (vp, fp):
+        for name, value in record._asdict().items():
+            if isinstance(value, np.ndarray) and value.dtype.kind in "fiuc":
+                assert np.all(np.isfinite(value)), name
+            elif isinstance(value, float | int) and not isinstance(value, bool):
+                assert math.isfinite(value), name
+
+
+_TMP = Path(tempfile.mkdtemp(prefix="flexlv_hyp_"))
+
+
+def check_mutated_file(path: Path) -> VehicleFile | VehicleFileError:
+    """Load ``path``: a VehicleFile that builds, or a clear VehicleFileError (nothing else)."""
+    try:
+        vf = load_vehicle(path)
+    except VehicleFileError as exc:
+        msg = str(exc)
+        assert exc.path == str(path)
+        assert str(path) in msg, msg
+        assert "Traceback" not in msg
+        # The file is valid TOML, so a refusal always concerns (and names) a field.
+        assert exc.field, msg
+        assert f"field '{exc.field}'" in msg, msg
+        return exc
+    assert isinstance(vf, VehicleFile)
+    _assert_builds(vf, path)
+    return vf
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutations)
+def test_mutated_files_load_or_are_refused_clearly(mutation: tuple) -> None:
+    path_in_file, kind, choice = mutation
+    data = mutate(BASE, path_in_file, kind, choice)
+    path = write_toml(data, _TMP, "mutated.toml")
+    check_mutated_file(path)
+
+
+@pytest.mark.parametrize("kind", MUTATIONS)
+def test_every_mutation_kind_at_a_leaf(kind: str, tmp_path: Path) -> None:
+    """Each mutation kind at a few fixed places (deterministic complement of the above)."""
+    for place in (("geometry", "length_m"), ("mass_properties", "mass_kg"),
+                  ("mass_properties", "mass_kg", 0), ("propulsion", "engines", 1),
+                  ("aerodynamics", "normal_force_coefficient", 0), ("environment",),
+                  ("control", "roll", "attitude_gain_deg_per_rad")):
+        check_mutated_file(write_toml(mutate(BASE, place, kind, 3), tmp_path))
