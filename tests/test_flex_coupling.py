@@ -119,3 +119,18 @@ def test_flexible_flight_logs_bending() -> None:
         assert col in df
     # bending is excited by the gimbals: the measured and true rates differ
     assert np.max(np.abs(df["q_measured_deg_s"] - df["q_true_deg_s"])) > 0.0
+
+
+def test_unfiltered_flexible_flight_diverges_and_says_so() -> None:
+    # The paper (Control Design): without bending filters the flexible loop is unstable.
+    # Through the rate-limited TVC servo the instability shows as a limit cycle that keeps
+    # the actuators on their rate limit; the run must end "diverged" with time and cause,
+    # while the rigid flight of the same vehicle reaches 165 s.
+    flex = simulate("falcon9", SimulationOptions())
+    assert flex.status == "diverged"
+    assert "rate saturation" in flex.cause
+    assert 10.0 < flex.t_end < 60.0
+    summary = flex.summary()
+    assert summary["status"] == "diverged" and summary["t_final_s"] == flex.t_end
+    rigid = simulate("falcon9", SimulationOptions(rigid=True))
+    assert rigid.status == "ok" and rigid.t_end == 165.0

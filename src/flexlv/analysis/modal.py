@@ -8,11 +8,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from flexlv.errors import VehicleFileError
 from flexlv.model.beam import sample
 from flexlv.model.schema import VehicleFile
 from flexlv.model.structure import MassDistribution, beam_modes, table_properties
 from flexlv.model.vehicle import load_vehicle, resolve_vehicle_path
-from flexlv.errors import VehicleFileError
 
 
 @dataclass(frozen=True)

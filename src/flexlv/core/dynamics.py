@@ -34,8 +34,10 @@ def fuel_fraction(t: float, burn_time: float, fuel_start: float, fuel_end: float
     """
     if t >= burn_time:
         return fuel_end, 0.0
+    if t < 0.0:
+        return fuel_start, 0.0
     rate = (fuel_end - fuel_start) / burn_time
-    return fuel_start + rate * max(t, 0.0), rate
+    return fuel_start + rate * t, rate
 
 
 @njit(cache=True, inline="always")
@@ -352,8 +354,12 @@ def actuator_derivatives(angle: float, rate: float, command: float, wn: float, z
     """
     cmd = min(max(command, -position_limit), position_limit)
     acc = wn * wn * (cmd - angle) - 2.0 * zeta * wn * rate
-    if (rate >= rate_limit and acc > 0.0) or (rate <= -rate_limit and acc < 0.0):
-        acc = 0.0
+    # rate limit: no acceleration beyond the limit, and a state already past it (within an
+    # integration step) is pulled back with the time constant 1/(2 wn)
+    if rate >= rate_limit:
+        acc = min(acc, 0.0) - 2.0 * wn * (rate - rate_limit)
+    elif rate <= -rate_limit:
+        acc = max(acc, 0.0) - 2.0 * wn * (rate + rate_limit)
     d_angle = min(max(rate, -rate_limit), rate_limit)
     if (angle >= position_limit and d_angle > 0.0) or (angle <= -position_limit and d_angle < 0.0):
         d_angle = 0.0

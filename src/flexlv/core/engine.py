@@ -30,6 +30,7 @@ STATUS_RATE_RUNAWAY = 3
 STATUS_MODAL_RUNAWAY = 4
 STATUS_GROUND_IMPACT = 5
 STATUS_SATURATION_HELD = 6
+STATUS_RATE_SATURATION_HELD = 7
 
 STATUS_CAUSES = {
     STATUS_OK: "",
@@ -39,6 +40,7 @@ STATUS_CAUSES = {
     STATUS_MODAL_RUNAWAY: "modal amplitude runaway",
     STATUS_GROUND_IMPACT: "ground impact",
     STATUS_SATURATION_HELD: "gimbal saturation held",
+    STATUS_RATE_SATURATION_HELD: "actuator rate saturation held (limit cycle)",
 }
 
 
@@ -124,6 +126,8 @@ def run_flight(
     z = z0.copy()
     status = STATUS_OK
     saturated_since = -1.0
+    rate_saturated_since = -1.0
+    ig_rate = IX_GIMBAL + 2 * n_eng
     k = 0
     while True:
         t = k * fcp.dt
@@ -155,6 +159,15 @@ def run_flight(
                     status = STATUS_SATURATION_HELD
             else:
                 saturated_since = -1.0
+            # a loop that keeps its actuators on the rate limit is in a limit cycle: it has
+            # lost control authority (an unstable loop seen through a rate-limited servo)
+            if _max_abs(x, ig_rate, n_u) >= p.act_rate_limit * (1.0 - 1e-6):
+                if rate_saturated_since < 0.0:
+                    rate_saturated_since = t
+                elif t - rate_saturated_since > s.max_saturation_time:
+                    status = STATUS_RATE_SATURATION_HELD
+            else:
+                rate_saturated_since = -1.0
         if status != STATUS_OK or k >= n_steps:
             break
         for j in range(s.substeps):

@@ -15,8 +15,8 @@ from flexlv.core.dynamics import (
     modal_value,
     vehicle_mass_properties,
 )
-from flexlv.core.interpolation import grid_index
 from flexlv.core.flight_computer import guidance_euler, guidance_quaternion
+from flexlv.core.interpolation import grid_index
 from flexlv.core.params import (
     IX_GIMBAL,
     IX_QUAT,

@@ -1,0 +1,200 @@
+"""Frozen-time linearisation of the full nonlinear model along a trajectory.
+
+The state is perturbed in a minimal set of coordinates: the attitude quaternion is replaced
+by a small body-axis rotation ``dtheta`` (``q = q0 * [1, dtheta/2]``), so the linear model
+has ``n_x - 1`` states. Jacobians come from central differences of the compiled dynamics
+``f(t, x, u, p)``; the attitude kinematics ``dtheta' = domega - omega0 x dtheta`` are exact.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flexlv.core.dynamics import derivatives
+from flexlv.core.params import IX_GIMBAL, IX_OMEGA, IX_QUAT, VehicleParams
+from flexlv.core.rotations import quat_multiply
+
+DEG = np.pi / 180.0
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """A continuous LTI model ``x' = A x + B u, y = C x + D u`` with named signals.
+
+    Attributes
+    ----------
+    t : float
+        Trajectory time of the operating point [s].
+    A, B, C, D : ndarray
+    states, inputs, outputs : tuple of str
+        Names (with units) of the signals.
+    """
+
+    t: float
+    A: np.ndarray = field(repr=False)
+    B: np.ndarray = field(repr=False)
+    C: np.ndarray = field(repr=False)
+    D: np.ndarray = field(repr=False)
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+
+    def subsystem(self, states: list[str], inputs: list[str], outputs: list[str]
+                  ) -> LinearModel:
+        """The model restricted to some states, inputs and outputs (channel extraction:
+        the couplings to the dropped states are neglected, as the paper decouples)."""
+        si = [self.states.index(s) for s in states]
+        ii = [self.inputs.index(s) for s in inputs]
+        oi = [self.outputs.index(s) for s in outputs]
+        return LinearModel(t=self.t, A=self.A[np.ix_(si, si)], B=self.B[np.ix_(si, ii)],
+                           C=self.C[np.ix_(oi, si)], D=self.D[np.ix_(oi, ii)],
+                           states=tuple(states), inputs=tuple(inputs), outputs=tuple(outputs))
+
+    def poles(self) -> np.ndarray:
+        """Eigenvalues of A [1/s]."""
+        return np.linalg.eigvals(self.A)
+
+    def to_control(self):
+        """The model as a ``control.StateSpace``."""
+        import control
+
+        return control.ss(self.A, self.B, self.C, self.D)
+
+
+def _plus(x0: np.ndarray, dz: np.ndarray) -> np.ndarray:
+    """State ``x0`` displaced by the minimal perturbation ``dz``."""
+    x = np.empty(x0.shape[0])
+    x[:IX_QUAT] = x0[:IX_QUAT] + dz[:IX_QUAT]
+    dth = dz[IX_QUAT : IX_QUAT + 3]
+    dq = np.array([1.0, 0.5 * dth[0], 0.5 * dth[1], 0.5 * dth[2]])
+    q = quat_multiply(x0[IX_QUAT : IX_QUAT + 4], dq)
+    x[IX_QUAT : IX_QUAT + 4] = q / np.linalg.norm(q)
+    x[IX_QUAT + 4 :] = x0[IX_QUAT + 4 :] + dz[IX_QUAT + 3 :]
+    return x
+
+
+def _reduce(xdot: np.ndarray) -> np.ndarray:
+    """Drop the quaternion rows of a state derivative (they are replaced by the exact
+    attitude-error kinematics)."""
+    return np.concatenate([xdot[:IX_QUAT], np.zeros(3), xdot[IX_QUAT + 4 :]])
+
+
+def state_names(n_engines: int, n_modes: int) -> tuple[str, ...]:
+    """Names of the minimal linear-model states."""
+    names = ["north_m", "east_m", "down_m", "u_mps", "v_mps", "w_mps",
+             "dtheta_x_rad", "dtheta_y_rad", "dtheta_z_rad", "p_radps", "q_radps", "r_radps"]
+    for i in range(n_engines):
+        names += [f"mu{i}_rad", f"eta{i}_rad"]
+    for i in range(n_engines):
+        names += [f"mu{i}_rate_radps", f"eta{i}_rate_radps"]
+    names += [f"xi{k + 1}" for k in range(n_modes)]
+    names += [f"xi{k + 1}_rate" for k in range(n_modes)]
+    return tuple(names)
+
+
+def linearize_point(p: VehicleParams, allocation: np.ndarray, t: float, x0: np.ndarray,
+                    u0: np.ndarray, *, actuator: bool = True, eps: float = 1e-6
+                    ) -> LinearModel:
+    """Linear model of the flexible 6-DOF vehicle about ``(t, x0, u0)``.
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Frozen vehicle parameters.
+    allocation : ndarray (2 n_eng, 3)
+        ``G^+``: the inputs are the virtual commands delta_A, delta_E, delta_R [rad].
+    t : float
+        Time [s] (frozen).
+    x0, u0 : ndarray
+        Operating state and gimbal commands [rad].
+    actuator : bool
+        True: the TVC actuators are states and the inputs are commands. False: the gimbals
+        follow the command instantly (the paper's transfer functions); their states are
+        removed and the inputs act through the gimbal angles.
+    eps : float
+        Relative central-difference step.
+
+    Returns
+    -------
+    LinearModel
+        States per :func:`state_names`; outputs: measured attitude (sensor frame) and
+        rates, true attitude.
+    """
+    n_eng = p.engine_lambda.shape[0]
+    nf = p.n_modes
+    n = x0.shape[0] - 1
+    f0 = derivatives(t, x0, u0, p)
+    A = np.zeros((n, n))
+    scale = np.maximum(np.abs(np.concatenate([x0[:IX_QUAT], np.zeros(3), x0[IX_QUAT + 4:]])),
+                       1.0)
+    for j in range(n):
+        h = eps * scale[j]
+        dz = np.zeros(n)
+        dz[j] = h
+        fp = _reduce(derivatives(t, _plus(x0, dz), u0, p))
+        fm = _reduce(derivatives(t, _plus(x0, -dz), u0, p))
+        A[:, j] = (fp - fm) / (2 * h)
+    # attitude-error kinematics: dtheta' = domega - omega0 x dtheta
+    w0 = x0[IX_OMEGA : IX_OMEGA + 3]
+    ia = IX_QUAT
+    A[ia : ia + 3, :] = 0.0
+    A[ia : ia + 3, IX_OMEGA - 1 : IX_OMEGA + 2] = np.eye(3)
+    A[ia : ia + 3, ia : ia + 3] = -np.array([[0, -w0[2], w0[1]], [w0[2], 0, -w0[0]],
+                                             [-w0[1], w0[0], 0]])
+    Bu = np.zeros((n, 2 * n_eng))
+    for j in range(2 * n_eng):
+        du = np.zeros(2 * n_eng)
+        du[j] = eps
+        Bu[:, j] = (_reduce(derivatives(t, x0, u0 + du, p))
+                    - _reduce(derivatives(t, x0, u0 - du, p))) / (2 * eps)
+        Bu[ia : ia + 3, j] = 0.0
+    names = list(state_names(n_eng, nf))
+    ig = IX_GIMBAL - 1  # minimal-state index of the first gimbal angle
+    if actuator:
+        B = Bu @ allocation
+    else:
+        # gimbal angle = G^+ v: the columns of the gimbal-angle states become the input
+        B = A[:, ig : ig + 2 * n_eng] @ allocation
+        keep = [k for k in range(n) if not (ig <= k < ig + 4 * n_eng)]
+        A = A[np.ix_(keep, keep)]
+        B = B[keep]
+        names = [names[k] for k in keep]
+    del f0
+    ns = len(names)
+    # outputs: measured attitude = dtheta + sigma_G xi, measured rate = omega + sigma_G xi',
+    # true attitude = dtheta (Eqs. R_Bf and omega_m, fixed modes at this time)
+    from flexlv.core.dynamics import fuel_fraction
+    from flexlv.core.interpolation import grid_index
+
+    f, _ = fuel_fraction(t, p.burn_time, p.fuel_start, p.fuel_end)
+    mi, mw = grid_index(p.mode_fuel_nodes, f)
+    sig = p.sigma_sensor[mi] if p.mode_fuel_nodes.shape[0] == 1 else (
+        p.sigma_sensor[mi] + mw * (p.sigma_sensor[mi + 1] - p.sigma_sensor[mi]))
+    C = np.zeros((9, ns))
+    ith = names.index("dtheta_x_rad")
+    iw = names.index("p_radps")
+    C[0:3, ith : ith + 3] = np.eye(3)
+    C[3:6, iw : iw + 3] = np.eye(3)
+    C[6:9, ith : ith + 3] = np.eye(3)
+    if nf:
+        ixi = names.index("xi1")
+        ixr = names.index("xi1_rate")
+        C[0:3, ixi : ixi + nf] = sig.T
+        C[3:6, ixr : ixr + nf] = sig.T
+    outputs = ("roll_meas_rad", "pitch_meas_rad", "yaw_meas_rad", "p_meas_radps",
+               "q_meas_radps", "r_meas_radps", "roll_true_rad", "pitch_true_rad",
+               "yaw_true_rad")
+    return LinearModel(t=t, A=A, B=B, C=C, D=np.zeros((9, 3)), states=tuple(names),
+                       inputs=("delta_a_rad", "delta_e_rad", "delta_r_rad"), outputs=outputs)
+
+
+def pitch_channel(model: LinearModel, planes: tuple[str, ...]) -> LinearModel:
+    """Pitch channel (the paper's decoupling): body w, q, pitch attitude and the bending
+    modes in the pitch (z) plane; input delta_E, outputs measured and true pitch."""
+    states = ["w_mps", "q_radps", "dtheta_y_rad"]
+    for k, pl in enumerate(planes):
+        if pl == "z":
+            states += [f"xi{k + 1}", f"xi{k + 1}_rate"]
+    return model.subsystem(states, ["delta_e_rad"], ["pitch_meas_rad", "pitch_true_rad"])
