@@ -24,16 +24,28 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from flexlv.analysis.simulate import SimulationOptions, _settings, initial_conditions  # noqa: E402
 from flexlv.core.engine import run_flight  # noqa: E402
-from flexlv.model.build import flight_computer_params, vehicle_params  # noqa: E402
+from flexlv.model.build import (  # noqa: E402
+    flight_computer_params,
+    vehicle_modes,
+    vehicle_params,
+)
 from flexlv.model.vehicle import load_vehicle  # noqa: E402
 
 
-def time_flexlv(repeats: int, substeps: int = 2, t_final: float = 165.0) -> dict:
-    """Median wall time of the compiled 165-s flight (compile excluded by a warm-up)."""
+def time_flexlv(repeats: int, substeps: int = 2, t_final: float = 165.0,
+                flexible: bool = False) -> dict:
+    """Median wall time of the compiled 165-s flight (compile excluded by a warm-up).
+
+    The flexible run flies the four bending modes without a bending filter; its limit-cycle
+    check is disabled here so that it covers the full 165 s (the cost per step is what is
+    measured; the bending filters are one more biquad cascade in the flight computer).
+    """
     vf = load_vehicle("falcon9")
-    p = vehicle_params(vf)
+    p = vehicle_params(vf, modes=vehicle_modes(vf) if flexible else None)
     fcp = flight_computer_params(vf)
-    s = _settings(SimulationOptions(substeps=substeps), t_final)
+    s = _settings(SimulationOptions(substeps=substeps), t_final, p)
+    if flexible:
+        s = s._replace(max_saturation_time=1e9)
     x0, z0 = initial_conditions(p, fcp)
     run_flight(x0, z0, p, fcp, s)  # warm-up: compile or load the cache
     runs = []
@@ -53,11 +65,15 @@ def main() -> None:
     from jsbsim_peer import time_jsbsim_j246
 
     flex = time_flexlv(args.repeats)
+    bend = time_flexlv(args.repeats, flexible=True)
     peer = time_jsbsim_j246(165.0, args.repeats)
     ratio = flex["median_s"] / peer["median_s"]
+    ratio_bend = bend["median_s"] / peer["median_s"]
     report = {
-        "machine": f"{platform.machine()} {platform.processor()} python {platform.python_version()}",
+        "machine": f"{platform.machine()} python {platform.python_version()}",
         "flexlv_rigid_165s_median_s": flex["median_s"],
+        "flexlv_flexible_165s_median_s": bend["median_s"],
+        "ratio_flexible_over_jsbsim": ratio_bend,
         "flexlv_plant_dt_s": flex["plant_dt_s"],
         "jsbsim_j246_165s_median_s": peer["median_s"],
         "jsbsim_dt_s": peer["dt_s"],
@@ -67,9 +83,11 @@ def main() -> None:
     }
     print(f"flexlv rigid 165-s ascent : {flex['median_s'] * 1e3:8.1f} ms (median of "
           f"{args.repeats}, plant step {flex['plant_dt_s'] * 1e3:g} ms)")
+    print(f"flexlv flexible 165-s     : {bend['median_s'] * 1e3:8.1f} ms (4 bending modes)")
     print(f"JSBSim J246 165-s         : {peer['median_s'] * 1e3:8.1f} ms (median of "
           f"{args.repeats}, step {peer['dt_s'] * 1e3:.3f} ms, JSBSim {peer['jsbsim_version']})")
-    print(f"ratio flexlv / JSBSim     : {ratio:8.2f}  (target <= 1)")
+    print(f"ratio rigid / JSBSim      : {ratio:8.2f}  (target <= 1)")
+    print(f"ratio flexible / JSBSim   : {ratio_bend:8.2f}  (target <= 1)")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2) + "\n")
 

@@ -46,19 +46,21 @@ def guidance_quaternion(t: float, fcp: FlightComputerParams) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def sos_step(sos: np.ndarray, state: np.ndarray, x: float) -> float:
+def sos_step(sos: np.ndarray, state: np.ndarray, offset: int, x: float) -> float:
     """One sample through a cascade of second-order sections (direct form II transposed).
 
-    ``sos[k] = (b0, b1, b2, a0, a1, a2)`` as in ``scipy.signal``; ``state`` (n_sec, 2) is
-    updated in place (it belongs to the flight-computer state array passed in).
+    ``sos[k] = (b0, b1, b2, a0, a1, a2)`` as in ``scipy.signal``; the two delay values of
+    section ``k`` are ``state[offset + 2k]`` and ``state[offset + 2k + 1]``, updated in place
+    (``state`` is the new flight-computer state being built, never the caller's input).
     """
     y = x
     for k in range(sos.shape[0]):
         b0, b1, b2 = sos[k, 0] / sos[k, 3], sos[k, 1] / sos[k, 3], sos[k, 2] / sos[k, 3]
         a1, a2 = sos[k, 4] / sos[k, 3], sos[k, 5] / sos[k, 3]
-        out = b0 * y + state[k, 0]
-        state[k, 0] = b1 * y - a1 * out + state[k, 1]
-        state[k, 1] = b2 * y - a2 * out
+        i = offset + 2 * k
+        out = b0 * y + state[i]
+        state[i] = b1 * y - a1 * out + state[i + 1]
+        state[i + 1] = b2 * y - a2 * out
         y = out
     return y
 
@@ -106,11 +108,11 @@ def flight_computer_step(
         z_next[3 + c] = err[c]
         raw = fcp.k_att[c] * (err[c] + fcp.k_int[c] * integral) - fcp.k_rate[c] * omega_meas[c]
         base = N_FC_FIXED + c * n_sec * 2
-        fstate = z_next[base : base + n_sec * 2].reshape((n_sec, 2))
-        filtered = sos_step(fcp.filter_sos[c], fstate, raw)
-        z_next[base : base + n_sec * 2] = fstate.ravel()
+        filtered = sos_step(fcp.filter_sos[c], z_next, base, raw)
         v[c] = min(max(filtered, -fcp.virtual_limit), fcp.virtual_limit)
-    gimbal = fcp.allocation @ v
-    for j in range(gimbal.shape[0]):
-        gimbal[j] = min(max(gimbal[j], -fcp.gimbal_limit), fcp.gimbal_limit)
+    alloc = fcp.allocation
+    gimbal = np.empty(alloc.shape[0])
+    for j in range(alloc.shape[0]):  # G^+ v, written out (a BLAS call costs more here)
+        g = alloc[j, 0] * v[0] + alloc[j, 1] * v[1] + alloc[j, 2] * v[2]
+        gimbal[j] = min(max(g, -fcp.gimbal_limit), fcp.gimbal_limit)
     return gimbal, v, z_next, err
