@@ -90,6 +90,8 @@ def test_falcon9_bending_frequencies_are_the_papers(falcon9) -> None:
                 for p in ("y", "z")}
     for plane in ("y", "z"):
         np.testing.assert_allclose(by_plane[plane], [4.293, 11.559], rtol=5e-3)
+        # the calibration hits them to 1e-6; 0.1 % catches a silent drift of the model
+        np.testing.assert_allclose(by_plane[plane], [4.293, 11.559], rtol=1e-3)
     assert data["orthonormality_error"] < 1e-6
     dampings = [m["damping"] for m in data["modes"]]
     assert dampings == [0.0145, 0.0145, 0.0147, 0.0147]  # paper, same table
