@@ -198,3 +198,147 @@ def pitch_channel(model: LinearModel, planes: tuple[str, ...]) -> LinearModel:
         if pl == "z":
             states += [f"xi{k + 1}", f"xi{k + 1}_rate"]
     return model.subsystem(states, ["delta_e_rad"], ["pitch_meas_rad", "pitch_true_rad"])
+
+
+def _tf_record(sys_ss, scale: float) -> dict:
+    """num/den/poles/zeros/gain of a SISO state-space model scaled by ``scale``."""
+    import control
+
+    tf = control.ss2tf(sys_ss) * scale
+    tf = control.minreal(tf, tol=1e-9, verbose=False)
+    num = np.atleast_1d(np.squeeze(tf.num[0][0]))
+    den = np.atleast_1d(np.squeeze(tf.den[0][0]))
+    lead = den[0]
+    num, den = num / lead, den / lead
+    # drop numerically zero leading numerator terms
+    while num.shape[0] > 1 and abs(num[0]) < 1e-9 * np.max(np.abs(num)):
+        num = num[1:]
+    poles = np.roots(den)
+    zeros = np.roots(num) if num.shape[0] > 1 else np.zeros(0)
+    return {
+        "num": num.tolist(), "den": den.tolist(),
+        "poles": [[float(p.real), float(p.imag)] for p in sorted(poles, key=lambda c: c.real)],
+        "zeros": [[float(z.real), float(z.imag)] for z in sorted(zeros, key=lambda c: c.real)],
+        "gain": float(num[0]),
+    }
+
+
+@dataclass(frozen=True)
+class TrajectoryLinearization:
+    """Linear pitch models along a nominal trajectory and the design point.
+
+    Attributes
+    ----------
+    times : ndarray
+        Linearisation times [s].
+    mach, qbar : ndarray
+        Mach [-] and dynamic pressure [Pa] at those times.
+    rigid_pitch_poles : list of ndarray
+        Poles of the rigid pitch channel [1/s] at each time.
+    max_real_pole : ndarray
+        Largest real part of the rigid pitch poles [1/s].
+    design_index : int
+        Index of the design point (most unstable rigid pitch dynamics).
+    rigid, flexible : dict
+        theta/delta_E transfer functions at the design point, rad per deg
+        (``num``, ``den``, ``poles``, ``zeros``, ``gain``).
+    """
+
+    times: np.ndarray
+    mach: np.ndarray
+    qbar: np.ndarray
+    rigid_pitch_poles: list = field(repr=False)
+    max_real_pole: np.ndarray = field(repr=False)
+    design_index: int
+    rigid: dict = field(repr=False)
+    flexible: dict = field(repr=False)
+    wall_time_s: float = 0.0
+
+    @property
+    def design_time(self) -> float:
+        """Time of the design point [s]."""
+        return float(self.times[self.design_index])
+
+    def design_point(self) -> dict:
+        """``design_point.json`` content."""
+        return {"t_s": self.design_time, "mach": float(self.mach[self.design_index]),
+                "qbar_pa": float(self.qbar[self.design_index]),
+                "input_unit": "deg (delta_E)", "output_unit": "rad (pitch attitude at the "
+                "sensor)", "rigid": self.rigid, "flexible": self.flexible}
+
+    def models(self) -> list[dict]:
+        """``linear_models.json`` content: per time, conditions and rigid pitch poles."""
+        return [{"t_s": float(t), "mach": float(m), "qbar_pa": float(q),
+                 "rigid_pitch_poles": [[float(p.real), float(p.imag)] for p in poles],
+                 "max_real_pole_per_s": float(mr)}
+                for t, m, q, poles, mr in zip(self.times, self.mach, self.qbar,
+                                              self.rigid_pitch_poles, self.max_real_pole,
+                                              strict=True)]
+
+
+def linearize_trajectory(vehicle, times: np.ndarray | None = None) -> TrajectoryLinearization:
+    """Frozen-time pitch models along the nominal (rigid) trajectory and the design point.
+
+    Parameters
+    ----------
+    vehicle : VehicleFile, str or Path
+        The vehicle; its modes (``[modes]``) enter the flexible model.
+    times : ndarray, optional
+        Linearisation times [s]; default every second from 1 s to the end of the burn.
+
+    Returns
+    -------
+    TrajectoryLinearization
+        The design point is the time of the largest positive real rigid pitch pole (the
+        paper's choice); transfer functions there are rad of pitch per deg of delta_E
+        without the actuator (as the paper's Eqs. TFrigid and TFflex).
+    """
+    import time as _time
+
+    import control
+
+    from flexlv.analysis.simulate import SimulationOptions, simulate
+    from flexlv.model.build import flight_computer_params, vehicle_modes, vehicle_params
+    from flexlv.model.schema import VehicleFile
+    from flexlv.model.vehicle import load_vehicle, resolve_vehicle_path
+
+    source = ""
+    if not isinstance(vehicle, VehicleFile):
+        source = str(resolve_vehicle_path(vehicle))
+        vehicle = load_vehicle(vehicle)
+    vf = vehicle
+    nominal = simulate(vf, SimulationOptions(rigid=True))
+    modes = vehicle_modes(vf, source)
+    p_rigid = vehicle_params(vf)
+    p_flex = vehicle_params(vf, modes=modes) if modes is not None else p_rigid
+    fcp = flight_computer_params(vf)
+    if times is None:
+        times = np.arange(1.0, nominal.t_end + 1e-9, 1.0)
+    times = np.asarray(times, float)
+    start = _time.perf_counter()
+    idx = np.clip(np.round(times / fcp.dt).astype(int), 0, nominal.times.shape[0] - 1)
+    poles, max_re = [], []
+    for k, t in zip(idx, times, strict=True):
+        lm = linearize_point(p_rigid, fcp.allocation, float(t), nominal.states[k],
+                             nominal.commands[k], actuator=False)
+        pc = pitch_channel(lm, ())
+        pl = pc.poles()
+        poles.append(pl)
+        max_re.append(float(np.max(pl.real)))
+    max_re = np.asarray(max_re)
+    d = int(np.argmax(max_re))
+    k, t = idx[d], float(times[d])
+    rigid = pitch_channel(linearize_point(p_rigid, fcp.allocation, t, nominal.states[k],
+                                          nominal.commands[k], actuator=False), ())
+    planes = modes.planes if modes is not None else ()
+    x_flex = np.concatenate([nominal.states[k], np.zeros(2 * p_flex.n_modes)])
+    flex = pitch_channel(linearize_point(p_flex, fcp.allocation, t, x_flex,
+                                         nominal.commands[k], actuator=False), planes)
+    per_deg = np.pi / 180.0
+    rec_r = _tf_record(control.ss(rigid.A, rigid.B, rigid.C[0:1], 0), per_deg)
+    rec_f = _tf_record(control.ss(flex.A, flex.B, flex.C[0:1], 0), per_deg)
+    wall = _time.perf_counter() - start
+    return TrajectoryLinearization(
+        times=times, mach=nominal.channel("mach")[idx], qbar=nominal.channel("qbar_pa")[idx],
+        rigid_pitch_poles=poles, max_real_pole=max_re, design_index=d, rigid=rec_r,
+        flexible=rec_f, wall_time_s=wall)

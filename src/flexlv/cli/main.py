@@ -148,6 +148,49 @@ def modes(
 
 
 @app.command()
+def linearize(
+    out: OutOpt,
+    vehicle: VehicleOpt = "falcon9",
+    times: Annotated[str | None, typer.Option(
+        "--times", help="Comma-separated linearisation times [s]. Default: every second "
+        "from 1 s to the end of the burn.")] = None,
+) -> None:
+    """Linear pitch models along the trajectory and the design point (transfer functions
+    theta/delta_E in rad per deg, rigid and flexible): linear_models.json, design_point.json
+    and plots."""
+    import numpy as np
+
+    from flexlv.analysis.linearize import linearize_trajectory
+    from flexlv.plots.flight import save_figure
+    from flexlv.plots.linear import plot_poles_along_trajectory, plot_rigid_vs_flexible_bode
+
+    grid = None
+    if times is not None:
+        try:
+            grid = np.array([float(v) for v in times.split(",") if v.strip()])
+        except ValueError:
+            _fail(f"--times {times}: not a comma-separated list of numbers")
+        if grid.size == 0 or not np.all(np.isfinite(grid)) or np.any(grid < 0):
+            _fail(f"--times {times}: times must be finite and >= 0 s")
+    res = linearize_trajectory(vehicle, grid)
+    out = _out_dir(out)
+    try:
+        (out / "linear_models.json").write_text(json.dumps(
+            {"units": {"poles": "1/s", "qbar": "Pa"}, "models": res.models()}, indent=2) + "\n")
+        (out / "design_point.json").write_text(json.dumps(res.design_point(), indent=2) + "\n")
+        save_figure(plot_rigid_vs_flexible_bode(res), str(out / "bode_rigid_vs_flexible.png"))
+        save_figure(plot_poles_along_trajectory(res), str(out / "poles_along_trajectory.png"))
+    except OSError as exc:
+        _fail(f"--out {out}: cannot write results ({exc.strerror})")
+    dp = res.design_point()
+    up = max(p[0] for p in dp["rigid"]["poles"])
+    console.print(f"design point t = {dp['t_s']:g} s (Mach {dp['mach']:.2f}): unstable rigid pole "
+                  f"{up:.4f} 1/s, gain rigid {dp['rigid']['gain']:.6f} / flexible "
+                  f"{dp['flexible']['gain']:.6f} rad/deg; {len(res.times)} models in "
+                  f"{res.wall_time_s:.2f} s  -> {out}", highlight=False, markup=False)
+
+
+@app.command()
 def check(vehicle: VehicleOpt = "falcon9") -> None:
     """Validate a vehicle file and print its key figures (exit status 2 if invalid)."""
     from flexlv.model.vehicle import load_vehicle, resolve_vehicle_path

@@ -1,0 +1,56 @@
+"""Figures of the linear analysis: rigid vs flexible Bode, poles along the flight."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from flexlv.analysis.linearize import TrajectoryLinearization  # noqa: E402
+
+
+def _freqresp(rec: dict, w: np.ndarray) -> np.ndarray:
+    s = 1j * w
+    return np.polyval(rec["num"], s) / np.polyval(rec["den"], s)
+
+
+def plot_rigid_vs_flexible_bode(res: TrajectoryLinearization, title: str = "") -> Figure:
+    """Bode diagram of theta/delta_E, rigid and flexible, at the design point (paper:
+    "Comparison of rigid and flexible dynamics")."""
+    w = np.logspace(-2, 3, 2000)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for rec, label, style in ((res.rigid, "rigid", "C0"), (res.flexible, "flexible", "C3")):
+        h = _freqresp(rec, w)
+        ax1.semilogx(w, 20 * np.log10(np.abs(h)), style, label=label)
+        ax2.semilogx(w, np.degrees(np.unwrap(np.angle(h))), style, label=label)
+    ax1.set_ylabel("magnitude [dB, rad/deg]")
+    ax2.set_ylabel("phase [deg]")
+    ax2.set_xlabel("frequency [rad/s]")
+    for ax in (ax1, ax2):
+        ax.grid(True, which="both", alpha=0.3)
+    ax1.legend(loc="best")
+    fig.suptitle(title or f"theta/delta_E at the design point t = {res.design_time:g} s")
+    fig.tight_layout()
+    return fig
+
+
+def plot_poles_along_trajectory(res: TrajectoryLinearization, title: str = "") -> Figure:
+    """Largest real rigid pitch pole, Mach and dynamic pressure versus flight time."""
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    axes[0].plot(res.times, res.max_real_pole)
+    axes[0].axvline(res.design_time, color="C3", ls="--", label="design point")
+    axes[0].set_ylabel("max real pole [1/s]")
+    axes[0].legend(loc="best")
+    axes[1].plot(res.times, res.mach)
+    axes[1].set_ylabel("Mach")
+    axes[2].plot(res.times, res.qbar / 1000.0)
+    axes[2].set_ylabel("dynamic pressure [kPa]")
+    axes[2].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    fig.suptitle(title or "Rigid pitch dynamics along the trajectory")
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,81 @@
+"""Linear models: hand-checked rigid case and agreement with the paper's design point."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexlv.analysis.linearize import linearize_point, linearize_trajectory, pitch_channel
+from flexlv.analysis.simulate import initial_conditions
+from flexlv.core.atmosphere import us1976
+from flexlv.core.dynamics import engine_thrust, vehicle_mass_properties
+from flexlv.core.params import IX_POS, IX_VEL
+from flexlv.model.build import flight_computer_params, vehicle_params
+from flexlv.model.vehicle import load_vehicle
+
+
+def test_vacuum_pitch_channel_is_a_double_integrator_with_m_delta() -> None:
+    # Hand-checked: far above the atmosphere there is no aerodynamic load, so the pitch
+    # channel is theta'' = M_delta delta_E - (Jdot/J) q with M_delta = -N T (L - x_cg) / Jyy
+    # (Eq. ContForces linearised: tau ~= T Lambda G delta, Lambda_22 = -9 (L - x_cg)).
+    vf = load_vehicle("falcon9")
+    p = vehicle_params(vf)
+    fcp = flight_computer_params(vf)
+    x, _ = initial_conditions(p, fcp)
+    x[IX_POS + 2] = -300e3  # 300 km: density 2e-11 kg/m^3
+    x[IX_VEL] = 2000.0
+    t = 80.0
+    lm = pitch_channel(linearize_point(p, fcp.allocation, t, x, np.zeros(18),
+                                       actuator=False), ())
+    T = engine_thrust(us1976(300e3)[1], t, p.thrust_vac, p.exit_area, p.burn_time)
+    _, xcg, J, Jdot = vehicle_mass_properties(t, p)
+    m_delta = -9 * T * (p.gimbal_station - xcg) / J[1]
+    iq = lm.states.index("q_radps")
+    ith = lm.states.index("dtheta_y_rad")
+    assert lm.B[iq, 0] == pytest.approx(m_delta, rel=1e-6)
+    assert lm.A[ith, iq] == pytest.approx(1.0, abs=1e-12)
+    assert lm.A[iq, iq] == pytest.approx(-Jdot[1] / J[1], rel=1e-4)
+    assert abs(lm.A[iq, lm.states.index("w_mps")]) < 1e-9  # no aerodynamic M_alpha
+
+
+@pytest.fixture(scope="module")
+def falcon9_linear():
+    return linearize_trajectory("falcon9")
+
+
+def test_design_point_short_period_matches_the_paper(falcon9_linear) -> None:
+    # paper, Eq. TFrigid: theta/delta_E = -0.017725 (s + 0.02853) / (s (s - 0.4067)(s + 0.4557))
+    # [rad/deg]. The issue's tolerance on the two short-period poles is 10 %.
+    dp = falcon9_linear.design_point()
+    poles = np.array([complex(*p) for p in dp["rigid"]["poles"]])
+    assert np.max(poles.real) == pytest.approx(0.4067, rel=0.10)
+    assert np.min(poles.real) == pytest.approx(-0.4557, rel=0.10)
+    assert dp["rigid"]["gain"] == pytest.approx(-0.017725, rel=0.10)
+    assert 0.9 < dp["mach"] < 1.6  # the most unstable point is just past Mach 1 (max-q)
+    assert dp["input_unit"].startswith("deg") and dp["output_unit"].startswith("rad")
+
+
+def test_design_point_bending_poles_and_zero_pattern(falcon9_linear) -> None:
+    # paper, Eq. TFflex: bending poles s^2 + 0.7826 s + 727.6 (4.293 Hz, zeta 0.0145) and
+    # s^2 + 2.14 s + 5275 (11.559 Hz, zeta 0.0147), within 1 % (issue); zeros: two real
+    # pairs of opposite sign, (s - 193.4)(s + 184.2) and (s + 11.44)(s - 11.58), plus one
+    # near the origin.
+    dp = falcon9_linear.design_point()
+    poles = [complex(*p) for p in dp["flexible"]["poles"] if p[1] > 1.0]
+    wn = sorted(abs(p) for p in poles)
+    zeta = [-p.real / abs(p) for p in sorted(poles, key=abs)]
+    np.testing.assert_allclose(wn, [np.sqrt(727.6), np.sqrt(5275.0)], rtol=0.01)
+    np.testing.assert_allclose(zeta, [0.0145, 0.0147], rtol=0.01)
+    zeros = np.array([complex(*z) for z in dp["flexible"]["zeros"]])
+    assert np.all(np.abs(zeros.imag) < 1e-6)  # all real, as the paper's
+    big = np.sort(zeros.real[np.abs(zeros.real) > 1.0])
+    assert len(big) == 4
+    assert big[0] < 0 and big[1] < 0 and big[2] > 0 and big[3] > 0
+    assert np.sum(np.abs(zeros.real) < 1.0) == 1
+
+
+def test_linearisation_along_the_trajectory(falcon9_linear) -> None:
+    res = falcon9_linear
+    assert res.times[0] == 1.0 and res.times[-1] == 165.0 and len(res.times) == 165
+    assert res.max_real_pole[res.design_index] == np.max(res.max_real_pole)
+    assert len(res.models()) == 165
