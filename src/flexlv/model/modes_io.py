@@ -32,6 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from flexlv.errors import FlexlvInputError, VehicleFileError
 from flexlv.model.schema import FieldError, VehicleFile
 from flexlv.model.structure import ModeSet, plane_vectors
+from flexlv.model.vehicle import validation_error
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 
@@ -76,36 +77,9 @@ class ModeFile(BaseModel):
     mode: list[ModeEntry] = Field(min_length=1)
 
 
-def _field_path(loc: tuple) -> str:
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        elif str(part).startswith(("function-", "constrained-", "list[", "literal[")):
-            continue
-        else:
-            out += ("." if out else "") + str(part)
-    return out
-
-
 def _validation_error(exc: ValidationError, source: str) -> VehicleFileError:
     """The first error of a pydantic validation as a :class:`VehicleFileError`."""
-    errors = exc.errors(include_url=False)
-    err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
-    field = _field_path(err["loc"])
-    cause = err.get("ctx", {}).get("error")
-    if isinstance(cause, FieldError):
-        field = f"{field}.{cause.field}" if field else cause.field
-    msg = err["msg"]
-    if err["type"] == "extra_forbidden":
-        msg = "unknown field (check its name and unit suffix)"
-    elif err["type"] == "missing":
-        msg = "required field is missing"
-    elif msg.startswith("Value error, "):
-        msg = msg[len("Value error, "):]
-    if "input" in err and err["type"] != "missing" and not isinstance(err["input"], dict | list):
-        msg += f" (got {err['input']!r})"
-    return VehicleFileError(source, field, msg)
+    return validation_error(exc, source)
 
 
 def _gradient(phi: np.ndarray, stations: np.ndarray) -> np.ndarray:

@@ -43,11 +43,34 @@ def _field_path(loc: tuple) -> str:
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part in ("list[float]",) or str(part).startswith(("function-", "constrained-")):
+        elif str(part).startswith(("function-", "constrained-", "list[", "literal[")):
             continue
         else:
             out += ("." if out else "") + str(part)
     return out
+
+
+def validation_error(exc: ValidationError, source: str, reference: str = "") -> VehicleFileError:
+    """The first error of a pydantic validation as a :class:`VehicleFileError` naming the
+    file and the dotted field (``reference``: where the fields are documented)."""
+    errors = exc.errors(include_url=False)
+    # A renamed field (other unit suffix) is both unknown and missing: name the unknown one.
+    err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
+    field = _field_path(err["loc"])
+    cause = err.get("ctx", {}).get("error")
+    if isinstance(cause, FieldError):
+        field = f"{field}.{cause.field}" if field else cause.field
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        msg = "unknown field (check its name and unit suffix" + (
+            f", {reference})" if reference else ")")
+    elif err["type"] == "missing":
+        msg = "required field is missing"
+    elif msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    if "input" in err and err["type"] != "missing" and not isinstance(err["input"], dict | list):
+        msg += f" (got {err['input']!r})"
+    return VehicleFileError(source, field, msg)
 
 
 def parse_vehicle(data: dict, source: str) -> VehicleFile:
@@ -61,24 +84,7 @@ def parse_vehicle(data: dict, source: str) -> VehicleFile:
     try:
         return VehicleFile.model_validate(data)
     except ValidationError as exc:
-        errors = exc.errors(include_url=False)
-        # A renamed field (other unit suffix) is both unknown and missing: name the unknown one.
-        err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
-        field = _field_path(err["loc"])
-        cause = err.get("ctx", {}).get("error")
-        if isinstance(cause, FieldError):
-            field = f"{field}.{cause.field}" if field else cause.field
-        msg = err["msg"]
-        if err["type"] == "extra_forbidden":
-            msg = "unknown field (check its name and unit suffix, docs/vehicle-file.md)"
-        elif err["type"] == "missing":
-            msg = "required field is missing"
-        elif msg.startswith("Value error, "):
-            msg = msg[len("Value error, "):]
-        if "input" in err and err["type"] not in ("missing",) and not isinstance(
-                err["input"], dict | list):
-            msg += f" (got {err['input']!r})"
-        raise VehicleFileError(source, field, msg) from None
+        raise validation_error(exc, source, "docs/vehicle-file.md") from None
 
 
 def load_vehicle(name_or_path: str | Path) -> VehicleFile:
