@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
@@ -40,6 +42,15 @@ def _root() -> None:
 def _fail(message: str) -> None:
     err_console.print(f"[bold red]error:[/bold red] {escape(message)}", highlight=False)
     raise typer.Exit(code=2)
+
+
+@contextmanager
+def _writing(out: Path) -> Iterator[None]:
+    """Turn a failure to write results into the one-line message and exit status 2."""
+    try:
+        yield
+    except OSError as exc:
+        _fail(f"--out {out}: cannot write results ({exc.strerror})")
 
 
 def _out_dir(path: Path) -> Path:
@@ -89,10 +100,10 @@ def simulate(
     opts = SimulationOptions(t_final=t_final, wind_knots=wind_knots, substeps=substeps,
                              rigid=rigid)
     with console.status(f"simulating {escape(vf.vehicle.name)} (compiling on first use)"):
-        result = run_simulation(vf, opts)
+        result = run_simulation(vehicle, opts)  # by name/path: relative modes files resolve
     df = result.to_pandas()
     summary = result.summary()
-    try:
+    with _writing(out):
         df.to_csv(out / "timeseries.csv", index=False, float_format="%.9g")
         (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         title = vf.vehicle.name.replace("$", r"\$") + ": "  # no mathtext from user text
@@ -101,8 +112,6 @@ def simulate(
         save_figure(plot_controller_commands(df, title + "controller commands"),
                     str(out / "controller_commands.png"))
         save_figure(plot_trajectory(df, title + "trajectory"), str(out / "trajectory.png"))
-    except OSError as exc:
-        _fail(f"--out {out}: cannot write results ({exc.strerror})")
     colour = "green" if result.status == "ok" else "red"
     err = summary["max_abs_attitude_error_deg"]
     console.print(
@@ -134,13 +143,11 @@ def modes(
     res = modal_analysis(vehicle, fuel)
     out = _out_dir(out)
     data = res.to_dict()
-    try:
+    with _writing(out):
         (out / "modes.json").write_text(json.dumps(data, indent=2) + "\n")
         res.to_pandas().to_csv(out / "modes.csv", index=False, float_format="%.9g")
         save_figure(plot_bending_shapes(res), str(out / "bending_shapes.png"))
         save_figure(plot_displacement_and_slope(res), str(out / "displacement_slope.png"))
-    except OSError as exc:
-        _fail(f"--out {out}: cannot write results ({exc.strerror})")
     freqs = ", ".join(f"{m['frequency_hz']:.3f}" for m in data["modes"] if m["plane"] == "y")
     console.print(f"{res.vehicle} at fuel {res.fuel_fraction:g}: bending modes {freqs} Hz "
                   f"(each in y and z), orthonormality error {res.orthonormality_error:.1e}"
@@ -174,14 +181,12 @@ def linearize(
             _fail(f"--times {times}: times must be finite and >= 0 s")
     res = linearize_trajectory(vehicle, grid)
     out = _out_dir(out)
-    try:
+    with _writing(out):
         (out / "linear_models.json").write_text(json.dumps(
             {"units": {"poles": "1/s", "qbar": "Pa"}, "models": res.models()}, indent=2) + "\n")
         (out / "design_point.json").write_text(json.dumps(res.design_point(), indent=2) + "\n")
         save_figure(plot_rigid_vs_flexible_bode(res), str(out / "bode_rigid_vs_flexible.png"))
         save_figure(plot_poles_along_trajectory(res), str(out / "poles_along_trajectory.png"))
-    except OSError as exc:
-        _fail(f"--out {out}: cannot write results ({exc.strerror})")
     dp = res.design_point()
     up = max(p[0] for p in dp["rigid"]["poles"])
     console.print(f"design point t = {dp['t_s']:g} s (Mach {dp['mach']:.2f}): unstable rigid pole "

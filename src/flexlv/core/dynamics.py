@@ -17,14 +17,6 @@ from flexlv.core.rotations import quat_multiply, quat_to_dcm
 
 
 @njit(cache=True, inline="always")
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Vector product ``a x b`` of two 3-vectors."""
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
-
-
-@njit(cache=True, inline="always")
 def fuel_fraction(t: float, burn_time: float, fuel_start: float, fuel_end: float
                   ) -> tuple[float, float]:
     """Fuel fraction [-] and its rate [1/s] at time ``t`` [s] (linear schedule of the paper).

@@ -60,6 +60,14 @@ def _max_abs(x: np.ndarray, start: int, count: int) -> float:
     return m
 
 
+@njit(cache=True, inline="always")
+def _held_since(active: bool, since: float, t: float) -> float:
+    """Start time of a condition that has held continuously up to ``t`` (-1 if inactive)."""
+    if not active:
+        return -1.0
+    return t if since < 0.0 else since
+
+
 @njit(cache=True)
 def rk4_step(t: float, x: np.ndarray, u: np.ndarray, h: float, p: VehicleParams) -> np.ndarray:
     """One classical Runge-Kutta step of ``xdot = f(t, x, u, p)`` with ``u`` held; the
@@ -152,22 +160,18 @@ def run_flight(
         elif t > 1.0 and x[IX_POS + 2] > 0.0:
             status = STATUS_GROUND_IMPACT
         else:
-            if _max_abs(u, 0, n_u) >= fcp.gimbal_limit * (1.0 - 1e-9):
-                if saturated_since < 0.0:
-                    saturated_since = t
-                elif t - saturated_since > s.max_saturation_time:
-                    status = STATUS_SATURATION_HELD
-            else:
-                saturated_since = -1.0
+            saturated_since = _held_since(
+                _max_abs(u, 0, n_u) >= fcp.gimbal_limit * (1.0 - 1e-9), saturated_since, t)
             # a loop that keeps its actuators on the rate limit is in a limit cycle: it has
             # lost control authority (an unstable loop seen through a rate-limited servo)
-            if _max_abs(x, ig_rate, n_u) >= p.act_rate_limit * (1.0 - 1e-6):
-                if rate_saturated_since < 0.0:
-                    rate_saturated_since = t
-                elif t - rate_saturated_since > s.max_saturation_time:
-                    status = STATUS_RATE_SATURATION_HELD
-            else:
-                rate_saturated_since = -1.0
+            rate_saturated_since = _held_since(
+                _max_abs(x, ig_rate, n_u) >= p.act_rate_limit * (1.0 - 1e-6),
+                rate_saturated_since, t)
+            if saturated_since >= 0.0 and t - saturated_since > s.max_saturation_time:
+                status = STATUS_SATURATION_HELD
+            elif (rate_saturated_since >= 0.0
+                  and t - rate_saturated_since > s.max_saturation_time):
+                status = STATUS_RATE_SATURATION_HELD
         if status != STATUS_OK or k >= n_steps:
             break
         for j in range(s.substeps):
