@@ -133,3 +133,16 @@ def test_vehicle_modes_fixed_is_one_node(falcon9) -> None:
     assert ms.fuel_nodes.shape == (1,)
     np.testing.assert_allclose(ms.omega[0] / (2 * np.pi), [4.293, 4.293, 11.559, 11.559],
                                rtol=5e-3)
+
+
+def test_a_gap_in_the_mass_layout_is_refused_clearly(falcon9) -> None:
+    # deleting the 13-27 m segment leaves massless elements: a singular mass matrix, so the
+    # layout is refused with the file's field named instead of a LinAlgError
+    from flexlv.errors import VehicleFileError
+
+    st = falcon9.structure
+    vf = falcon9.model_copy(update={"structure": st.model_copy(
+        update={"segment": [st.segment[0]] + list(st.segment[2:])})})
+    with pytest.raises(VehicleFileError, match="no mass between 13 m and 27 m") as info:
+        vehicle_modes(vf, "gap.toml")
+    assert info.value.field == "structure.segment" and "gap.toml" in str(info.value)

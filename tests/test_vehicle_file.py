@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 import tempfile
 import tomllib
 from pathlib import Path
@@ -395,7 +396,9 @@ def check_mutated_file(path: Path) -> VehicleFile | VehicleFileError:
     return vf
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# FLEXLV_HYPOTHESIS_EXAMPLES raises the count for a deeper local search (default 150)
+@settings(max_examples=int(os.environ.get("FLEXLV_HYPOTHESIS_EXAMPLES", "150")), deadline=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(mutations)
 def test_mutated_files_load_or_are_refused_clearly(mutation: tuple) -> None:
     path_in_file, kind, choice = mutation

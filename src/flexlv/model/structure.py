@@ -102,6 +102,13 @@ def mass_distribution(vf: VehicleFile, fuel_fraction: float, source: str = "") -
         filled = np.clip(table_fuel, 0.0, 1.0) * length
         if filled > 0.0:
             add_band(tank.end_m - filled, tank.end_m, tank.propellant_kg / length)
+    if np.any(mu <= 0.0):
+        # a massless element makes the mass matrix singular: the beam needs mass everywhere
+        empty = np.flatnonzero(mu <= 0.0)
+        raise VehicleFileError(source or vf.vehicle.name, "structure.segment",
+                               f"no mass between {lo[empty[0]]:g} m and {hi[empty[-1]]:g} m "
+                               f"at fuel fraction {fuel_fraction:g}: the segments must cover "
+                               "the whole body")
     pm = np.zeros(s.shape[0])
     for p in st.point_mass:
         pm[int(np.argmin(np.abs(s - p.station_m)))] += p.mass_kg
@@ -163,8 +170,12 @@ def beam_modes(vf: VehicleFile, fuel_fraction: float, n_elastic: int = 4, source
     axisymmetric: the other plane has the same modes). Returns the rigid-body modes too."""
     md = mass_distribution(vf, fuel_fraction, source)
     ei = bending_stiffness(vf, md.stations)
-    modes = free_free_modes(md.stations, ei, md.line_density, md.point_mass, md.point_inertia,
-                            n_modes=2 + n_elastic)
+    try:
+        modes = free_free_modes(md.stations, ei, md.line_density, md.point_mass,
+                                md.point_inertia, n_modes=2 + n_elastic)
+    except np.linalg.LinAlgError as exc:
+        raise VehicleFileError(source or vf.vehicle.name, "structure",
+                               f"the beam model has no valid modes ({exc})") from None
     return modes, md
 
 
