@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/flexlv reproduce --out results
+	$(BIN)/flexlv reproduce --overwrite --out results
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

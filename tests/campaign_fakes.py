@@ -51,6 +51,8 @@ def flaky_run(spec: dict, index: int) -> dict:
         done = len(list(marker_dir.glob(f"crash-{index}-*")))
         if done < times:
             (marker_dir / f"crash-{index}-{done}").touch()
+            if spec.get("kill_next_start"):
+                (marker_dir / "kill-start").touch()  # see dies_once_on_start
             os._exit(1)
     return fake_run(spec, index)
 
@@ -65,3 +67,14 @@ def raising_run(spec: dict, index: int) -> dict:
 def warm_up(marker_dir: str) -> None:
     """Worker initializer: leaves a file named after the worker's pid."""
     (Path(marker_dir) / f"init-{os.getpid()}").touch()
+
+
+def dies_once_on_start(marker_dir: str) -> None:
+    """Worker initializer: the first worker that finds ``kill-start`` in ``marker_dir`` takes
+    it (an atomic rename, so only one) and kills its own process, as if killed while the pool
+    was starting."""
+    try:
+        os.rename(Path(marker_dir) / "kill-start", Path(marker_dir) / f"killed-start-{os.getpid()}")
+    except FileNotFoundError:
+        return
+    os._exit(1)

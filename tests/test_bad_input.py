@@ -208,13 +208,13 @@ def test_an_unreachable_scheduler_is_one_message_and_no_store(tmp_path: Path) ->
 
 
 def test_runs_that_raised_are_counted_apart_and_flown_again_on_resume(tmp_path: Path) -> None:
-    from flexlv.analysis.campaign import paper_dispersions, run_campaign
+    from flexlv.analysis.campaign import campaign_inputs, paper_dispersions, run_campaign
     from flexlv.analysis.execution import error_record
     from flexlv.analysis.store import CampaignStore
 
     spec = CampaignSpec(runs=3, seed=2, dispersions=paper_dispersions(0.05), t_final_s=5.0)
     store = tmp_path / "campaign.sqlite"
-    with CampaignStore.open(store, spec.to_dict()) as st:
+    with CampaignStore.open(store, spec.to_dict(), campaign_inputs(spec)) as st:
         st.add(error_record(1, "RuntimeError: worker lost"))
     res = run_campaign(spec, store, resume=True, check_step=False)
     assert [r["status"] for r in res.records] == ["ok", "ok", "ok"]
@@ -234,7 +234,7 @@ def test_a_second_campaign_on_a_held_store_is_refused(tmp_path: Path) -> None:
     with store_lock(tmp_path / "campaign.sqlite"):  # a campaign running on this store
         code, _, err = run_in_process("montecarlo", "--runs", "2", "--spread", "0.1",
                                       "--workers", "2", "--out", str(tmp_path))
-    _clear(code, err, "another campaign is running on this store")
+    _clear(code, err, "a campaign is running in this folder")
     assert not (tmp_path / "campaign.sqlite").exists()
 
 
@@ -272,3 +272,114 @@ def test_a_failed_write_reports_its_own_cause_not_a_rollback_error(tmp_path: Pat
         with pytest.raises(Boom, match="disk is full"):
             st.add({"index": 1, "status": "ok"})
         st._conn = real
+
+
+# -- what a store was made from -----------------------------------------------------------
+def _vehicle_with_modes_file(tmp_path: Path) -> Path:
+    """A Falcon 9 copy whose modes come from the bundled example modes file (copied)."""
+    import shutil
+
+    from flexlv.model.vehicle import resolve_vehicle_path
+
+    src = resolve_vehicle_path("falcon9")
+    shutil.copy(src.parent / "modes" / "example_modes.toml", tmp_path / "modes.toml")
+    text = src.read_text(encoding="utf-8")
+    start = text.index("\n[modes]")
+    end = text.index("\n[", start + 1)
+    block = '\n[modes]\nsource = "file"\nfile = "modes.toml"\ndamping = [0.0145, 0.0147]\n'
+    vehicle = tmp_path / "vehicle.toml"
+    vehicle.write_text(text[:start] + block + text[end:], encoding="utf-8")
+    return vehicle
+
+
+@pytest.mark.parametrize("edited", ["vehicle", "modes"])
+def test_resume_after_an_input_file_changed_is_refused_naming_it(tmp_path: Path,
+                                                                 edited: str) -> None:
+    # issue 13: --resume after the vehicle file was edited mixed two vehicles in one
+    # runs.csv; the store records each input file's SHA-256 and refuses the changed one
+    from flexlv.analysis.campaign import paper_dispersions, run_campaign
+    from flexlv.analysis.store import CampaignMismatchError
+
+    vehicle = _vehicle_with_modes_file(tmp_path)
+    spec = CampaignSpec(vehicle=str(vehicle), runs=2, dispersions=paper_dispersions(0.1),
+                        t_final_s=2.0)
+    store = tmp_path / "out" / "campaign.sqlite"
+    run_campaign(spec, store, check_step=False)
+    run_campaign(spec, store, resume=True, check_step=False)  # unchanged: accepted
+    target = vehicle if edited == "vehicle" else tmp_path / "modes.toml"
+    target.write_text(target.read_text(encoding="utf-8") + "\n# edited\n", encoding="utf-8")
+    with pytest.raises(CampaignMismatchError, match=f"{edited} file: .*changed"):
+        run_campaign(spec, store, resume=True, check_step=False)
+
+
+def test_resume_of_a_store_without_input_records_is_refused(tmp_path: Path) -> None:
+    from flexlv.analysis.campaign import paper_dispersions, run_campaign
+    from flexlv.analysis.store import CampaignMismatchError, CampaignStore
+
+    spec = CampaignSpec(runs=2, dispersions=paper_dispersions(0.1), t_final_s=2.0)
+    store = tmp_path / "campaign.sqlite"
+    CampaignStore.open(store, spec.to_dict()).close()  # as an older flexlv made it
+    with pytest.raises(CampaignMismatchError, match="records no input files"):
+        run_campaign(spec, store, resume=True, check_step=False)
+
+
+def test_resume_after_the_campaign_file_changed_is_refused(tmp_path: Path) -> None:
+    camp = tmp_path / "c.toml"
+    camp.write_text('[campaign]\nruns = 2\nt_final_s = 2.0\n[[dispersion]]\nname = "thrust"\n'
+                    'half_width = 0.01\n')
+    out = tmp_path / "o"
+    code, _, err = run_in_process("montecarlo", "--campaign", str(camp), "--envelope-runs",
+                                  "0", "--out", str(out))
+    assert code == 0, err
+    camp.write_text(camp.read_text() + "# a comment changes the file, not the spec\n")
+    code, _, err = run_in_process("montecarlo", "--campaign", str(camp), "--resume",
+                                  "--envelope-runs", "0", "--out", str(out))
+    _clear(code, err, "campaign file", "changed since the store was made")
+
+
+# -- one job per output folder ------------------------------------------------------------
+def test_out_holding_another_jobs_results_is_refused_unless_overwrite(tmp_path: Path) -> None:
+    # issue 13: --out already holding another job's results was overwritten silently and
+    # old and new files mixed
+    out = tmp_path / "o"
+    code, _, err = run_in_process("modes", "--out", str(out))
+    assert code == 0, err
+    made = json.loads((out / "flexlv-job.json").read_text())
+    assert made["command"] == "modes" and made["status"] == "complete"
+    assert "modes.json" in made["files"]
+    code, _, err = run_in_process("simulate", "--rigid", "--out", str(out))
+    _clear(code, err, f"--out {out}", "flexlv modes", "--overwrite")
+    assert not (out / "summary.json").exists()
+    (out / "notes.txt").write_text("mine")  # a file no flexlv job made is kept
+    code, _, err = run_in_process("simulate", "--rigid", "--overwrite", "--out", str(out))
+    assert code == 0, err
+    names = {p.name for p in out.iterdir()}
+    assert "summary.json" in names and "notes.txt" in names
+    assert not names & {"modes.json", "modes.csv", "bending_shapes.png"}  # nothing mixed
+    assert json.loads((out / "flexlv-job.json").read_text())["command"] == "simulate"
+
+
+def test_out_holding_files_of_no_flexlv_job_is_refused(tmp_path: Path) -> None:
+    (tmp_path / "thesis.tex").write_text("x")
+    code, _, err = run_in_process("modes", "--out", str(tmp_path))
+    _clear(code, err, "already holds 1 other entries (thesis.tex)")
+
+
+def test_overwrite_of_an_unfinished_job_removes_what_it_wrote(tmp_path: Path) -> None:
+    from flexlv.cli.outdir import claim_output_folder
+
+    (tmp_path / "keep.txt").write_text("x")
+    claim_output_folder(tmp_path, "simulate", overwrite=True)  # keep.txt was there before
+    (tmp_path / "timeseries.csv").write_text("partial")  # then the job stopped
+    claim_output_folder(tmp_path, "modes", overwrite=True)
+    assert {p.name for p in tmp_path.iterdir()} == {"keep.txt", "flexlv-job.json"}
+
+
+def test_resume_of_another_commands_folder_is_refused(tmp_path: Path) -> None:
+    from flexlv.cli.outdir import OutputFolderError, claim_output_folder, finish_output_folder
+
+    claim_output_folder(tmp_path, "robustness")
+    (tmp_path / "campaign.sqlite").write_bytes(b"")
+    finish_output_folder(tmp_path)
+    with pytest.raises(OutputFolderError, match="flexlv robustness"):
+        claim_output_folder(tmp_path, "montecarlo", resume=True)

@@ -167,6 +167,21 @@ def test_crashed_worker_is_retried(tmp_path):
     assert got == expected
 
 
+def test_a_worker_killed_while_the_pool_restarts_is_retried(tmp_path):
+    # issue 13: a worker killed while the pool restarted after a crash aborted the campaign
+    # (rc 1) although --resume then finished it; the restart is now tried again
+    markers = tmp_path / "markers"
+    markers.mkdir()
+    spec = {"seed": 6, "crash_on": [3], "kill_next_start": True, "marker_dir": str(markers)}
+    expected = _campaign(tmp_path / "fake.sqlite", fake_run, {"seed": 6}, 12)
+    got = _campaign(tmp_path / "flaky.sqlite", flaky_run, spec, 12, workers=2,
+                    initializer=campaign_fakes.dies_once_on_start,
+                    initargs=(str(markers),))
+    names = sorted(p.name for p in markers.iterdir())
+    assert names[0] == "crash-3-0" and names[1].startswith("killed-start-")  # both happened
+    assert got == expected
+
+
 def test_run_that_always_kills_its_worker_is_an_error(tmp_path):
     markers = tmp_path / "markers"
     markers.mkdir()

@@ -637,7 +637,8 @@ class CampaignResult:
 def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
                  workers: int = 1, scheduler=None, resume: bool = False,
                  on_record: Callable[[dict], None] | None = None,
-                 check_step: bool = True) -> CampaignResult:
+                 check_step: bool = True,
+                 input_files: dict[str, str | Path] | None = None) -> CampaignResult:
     """Run (or resume) a campaign; every finished run is committed to the store at once.
 
     Parameters
@@ -657,6 +658,18 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
     check_step : bool
         Re-fly a sample at half the step afterwards (:func:`step_check`); a verdict that
         flips is logged as a warning and reported in ``summary()["step_check"]``.
+    input_files : dict, optional
+        Further files the campaign was made from (the CLI: ``{"campaign": path}``); with the
+        vehicle's own files (vehicle, modes) and the flexlv version their digests are
+        recorded in a new store and must match on resume
+        (:func:`flexlv.analysis.store.input_record`).
+
+    Raises
+    ------
+    CampaignMismatchError
+        Resuming a store made for another spec or from other input files (named).
+    StoreInUseError
+        The store exists without ``resume``, or another campaign holds it.
     """
     from flexlv.analysis.execution import execute
 
@@ -684,12 +697,22 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
         return CampaignResult(spec=spec, records=ordered,
                               wall_time_s=time.perf_counter() - start, step_check=check)
     path = Path(store_path)
+    inputs = campaign_inputs(spec, input_files)
     with store_lock(path):
         if path.exists() and not resume:
             raise StoreInUseError(f"{path} exists: resume it with resume=True (--resume) or "
                                   "choose another output folder")
         return _run_stored(spec, spec_dict, path, start, workers, scheduler, on_record,
-                           check_step)
+                           check_step, inputs)
+
+
+def campaign_inputs(spec: CampaignSpec, extra: dict[str, str | Path] | None = None) -> dict:
+    """The :func:`~flexlv.analysis.store.input_record` of a campaign: its vehicle's files
+    (vehicle, modes) and ``extra`` (e.g. the campaign file), with the flexlv version."""
+    from flexlv.analysis.store import input_record
+
+    v = spec.vehicle if isinstance(spec.vehicle, Vehicle) else _vehicle(spec.vehicle_key)
+    return input_record(v.input_files() | dict(extra or {}))
 
 
 class StoreInUseError(FlexlvInputError, FileExistsError):
@@ -715,11 +738,11 @@ def store_lock(path: Path):
 
 
 def _run_stored(spec: CampaignSpec, spec_dict: dict, path: Path, start: float, workers: int,
-                scheduler, on_record, check_step: bool) -> CampaignResult:
+                scheduler, on_record, check_step: bool, inputs: dict) -> CampaignResult:
     from flexlv.analysis.execution import execute
     from flexlv.analysis.store import CampaignStore
 
-    with CampaignStore.open(path, spec_dict) as store:
+    with CampaignStore.open(path, spec_dict, inputs) as store:
         done = store.finished()
         # runs that raised (status "error": a worker died, an exception) are flown again
         # on resume; a finished run, ok or not, is never flown twice

@@ -15,7 +15,8 @@ Failure handling
   is restarted and the unfinished indices resubmitted. When several runs were in flight the
   culprit is unknown, so those runs are retried one at a time; a run that kills a worker while
   running alone is charged one failure and, after ``max_retries`` retries, reported with
-  status ``"error"``. Runs are therefore never charged for a neighbour's crash.
+  status ``"error"``. Runs are therefore never charged for a neighbour's crash. A worker
+  killed while the pool (re)starts only costs that start, which is tried again.
 * On Dask, lost workers are handled by the scheduler (``retries=max_retries``); a run that
   keeps killing workers ends in ``KilledWorker`` and is reported with status ``"error"``.
 * At most about ``4 * workers`` runs are in flight, so an interruption (Ctrl-C, killed
@@ -40,6 +41,8 @@ __all__ = ["default_workers", "error_record", "execute"]
 
 RunFn = Callable[[dict, int], dict]
 IN_FLIGHT_PER_WORKER = 4
+#: Tries to start a local pool whose workers keep being killed while it starts.
+POOL_START_ATTEMPTS = 3
 
 
 def default_workers() -> int:
@@ -227,24 +230,33 @@ class _PoolRunner:
         self.failures: dict[int, int] = {}
 
     def _start_pool(self) -> ProcessPoolExecutor:
-        pool = ProcessPoolExecutor(
-            max_workers=self.workers,
-            mp_context=self.context,
-            initializer=_init_worker,
-            initargs=(os.getpid(), self.initializer, self.initargs),
-        )
-        try:
-            pool.submit(_probe, self.run_fn).result()
-        except BaseException as exc:
-            self._stop(pool)
-            if isinstance(exc, KeyboardInterrupt):
-                raise
-            raise RuntimeError(
-                f"campaign worker processes could not start or import the run function "
-                f"{getattr(self.run_fn, '__module__', '?')}."
-                f"{getattr(self.run_fn, '__qualname__', self.run_fn)!s}: {_describe(exc)}"
-            ) from exc
-        return pool
+        """A started pool whose workers imported the run function. A worker killed while the
+        pool starts (a restart after a crash meets the same OOM killer, an operator's kill)
+        breaks only that start: it is tried again, up to :data:`POOL_START_ATTEMPTS` times;
+        a run function that cannot be imported fails at once."""
+        for attempt in range(1, POOL_START_ATTEMPTS + 1):
+            pool = ProcessPoolExecutor(
+                max_workers=self.workers,
+                mp_context=self.context,
+                initializer=_init_worker,
+                initargs=(os.getpid(), self.initializer, self.initargs),
+            )
+            try:
+                pool.submit(_probe, self.run_fn).result()
+                return pool
+            except BaseException as exc:
+                self._stop(pool)
+                if isinstance(exc, KeyboardInterrupt):
+                    raise
+                if isinstance(exc, BrokenProcessPool) and attempt < POOL_START_ATTEMPTS:
+                    continue
+                raise RuntimeError(
+                    f"campaign worker processes could not start or import the run function "
+                    f"{getattr(self.run_fn, '__module__', '?')}."
+                    f"{getattr(self.run_fn, '__qualname__', self.run_fn)!s} ({attempt} "
+                    f"attempts): {_describe(exc)}"
+                ) from exc
+        raise AssertionError("unreachable")
 
     @staticmethod
     def _stop(pool: ProcessPoolExecutor) -> None:

@@ -5,6 +5,9 @@ The store is an SQLite database in WAL mode with two tables:
 ``meta(key TEXT PRIMARY KEY, value TEXT)``
     ``spec`` holds the campaign specification as canonical JSON (``sort_keys``), so that a
     store can only be resumed with the campaign that created it.
+    ``inputs`` records what the campaign was made from (:func:`input_record`): the flexlv
+    version and the SHA-256 of every input file (vehicle, modes, campaign file), so that a
+    resume after any of them changed is refused, naming the file.
 ``runs(idx INTEGER PRIMARY KEY, record TEXT NOT NULL)``
     One JSON record per finished run. Each :meth:`CampaignStore.add` is its own committed
     transaction (``synchronous=FULL``), so a run reported as stored survives Ctrl-C, a
@@ -19,6 +22,7 @@ CSV files whatever the worker count or order in which the runs finished.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import os
 import sqlite3
@@ -32,7 +36,7 @@ import numpy as np
 from flexlv.errors import FlexlvInputError
 
 __all__ = ["CampaignMismatchError", "CampaignStore", "DamagedStoreError", "canonical_spec",
-           "record_columns", "verify_store", "write_runs_csv"]
+           "input_record", "record_columns", "verify_store", "write_runs_csv"]
 
 _SCHEMA = (
     "CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)",
@@ -105,10 +109,63 @@ class CampaignMismatchError(FlexlvInputError):
         self.differences = differences
         keys = ", ".join(d.split(":", 1)[0] for d in differences)
         super().__init__(
-            f"{path}: the store holds another campaign (differing keys: {keys}); "
+            f"{path}: the store was made for another campaign or from other input files "
+            f"(differing: {keys}); "
             + "; ".join(differences)
             + ". Resume with the original settings or use another output path."
         )
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def input_record(files: dict[str, str | os.PathLike]) -> dict:
+    """What a campaign is made from: the flexlv version and each input file's absolute path
+    and SHA-256 (the content, so an edit that keeps the size and time is still seen).
+
+    Parameters
+    ----------
+    files : dict
+        Role (``"vehicle"``, ``"modes"``, ``"campaign"``) -> file path.
+
+    Returns
+    -------
+    dict
+        ``{"flexlv_version": str, "files": {role: {"path": str, "sha256": str}}}``.
+    """
+    from flexlv import __version__
+
+    return {"flexlv_version": __version__,
+            "files": {role: {"path": str(Path(p).resolve()), "sha256": _sha256(Path(p))}
+                      for role, p in sorted(files.items())}}
+
+
+def _input_differences(stored: dict | None, given: dict) -> list[str]:
+    """What changed between the inputs a store was made from and the given ones."""
+    if stored is None:
+        return ["inputs: the store records no input files (made by an older flexlv); "
+                "start the campaign again in another folder"]
+    out = []
+    if stored.get("flexlv_version") != given["flexlv_version"]:
+        out.append(f"flexlv_version: store made by flexlv {stored.get('flexlv_version')}, "
+                   f"this is {given['flexlv_version']}")
+    old, new = stored.get("files", {}), given["files"]
+    for role in sorted(set(old) | set(new)):
+        a, b = old.get(role), new.get(role)
+        if a is None:
+            out.append(f"{role} file: {b['path']} is an input the store was not made with")
+        elif b is None:
+            out.append(f"{role} file: the store was made with {a['path']}, not given now")
+        elif a["sha256"] != b["sha256"]:
+            moved = "" if a["path"] == b["path"] else f" (was {a['path']})"
+            out.append(f"{role} file: {b['path']}{moved} changed since the store was made "
+                       f"(sha256 {a['sha256'][:12]}... now {b['sha256'][:12]}...)")
+    return out
 
 
 def _json_default(obj: Any) -> Any:
@@ -269,7 +326,8 @@ class CampaignStore:
 
     # -- opening -----------------------------------------------------------------------
     @classmethod
-    def open(cls, path: str | os.PathLike, spec: dict) -> CampaignStore:
+    def open(cls, path: str | os.PathLike, spec: dict,
+             inputs: dict | None = None) -> CampaignStore:
         """Open the store at ``path``, creating it for ``spec`` if it does not exist.
 
         Parameters
@@ -278,6 +336,9 @@ class CampaignStore:
             Database file (its folder is created if needed).
         spec : dict
             JSON-able campaign specification.
+        inputs : dict, optional
+            :func:`input_record` of the campaign's files: recorded in a new store, compared
+            with an existing one's (None: not checked, e.g. to read a store's runs).
 
         Returns
         -------
@@ -305,15 +366,30 @@ class CampaignStore:
                 for stmt in _SCHEMA:
                     conn.execute(stmt)
                 row = conn.execute("SELECT value FROM meta WHERE key = 'spec'").fetchone()
+                stored_inputs = conn.execute(
+                    "SELECT value FROM meta WHERE key = 'inputs'").fetchone()
                 if row is None:
                     conn.execute("INSERT INTO meta (key, value) VALUES ('spec', ?)", (text,))
+                    if inputs is not None:
+                        conn.execute("INSERT INTO meta (key, value) VALUES ('inputs', ?)",
+                                     (_dumps(inputs, sort_keys=True),))
                 conn.execute("COMMIT")
             except BaseException:
                 _rollback(conn)
                 raise
+            diffs = []
             if row is not None and row[0] != text:
-                diffs = _spec_differences(json.loads(row[0]), json.loads(text))
-                raise CampaignMismatchError(str(path), diffs or ["<spec>: canonical text differs"])
+                diffs = (_spec_differences(json.loads(row[0]), json.loads(text))
+                         or ["<spec>: canonical text differs"])
+            if row is not None and inputs is not None:
+                try:
+                    recorded = json.loads(stored_inputs[0]) if stored_inputs else None
+                except ValueError:
+                    recorded = None
+                diffs += _input_differences(recorded if isinstance(recorded, dict) else None,
+                                            inputs)
+            if diffs:
+                raise CampaignMismatchError(str(path), diffs)
         except BaseException:
             conn.close()
             raise

@@ -32,6 +32,9 @@ console = Console(soft_wrap=True)
 VehicleOpt = Annotated[str, typer.Option(
     "--vehicle", "-v", help="Bundled vehicle name (e.g. falcon9) or path of a vehicle TOML file.")]
 OutOpt = Annotated[Path, typer.Option("--out", "-o", help="Output folder (created if missing).")]
+OverwriteOpt = Annotated[bool, typer.Option(
+    "--overwrite", help="Replace the results of an earlier job in --out (its files are "
+    "removed first, so old and new never mix).")]
 # a TLS cluster (montecarlo, robustness: --scheduler tls://HOST:PORT)
 TlsCaOpt = Annotated[Path | None, typer.Option(
     "--tls-ca", help="CA certificate (PEM) that signed the cluster's certificates "
@@ -54,9 +57,13 @@ def _fail(message: str) -> None:
 
 @contextmanager
 def _writing(out: Path) -> Iterator[None]:
-    """Turn a failure to write results into the one-line message and exit status 2."""
+    """Turn a failure to write results into the one-line message and exit status 2; once
+    they are all written, mark the job in ``out`` complete."""
+    from flexlv.cli.outdir import finish_output_folder
+
     try:
         yield
+        finish_output_folder(out)
     except OSError as exc:
         _fail(f"--out {out}: cannot write results ({exc.strerror})")
 
@@ -110,20 +117,17 @@ def _worker_count(requested: int | None, runs: int | None = None) -> int:
     return n
 
 
-def _out_dir(path: Path) -> Path:
-    """The output folder, created if missing; refused if it is, or holds, a symbolic link
-    (flexlv never writes through a link planted in --out onto a file outside it)."""
-    if path.is_symlink():
-        _fail(f"--out {path}: is a symbolic link; give the real folder")
+def _out_dir(path: Path, command: str, overwrite: bool, *, resume: bool = False) -> Path:
+    """The output folder claimed for this job (:func:`flexlv.cli.outdir.claim_output_folder`:
+    created if missing; refused if it is or holds a link, or holds another job's results
+    without --overwrite); bad folder: one message, exit 2."""
+    from flexlv.cli.outdir import OutputFolderError, claim_output_folder
+
     try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        _fail(f"--out {path}: cannot create the folder ({exc.strerror})")
-    links = sorted(p.name for p in path.iterdir() if p.is_symlink())
-    if links:
-        _fail(f"--out {path}: holds symbolic links ({', '.join(links[:5])}); flexlv does not "
-              "write through links: remove them or choose another folder")
-    return path
+        return claim_output_folder(path, command, overwrite=overwrite, resume=resume)
+    except OutputFolderError as exc:
+        _fail(str(exc))
+    raise AssertionError("unreachable")  # _fail raises
 
 
 @contextmanager
@@ -180,6 +184,7 @@ def _cluster_client(scheduler: str | None, ca: Path | None, cert: Path | None,
 @app.command()
 def simulate(
     out: OutOpt,
+    overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
     rigid: Annotated[bool, typer.Option(
         "--rigid", help="Rigid vehicle: turn the bending modes off (default: flexible when "
@@ -215,7 +220,7 @@ def simulate(
     if not rigid and vf.modes is None:
         err_console.print("note: this vehicle has no bending modes; flying it rigid",
                           highlight=False)
-    out = _out_dir(out)
+    out = _out_dir(out, "simulate", overwrite)
     opts = SimulationOptions(t_final=t_final, wind_knots=wind_knots, substeps=substeps,
                              rigid=rigid, bending_filter=filt)
     with console.status(f"simulating {escape(vf.vehicle.name)} (compiling on first use)"):
@@ -249,6 +254,7 @@ def simulate(
 @app.command()
 def modes(
     out: OutOpt,
+    overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
     fuel: Annotated[float | None, typer.Option(
         "--fuel", help="Fuel fraction 0..1 of the analysis. Default: the vehicle's "
@@ -262,7 +268,7 @@ def modes(
     if fuel is not None and not (0.0 <= fuel <= 1.0):
         _fail(f"--fuel {fuel}: must be a fraction in [0, 1]")
     res = modal_analysis(_prepare(vehicle), fuel)
-    out = _out_dir(out)
+    out = _out_dir(out, "modes", overwrite)
     data = res.to_dict()
     with _writing(out):
         (out / "modes.json").write_text(json_text(data))
@@ -278,6 +284,7 @@ def modes(
 @app.command()
 def linearize(
     out: OutOpt,
+    overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
     times: Annotated[str | None, typer.Option(
         "--times", help="Comma-separated linearisation times [s]. Default: every second "
@@ -309,7 +316,7 @@ def linearize(
         _fail(f"--times {times}: times must lie within the flight (0 .. "
               f"{v.params.burn_time:g} s, the end of the fuel schedule)")
     res = linearize_trajectory(v, grid)
-    out = _out_dir(out)
+    out = _out_dir(out, "linearize", overwrite)
     with _writing(out):
         (out / "linear_models.json").write_text(json_text(
             {"units": {"poles": "1/s", "qbar": "Pa", "coefficients": "SI: z_* m/s^2 per rad "
@@ -331,6 +338,7 @@ def linearize(
 @app.command()
 def analyze(
     out: OutOpt,
+    overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
     bending_filter: Annotated[str, typer.Option(
         "--filter", help=FILTER_HELP + " Its margins go to margins.json; the comparison "
@@ -358,7 +366,7 @@ def analyze(
 
     v = _prepare(vehicle)
     chosen_filter = _filter(v, bending_filter)
-    out = _out_dir(out)
+    out = _out_dir(out, "analyze", overwrite)
     names = list(dict.fromkeys([n for n in ("notch", "elliptic") if n in v.filters]
                                + [chosen_filter.name]))
     with console.status("linearising along the trajectory"):
@@ -445,6 +453,7 @@ def _campaign_spec(vehicle: str, bending_filter: str, runs: int, spread: float |
 @app.command()
 def montecarlo(
     out: OutOpt,
+    overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
     bending_filter: Annotated[str, typer.Option("--filter", help=FILTER_HELP)] = "elliptic",
     runs: Annotated[int, typer.Option("--runs", min=1, max=10_000_000,
@@ -492,24 +501,29 @@ def montecarlo(
     from flexlv.plots.flight import save_figure
 
     spec = _campaign_spec(vehicle, bending_filter, runs, spread, seed, campaign)
-    out = _out_dir(out)
     store = out / "campaign.sqlite"
-    if store.exists() and not resume:
-        _fail(f"{store} exists: add --resume to continue that campaign, or use another --out")
+    if resume and overwrite:
+        _fail("--resume continues the campaign in --out and --overwrite replaces it: give one")
     if resume and not store.exists():
         _fail(f"--resume: there is no campaign to continue in {out} (no campaign.sqlite); "
               "run without --resume to start one")
+    out = _out_dir(out, "montecarlo", overwrite, resume=resume)
+    if store.exists() and not resume:
+        _fail(f"{store} exists: add --resume to continue that campaign, or use another --out")
     n_workers = _worker_count(workers, spec.runs) if scheduler is None else 1
     stable = [0]
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("stable {task.fields[stable]}"), TimeRemainingColumn(),
                   console=err_console) as progress:
         task = progress.add_task("runs", total=spec.runs, stable=0)
+        extra_inputs = {"campaign": campaign} if campaign is not None else None
         if store.exists():
+            from flexlv.analysis.campaign import campaign_inputs
             from flexlv.analysis.store import CampaignStore
 
             try:
-                with CampaignStore.open(store, spec.to_dict()) as st:
+                with CampaignStore.open(store, spec.to_dict(),
+                                        campaign_inputs(spec, extra_inputs)) as st:
                     done = st.records()
             except CampaignMismatchError as exc:
                 _fail(str(exc))
@@ -523,7 +537,8 @@ def montecarlo(
         try:
             with _cluster_client(scheduler, tls_ca, tls_cert, tls_key) as cluster:
                 result = run_campaign(spec, store, workers=n_workers, scheduler=cluster,
-                                      resume=resume, on_record=tick)
+                                      resume=resume, on_record=tick,
+                                      input_files=extra_inputs)
         except KeyboardInterrupt:
             err_console.print(f"interrupted: the finished runs are in {escape(str(store))}; "
                               "continue with --resume", highlight=False)
@@ -570,6 +585,7 @@ def montecarlo(
 @app.command()
 def robustness(
     out: OutOpt,
+    overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
     bending_filter: Annotated[str, typer.Option("--filter", help=FILTER_HELP)] = "elliptic",
     runs_per_level: Annotated[int, typer.Option(
@@ -602,7 +618,7 @@ def robustness(
 
     v = _prepare(vehicle)
     filt = _filter(v, bending_filter)
-    out = _out_dir(out)
+    out = _out_dir(out, "robustness", overwrite)
 
     def show(level: dict) -> None:
         verdict = "all stable" if level["all_stable"] else "unstable runs"
@@ -636,6 +652,7 @@ def robustness(
 @app.command()
 def reproduce(
     out: OutOpt,
+    overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
     quick: Annotated[bool, typer.Option(
         "--quick", help="A smaller study (Monte Carlo on the corners only, 4 %-wide "
@@ -654,7 +671,7 @@ def reproduce(
 
     v = _prepare(vehicle)  # bad input: one message, exit 2, before any work
     n_steps = len(study_steps(v))
-    out = _out_dir(out)
+    out = _out_dir(out, "reproduce", overwrite)
     n = _worker_count(workers)
     settings = StudySettings.quick(n) if quick else StudySettings(workers=n)
     start = time.perf_counter()

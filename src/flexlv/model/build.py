@@ -117,9 +117,17 @@ def vehicle_modes(vf: VehicleFile, source: str = "") -> ModeSet | None:
         return beam_mode_set(vf, source)
     from flexlv.model.modes_io import load_mode_file
 
+    return load_mode_file(modes_file_path(vf, source), vf)
+
+
+def modes_file_path(vf: VehicleFile, source: str = "") -> Path | None:
+    """The modes file a vehicle file names (``modes.file``, a relative path against the
+    vehicle file's folder), or None if its modes are not read from a file."""
+    if vf.modes is None or vf.modes.source != "file":
+        return None
     base = Path(source).parent if source else Path.cwd()
     path = Path(vf.modes.file)
-    return load_mode_file(path if path.is_absolute() else base / path, vf)
+    return path if path.is_absolute() else base / path
 
 
 def flight_computer_params(vf: VehicleFile, filter_sos: np.ndarray) -> FlightComputerParams:

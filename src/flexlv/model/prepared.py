@@ -31,7 +31,12 @@ from flexlv.analysis.filters import (
 )
 from flexlv.core.params import FlightComputerParams, VehicleParams
 from flexlv.errors import VehicleFileError
-from flexlv.model.build import flight_computer_params, vehicle_modes, vehicle_params
+from flexlv.model.build import (
+    flight_computer_params,
+    modes_file_path,
+    vehicle_modes,
+    vehicle_params,
+)
 from flexlv.model.schema import FilterEntry, VehicleFile
 from flexlv.model.structure import ModeSet
 from flexlv.model.vehicle import bundled_vehicles, read_vehicle_file, resolve_vehicle_path
@@ -95,6 +100,15 @@ class Vehicle:
         """Bending natural frequencies [rad/s] at the reference fuel fraction (the modes the
         built-in notch is designed on), one per mode of :attr:`modes`; empty if rigid."""
         return reference_bending_frequencies(self.file, self.modes)
+
+    def input_files(self) -> dict[str, Path]:
+        """The files this vehicle was read from: ``{"vehicle": ..., "modes": ...}`` (a key
+        only where there is a file; what a campaign store records digests of)."""
+        files = {"vehicle": Path(self.source)} if self.source else {}
+        modes = modes_file_path(self.file, self.source)
+        if modes is not None:
+            files["modes"] = modes
+        return files
 
     def filter(self, bending_filter: BendingFilter | str) -> BendingFilter:
         """The filter of a name (case-insensitive) or the filter itself.
@@ -243,10 +257,8 @@ def prepare_vehicle(vehicle: VehicleFile | str | Path, *, source: str = "") -> V
             f"{vf.control.flight_computer_rate_hz:g} Hz over the {vf.fuel_schedule.burn_time_s:g}"
             f"-s burn logs {samples:,.0f} samples, more than {MAX_FLIGHT_SAMPLES:,} (about "
             "1 kB each in memory): lower the rate or shorten the flight"))
-    if vf.modes is not None and vf.modes.source == "file":
-        base = Path(source).parent if source else Path.cwd()
-        path = Path(vf.modes.file)
-        path = path if path.is_absolute() else base / path
+    path = modes_file_path(vf, source)
+    if path is not None:
         if not path.is_file():
             raise VehicleFileError(where, "modes.file", f"modes file {str(path)!r} does not "
                                    "exist or is not a regular file")
