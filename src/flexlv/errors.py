@@ -7,8 +7,8 @@ class FlexlvInputError(Exception):
     """Bad user input: a file or an option that cannot be used. The message says why."""
 
 
-class VehicleFileError(FlexlvInputError):
-    """A vehicle file that cannot be read or is not physically possible.
+class InputFileError(FlexlvInputError):
+    """An input file (vehicle, modes, campaign) that cannot be read or used.
 
     Attributes
     ----------
@@ -24,3 +24,13 @@ class VehicleFileError(FlexlvInputError):
         self.reason = reason
         where = f"field '{field}': " if field else ""
         super().__init__(f"{path}: {where}{reason}")
+
+
+class VehicleFileError(InputFileError):
+    """A vehicle (or its modes) file that cannot be read or is not physically possible
+    (attributes as :class:`InputFileError`)."""
+
+
+class CampaignFileError(InputFileError):
+    """A campaign file that cannot be read or describes no campaign flexlv can fly
+    (attributes as :class:`InputFileError`)."""

@@ -21,7 +21,6 @@ import json
 import logging
 import math
 import time
-import tomllib
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -181,6 +180,19 @@ class CampaignSpec:
             raise ValueError("substeps must be >= 1")
         if self.step_refinement < 1:
             raise ValueError("step_refinement must be >= 1")
+        for name in ("t_final_s", "check_after_s"):
+            value = getattr(self, name)
+            if value is None and name == "t_final_s":
+                continue
+            if isinstance(value, bool) or not isinstance(value, int | float | np.number) \
+                    or not math.isfinite(value):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        if self.t_final_s is not None and self.t_final_s <= 0.0:
+            raise ValueError(f"t_final_s must be > 0, got {self.t_final_s}")
+        if self.check_after_s < 0.0:
+            raise ValueError(f"check_after_s must be >= 0, got {self.check_after_s}")
+        if not all(isinstance(d, Dispersion) for d in self.dispersions):
+            raise ValueError("dispersions must be a tuple of Dispersion")
 
     @property
     def vehicle_key(self) -> str:
@@ -220,27 +232,17 @@ class CampaignSpec:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> CampaignSpec:
-        """Read ``[campaign]`` and ``[[dispersion]]`` tables from a TOML file.
+        """Read a campaign file (``[campaign]`` and ``[[dispersion]]`` tables), validated
+        and checked against its vehicle: :func:`flexlv.analysis.campaign_file.read_campaign_file`.
 
         Raises
         ------
-        ValueError
-            Not a readable TOML file (or nested too deeply), or invalid campaign values.
+        CampaignFileError
+            Naming the file and the first offending field.
         """
-        p = Path(path)
-        if not p.is_file():
-            raise ValueError(f"{p}: not a campaign file (no such file, or not a regular file)")
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{p}: not valid TOML: {exc}") from None
-        except RecursionError:
-            raise ValueError(f"{p}: not valid TOML: nested too deeply") from None
-        camp = dict(data.get("campaign", {}))
-        if "filter" in camp:
-            camp["bending_filter"] = camp.pop("filter")
-        camp["dispersions"] = data.get("dispersion", [])
-        return cls.from_dict(camp)
+        from flexlv.analysis.campaign_file import read_campaign_file
+
+        return read_campaign_file(path)
 
 
 def paper_dispersions(spread: float) -> tuple[Dispersion, ...]:
@@ -675,6 +677,7 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
 
     if isinstance(spec.vehicle, Vehicle):
         register_vehicle(spec.vehicle)
+    campaign_vehicle(spec).filter(spec.bending_filter)  # refused before any run flies
     spec_dict = spec.to_dict()
     start = time.perf_counter()
     if workers > 1 and scheduler is None:
@@ -711,8 +714,18 @@ def campaign_inputs(spec: CampaignSpec, extra: dict[str, str | Path] | None = No
     (vehicle, modes) and ``extra`` (e.g. the campaign file), with the flexlv version."""
     from flexlv.analysis.store import input_record
 
-    v = spec.vehicle if isinstance(spec.vehicle, Vehicle) else _vehicle(spec.vehicle_key)
-    return input_record(v.input_files() | dict(extra or {}))
+    return input_record(campaign_vehicle(spec).input_files() | dict(extra or {}))
+
+
+def campaign_vehicle(spec: CampaignSpec) -> Vehicle:
+    """The campaign's vehicle, prepared once in this process.
+
+    Raises
+    ------
+    VehicleFileError
+        The vehicle does not load.
+    """
+    return spec.vehicle if isinstance(spec.vehicle, Vehicle) else _vehicle(spec.vehicle_key)
 
 
 class StoreInUseError(FlexlvInputError, FileExistsError):

@@ -430,16 +430,12 @@ def _campaign_spec(vehicle: str, bending_filter: str, runs: int, spread: float |
     """The campaign of the montecarlo options (a TOML file, or the paper's modal spread)."""
     from flexlv.analysis.campaign import CampaignSpec, paper_dispersions
 
+    if campaign is not None:
+        # validated and checked against its vehicle and filter; a CampaignFileError names
+        # the file and field (exit 2 in main)
+        return CampaignSpec.from_toml(campaign)
     v = _prepare(vehicle)  # bad vehicle input -> one message, exit 2
     filt = _filter(v, bending_filter)
-    if campaign is not None:
-        try:
-            spec = CampaignSpec.from_toml(campaign)
-        except FileNotFoundError:
-            _fail(f"{campaign}: no such campaign file")
-        except (ValueError, TypeError) as exc:
-            _fail(f"{campaign}: {exc}")
-        return spec
     if spread is None or not (0.0 <= spread < 1.0):
         _fail(f"--spread {spread}: give the relative modal variation in [0, 1) (0.34 = +-34 %)"
               " or a --campaign file")
