@@ -7,6 +7,12 @@ class FlexlvInputError(Exception):
     """Bad user input: a file or an option that cannot be used. The message says why."""
 
 
+def one_line(text: str) -> str:
+    """``text`` with every non-printable character (a newline in a field name a file
+    smuggled in, a NUL) escaped, so that an error message stays one line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+
+
 class InputFileError(FlexlvInputError):
     """An input file (vehicle, modes, campaign) that cannot be read or used.
 
@@ -22,8 +28,8 @@ class InputFileError(FlexlvInputError):
         self.path = path
         self.field = field
         self.reason = reason
-        where = f"field '{field}': " if field else ""
-        super().__init__(f"{path}: {where}{reason}")
+        where = f"field '{one_line(field)}': " if field else ""
+        super().__init__(one_line(f"{path}: {where}{reason}"))
 
 
 class VehicleFileError(InputFileError):

@@ -39,6 +39,7 @@ from flexlv.flight.step import plant_substeps
 from flexlv.linear.robustness import mode_numbers_from_planes
 from flexlv.model.prepared import Vehicle, as_vehicle, prepare_vehicle
 from flexlv.units import DEG
+from flexlv.validation import is_finite_number, is_integer
 
 if TYPE_CHECKING:
     from flexlv.linear.robustness import LinearRobustnessResult
@@ -98,10 +99,22 @@ class Dispersion:
     corners: bool = False
 
     def __post_init__(self) -> None:
-        if self.name not in DISPERSIONS:
+        if not isinstance(self.name, str) or self.name not in DISPERSIONS:
             raise ValueError(f"dispersion name {self.name!r}: choose one of "
                              f"{', '.join(DISPERSIONS)}")
-        if self.distribution not in DISTRIBUTIONS:
+        for fname in ("half_width", "sigma", "mean"):
+            if not is_finite_number(getattr(self, fname)):
+                raise ValueError(f"dispersion {self.name}: {fname} must be a finite number, "
+                                 f"got {getattr(self, fname)!r}")
+        if not isinstance(self.values, tuple | list) or not all(
+                is_finite_number(v) for v in self.values):
+            raise ValueError(f"dispersion {self.name}: values must be a list of finite "
+                             f"numbers, got {self.values!r}")
+        object.__setattr__(self, "values", tuple(float(v) for v in self.values))
+        if not isinstance(self.corners, bool):
+            raise ValueError(f"dispersion {self.name}: corners must be true or false, got "
+                             f"{self.corners!r}")
+        if not isinstance(self.distribution, str) or self.distribution not in DISTRIBUTIONS:
             raise ValueError(f"dispersion {self.name}: distribution {self.distribution!r}: "
                              f"choose one of {', '.join(DISTRIBUTIONS)}")
         if self.distribution == "list" and not self.values:
@@ -167,10 +180,9 @@ class CampaignSpec:
     def __post_init__(self) -> None:
         for name in ("runs", "seed", "step_refinement"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer):
+            if not is_integer(value):
                 raise ValueError(f"{name} must be an integer, got {value!r}")
-        if self.substeps is not None and (isinstance(self.substeps, bool) or not isinstance(
-                self.substeps, int | np.integer)):
+        if self.substeps is not None and not is_integer(self.substeps):
             raise ValueError(f"substeps must be an integer or None, got {self.substeps!r}")
         if self.seed < 0:
             raise ValueError(f"seed must be >= 0, got {self.seed}")
@@ -184,15 +196,23 @@ class CampaignSpec:
             value = getattr(self, name)
             if value is None and name == "t_final_s":
                 continue
-            if isinstance(value, bool) or not isinstance(value, int | float | np.number) \
-                    or not math.isfinite(value):
+            if not is_finite_number(value):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
         if self.t_final_s is not None and self.t_final_s <= 0.0:
             raise ValueError(f"t_final_s must be > 0, got {self.t_final_s}")
         if self.check_after_s < 0.0:
             raise ValueError(f"check_after_s must be >= 0, got {self.check_after_s}")
-        if not all(isinstance(d, Dispersion) for d in self.dispersions):
-            raise ValueError("dispersions must be a tuple of Dispersion")
+        if not isinstance(self.dispersions, tuple | list) or not all(
+                isinstance(d, Dispersion) for d in self.dispersions):
+            raise ValueError(f"dispersions must be a tuple of Dispersion, got "
+                             f"{self.dispersions!r}")
+        object.__setattr__(self, "dispersions", tuple(self.dispersions))
+        if not isinstance(self.bending_filter, BendingFilter | str):
+            raise ValueError("bending_filter must be a BendingFilter or a filter name, got "
+                             f"{self.bending_filter!r}")
+        if not isinstance(self.vehicle, Vehicle | str):
+            raise ValueError(f"vehicle must be a Vehicle, a bundled name or a path, got "
+                             f"{self.vehicle!r}")
 
     @property
     def vehicle_key(self) -> str:

@@ -29,6 +29,7 @@ from flexlv.model.allocation import control_effectiveness
 from flexlv.model.prepared import MAX_FLIGHT_SAMPLES, Vehicle, as_vehicle
 from flexlv.model.schema import VehicleFile
 from flexlv.units import R2D
+from flexlv.validation import is_finite_number, is_integer
 
 
 @dataclass(frozen=True)
@@ -90,8 +91,7 @@ class SimulationOptions:
             v = getattr(self, name)
             if v is None and optional:
                 return
-            if isinstance(v, bool) or not isinstance(v, int | float | np.number) or not \
-                    np.isfinite(v) or (positive and v <= 0):
+            if not is_finite_number(v) or (positive and v <= 0):
                 need = "a positive finite number" if positive else "a finite number"
                 raise ValueError(f"SimulationOptions.{name} must be {need}, got {v!r}")
 
@@ -101,8 +101,7 @@ class SimulationOptions:
                      "max_saturation_s", "max_omega_h"):
             number(name)
         number("reference_modal_amplitude", optional=True)
-        if self.substeps is not None and (isinstance(self.substeps, bool) or not isinstance(
-                self.substeps, int | np.integer) or self.substeps < 1):
+        if self.substeps is not None and (not is_integer(self.substeps) or self.substeps < 1):
             raise ValueError(f"SimulationOptions.substeps must be an integer >= 1 or None, "
                              f"got {self.substeps!r}")
         if not isinstance(self.bending_filter, BendingFilter | str):

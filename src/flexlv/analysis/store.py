@@ -56,9 +56,15 @@ class DamagedStoreError(FlexlvInputError):
                          "recoverable with sqlite3) and start the campaign again")
 
 
-def verify_store(path: Path) -> None:
+def verify_store(path: Path) -> tuple[str, dict | None] | None:
     """Check, read-only, that an existing file is a flexlv campaign store: SQLite, the
     ``meta`` and ``runs`` tables, a JSON spec and JSON records.
+
+    Returns
+    -------
+    tuple or None
+        The stored spec text and input record (None if it has none); None for an empty
+        database (a new store).
 
     Raises
     ------
@@ -75,16 +81,20 @@ def verify_store(path: Path) -> None:
         tables = {r[0] for r in conn.execute(
             "SELECT name FROM sqlite_master WHERE type = 'table'")}
         if not tables:
-            return  # an empty database (e.g. a 0-byte file): nothing to lose, a new store
+            return None  # an empty database (e.g. a 0-byte file): nothing to lose
         if not {"meta", "runs"} <= tables:
             raise DamagedStoreError(str(path), "no meta and runs tables")
         row = conn.execute("SELECT value FROM meta WHERE key = 'spec'").fetchone()
         if row is None:
             raise DamagedStoreError(str(path), "no campaign specification")
         json.loads(row[0])
+        inputs = conn.execute("SELECT value FROM meta WHERE key = 'inputs'").fetchone()
+        if inputs is not None and not _well_formed_inputs(json.loads(inputs[0])):
+            raise DamagedStoreError(str(path), "unreadable record of the input files")
         for (rec,) in conn.execute("SELECT record FROM runs"):
             if not isinstance(json.loads(rec), dict):
                 raise DamagedStoreError(str(path), "a run record is not an object")
+        return row[0], (json.loads(inputs[0]) if inputs is not None else None)
     except sqlite3.Error as exc:
         raise DamagedStoreError(str(path), str(exc)) from None
     except (ValueError, TypeError) as exc:
@@ -143,6 +153,29 @@ def input_record(files: dict[str, str | os.PathLike]) -> dict:
     return {"flexlv_version": __version__,
             "files": {role: {"path": str(Path(p).resolve()), "sha256": _sha256(Path(p))}
                       for role, p in sorted(files.items())}}
+
+
+def _refuse_mismatch(path: Path, stored_text: str, stored_inputs: dict | None, text: str,
+                     inputs: dict | None) -> None:
+    """Raise :class:`CampaignMismatchError` if a store's spec or inputs differ from these
+    (inputs None: not compared)."""
+    diffs = []
+    if stored_text != text:
+        diffs = (_spec_differences(json.loads(stored_text), json.loads(text))
+                 or ["<spec>: canonical text differs"])
+    if inputs is not None:
+        diffs += _input_differences(stored_inputs, inputs)
+    if diffs:
+        raise CampaignMismatchError(str(path), diffs)
+
+
+def _well_formed_inputs(record: Any) -> bool:
+    """True for an :func:`input_record` as written (a damaged store may hold anything)."""
+    if not isinstance(record, dict) or not isinstance(record.get("files"), dict):
+        return False
+    return isinstance(record.get("flexlv_version"), str) and all(
+        isinstance(f, dict) and isinstance(f.get("path"), str)
+        and isinstance(f.get("sha256"), str) for f in record["files"].values())
 
 
 def _input_differences(stored: dict | None, given: dict) -> list[str]:
@@ -352,10 +385,15 @@ class CampaignStore:
             The file exists but is not a readable flexlv store (left untouched).
         """
         path = Path(path)
-        if path.exists():
-            verify_store(path)  # a damaged file is refused before anything is written to it
-        path.parent.mkdir(parents=True, exist_ok=True)
         text = canonical_spec(spec)
+        existed = path.exists()
+        if existed:
+            # a damaged file, or another campaign's store, is refused before anything is
+            # written to it (even the journal mode)
+            stored = verify_store(path)
+            if stored is not None:
+                _refuse_mismatch(path, stored[0], stored[1], text, inputs)
+        path.parent.mkdir(parents=True, exist_ok=True)
         conn = sqlite3.connect(str(path), timeout=60.0, isolation_level=None)
         try:
             conn.execute("PRAGMA journal_mode=WAL")
@@ -377,19 +415,16 @@ class CampaignStore:
             except BaseException:
                 _rollback(conn)
                 raise
-            diffs = []
-            if row is not None and row[0] != text:
-                diffs = (_spec_differences(json.loads(row[0]), json.loads(text))
-                         or ["<spec>: canonical text differs"])
-            if row is not None and inputs is not None:
-                try:
-                    recorded = json.loads(stored_inputs[0]) if stored_inputs else None
-                except ValueError:
-                    recorded = None
-                diffs += _input_differences(recorded if isinstance(recorded, dict) else None,
-                                            inputs)
-            if diffs:
-                raise CampaignMismatchError(str(path), diffs)
+            if row is not None:  # made between the check above and this transaction
+                recorded = json.loads(stored_inputs[0]) if stored_inputs else None
+                _refuse_mismatch(path, row[0], recorded, text, inputs)
+        except sqlite3.DatabaseError as exc:
+            conn.close()
+            if not existed or "locked" in str(exc) or "busy" in str(exc):
+                raise
+            # damage the read-only check could not see (e.g. a header that makes the file
+            # read-only to SQLite): nothing was written
+            raise DamagedStoreError(str(path), str(exc)) from None
         except BaseException:
             conn.close()
             raise

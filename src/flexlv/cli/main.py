@@ -16,7 +16,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
-from flexlv.errors import FlexlvInputError
+from flexlv.errors import FlexlvInputError, one_line
 from flexlv.report.jsonfile import json_text
 
 app = typer.Typer(
@@ -51,7 +51,8 @@ def _root() -> None:
 
 
 def _fail(message: str) -> None:
-    err_console.print(f"[bold red]error:[/bold red] {escape(message)}", highlight=False)
+    err_console.print(f"[bold red]error:[/bold red] {escape(one_line(message))}",
+                      highlight=False)
     raise typer.Exit(code=2)
 
 
@@ -736,7 +737,8 @@ def main() -> None:
     try:
         app(standalone_mode=True)
     except FlexlvInputError as exc:
-        err_console.print(f"[bold red]error:[/bold red] {escape(str(exc))}", highlight=False)
+        err_console.print(f"[bold red]error:[/bold red] {escape(one_line(str(exc)))}",
+                          highlight=False)
         sys.exit(2)
 
 

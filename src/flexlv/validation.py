@@ -1,0 +1,25 @@
+"""Checks shared by the option objects (:class:`~flexlv.analysis.simulate.SimulationOptions`,
+:class:`~flexlv.analysis.campaign.CampaignSpec`): plain Python, no numerics."""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+__all__ = ["is_finite_number", "is_integer"]
+
+
+def is_finite_number(value: object) -> bool:
+    """True for a real, finite number that is not a bool (an int too large for a float,
+    a string, None, nan and inf are not)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except (OverflowError, ValueError, TypeError):
+        return False
+
+
+def is_integer(value: object) -> bool:
+    """True for an integer that is not a bool (Python or numpy)."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
