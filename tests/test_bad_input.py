@@ -383,3 +383,20 @@ def test_resume_of_another_commands_folder_is_refused(tmp_path: Path) -> None:
     finish_output_folder(tmp_path)
     with pytest.raises(OutputFolderError, match="flexlv robustness"):
         claim_output_folder(tmp_path, "montecarlo", resume=True)
+
+
+def test_campaign_figures_without_factor_columns_or_rows(tmp_path: Path) -> None:
+    # issue 13: a campaign whose dispersions give no factor column (none at all), or a
+    # frame without runs, raised IndexError in plots/campaign.py; one whose runs all raised
+    # (no metric columns, as here) a KeyError
+    import pandas as pd
+
+    from flexlv.plots.campaign import plot_metric_histograms, plot_outcome_scatter
+    from flexlv.plots.flight import save_figure
+
+    plain = pd.DataFrame({"index": [0, 1], "status": ["ok", "diverged"],
+                          "max_pitch_error_deg": [0.2, 40.0]})
+    for df in (plain, plain.iloc[:0]):
+        save_figure(plot_outcome_scatter(df), str(tmp_path / "scatter.png"))
+        save_figure(plot_metric_histograms(df), str(tmp_path / "hist.png"))
+        assert (tmp_path / "scatter.png").stat().st_size > 0

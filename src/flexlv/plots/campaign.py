@@ -14,8 +14,12 @@ import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from flexlv.core.outputs import METRIC_NAMES  # noqa: E402
+from flexlv.flight.outcome import Outcome  # noqa: E402
 
-NON_FACTORS = {"index", "seed", "status", "cause", "t_end_s", *METRIC_NAMES}
+#: Columns of a runs table that are not dispersed factors: identity, outcome (every field
+#: of :class:`~flexlv.flight.outcome.Outcome`), step and metrics.
+NON_FACTORS = {"index", "seed", "status", "cause", "t_end_s", "substeps", *METRIC_NAMES,
+               *Outcome._fields}
 
 
 def factor_names(df: pd.DataFrame) -> list[str]:
@@ -27,6 +31,9 @@ def plot_outcome_scatter(df: pd.DataFrame, title: str = "", max_pairs: int = 6) 
     """Factor pairs of every run, stable runs in blue, diverged ones in red (the outcome
     as a function of the variation)."""
     factors = factor_names(df)
+    if not factors:  # nothing was dispersed: the outcome against the run index
+        df = df.assign(run=df["index"]) if "index" in df else df.assign(run=range(len(df)))
+        factors = ["run"]
     pairs = list(itertools.combinations(factors, 2))[:max_pairs] or [(factors[0], factors[0])]
     ncol = min(3, len(pairs))
     nrow = int(np.ceil(len(pairs) / ncol))
@@ -52,7 +59,8 @@ def plot_metric_histograms(df: pd.DataFrame, title: str = "") -> Figure:
     ok = df[df["status"] == "ok"]
     fig, axes = plt.subplots(2, 4, figsize=(14, 6))
     for ax, name in zip(axes.ravel(), METRIC_NAMES, strict=True):
-        values = ok[name].to_numpy(float)
+        # a campaign whose runs all raised has no metric columns
+        values = ok[name].to_numpy(float) if name in ok else np.empty(0)
         values = values[np.isfinite(values)]
         if values.size:
             ax.hist(values, bins=30, color="C0")
