@@ -37,7 +37,8 @@ from flexlv.model.vehicle import load_vehicle, resolve_vehicle_path
 from test_cli import run_in_process
 
 EXAMPLES = int(os.environ.get("FLEXLV_HYPOTHESIS_EXAMPLES", "300"))
-FEW = max(20, EXAMPLES // 10)  # the CLI kind: each example is a whole command parse
+# the CLI kind: each example is a whole command (parse, vehicle, refusal), about 10x dearer
+FEW = int(os.environ.get("FLEXLV_HYPOTHESIS_CLI_EXAMPLES", max(20, EXAMPLES // 10)))
 SETTINGS = settings(max_examples=EXAMPLES, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow,
                                            HealthCheck.function_scoped_fixture])

@@ -119,8 +119,9 @@ class Dispersion:
                              f"choose one of {', '.join(DISTRIBUTIONS)}")
         if self.distribution == "list" and not self.values:
             raise ValueError(f"dispersion {self.name}: distribution 'list' needs values")
-        if min(self.half_width, self.sigma) < 0.0 or not np.all(np.isfinite(
-                [self.half_width, self.sigma, self.mean, *self.values])):
+        for fname in ("half_width", "sigma", "mean"):
+            object.__setattr__(self, fname, float(getattr(self, fname)))
+        if min(self.half_width, self.sigma) < 0.0:
             raise ValueError(f"dispersion {self.name}: half_width and sigma must be finite "
                              "and >= 0")
         if DISPERSIONS[self.name][0] == "scale" and self.distribution == "uniform" \

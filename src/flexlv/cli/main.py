@@ -221,9 +221,12 @@ def simulate(
     if not rigid and vf.modes is None:
         err_console.print("note: this vehicle has no bending modes; flying it rigid",
                           highlight=False)
-    out = _out_dir(out, "simulate", overwrite)
-    opts = SimulationOptions(t_final=t_final, wind_knots=wind_knots, substeps=substeps,
-                             rigid=rigid, bending_filter=filt)
+    try:
+        opts = SimulationOptions(t_final=t_final, wind_knots=wind_knots, substeps=substeps,
+                                 rigid=rigid, bending_filter=filt)
+    except ValueError as exc:
+        _fail(str(exc))
+    out = _out_dir(out, "simulate", overwrite)  # every input checked before any work
     with console.status(f"simulating {escape(vf.vehicle.name)} (compiling on first use)"):
         result = run_simulation(v, opts)
     df = result.to_pandas()
@@ -268,8 +271,9 @@ def modes(
 
     if fuel is not None and not (0.0 <= fuel <= 1.0):
         _fail(f"--fuel {fuel}: must be a fraction in [0, 1]")
-    res = modal_analysis(_prepare(vehicle), fuel)
-    out = _out_dir(out, "modes", overwrite)
+    v = _prepare(vehicle)
+    out = _out_dir(out, "modes", overwrite)  # every input checked before any work
+    res = modal_analysis(v, fuel)
     data = res.to_dict()
     with _writing(out):
         (out / "modes.json").write_text(json_text(data))
@@ -316,8 +320,8 @@ def linearize(
     if grid is not None and np.any(grid > v.params.burn_time):
         _fail(f"--times {times}: times must lie within the flight (0 .. "
               f"{v.params.burn_time:g} s, the end of the fuel schedule)")
+    out = _out_dir(out, "linearize", overwrite)  # every input checked before any work
     res = linearize_trajectory(v, grid)
-    out = _out_dir(out, "linearize", overwrite)
     with _writing(out):
         (out / "linear_models.json").write_text(json_text(
             {"units": {"poles": "1/s", "qbar": "Pa", "coefficients": "SI: z_* m/s^2 per rad "

@@ -34,7 +34,14 @@ from flexlv.model.schema import FieldError, VehicleFile
 from flexlv.model.structure import ModeSet, plane_vectors
 from flexlv.model.vehicle import validation_error
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
+#: Largest bending frequency a modes file may give [Hz] (see ModeEntry.frequency_hz).
+MAX_MODE_FREQUENCY_HZ = 1.0e5
+#: A station [m]: within 10 km of the reference (a launch vehicle is < 200 m long).
+Station = Annotated[float, Field(allow_inf_nan=False, ge=-1e4, le=1e4)]
+#: A mass-normalised shape value [m/kg^0.5 or rad/kg^0.5]: ~1e-3 for a 500-t vehicle,
+#: 1/sqrt(m) in general; |value| <= 1e3 admits any structure heavier than a microgram and
+#: keeps every product (slopes, generalised forces) finite.
+Shape = Annotated[float, Field(allow_inf_nan=False, ge=-1e3, le=1e3)]
 
 _NON_SI_UNITS = ("CSG", "U.S. Customary units (feet)", "U.S. Customary units (inches)", "MPA",
                  "uMKS")
@@ -50,12 +57,16 @@ class ModeEntry(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    frequency_hz: Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+    # a bound against nonsense (1e307 Hz overflows 2 pi f): a launch vehicle's control-
+    # relevant modes lie below 100 Hz, while converted FE test models reach kHz (the ANSYS
+    # example beam of the tests: 7.4 kHz); 100 kHz admits both
+    frequency_hz: Annotated[float, Field(gt=0.0, le=MAX_MODE_FREQUENCY_HZ,
+                                         allow_inf_nan=False)]
     damping: Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)]
     plane: Literal["y", "z"]
-    station_m: list[Finite] = Field(min_length=2)
-    phi: list[Finite]
-    slope: list[Finite] | None = None
+    station_m: list[Station] = Field(min_length=2)
+    phi: list[Shape]
+    slope: list[Shape] | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> ModeEntry:
