@@ -400,3 +400,17 @@ def test_campaign_figures_without_factor_columns_or_rows(tmp_path: Path) -> None
         save_figure(plot_outcome_scatter(df), str(tmp_path / "scatter.png"))
         save_figure(plot_metric_histograms(df), str(tmp_path / "hist.png"))
         assert (tmp_path / "scatter.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("kwargs,needle", [({"vehicle": "nosuch"}, "nosuch"),
+                                           ({"bending_filter": "nosuch"}, "nosuch")])
+def test_a_campaign_of_a_missing_vehicle_or_filter_is_refused_before_flying(
+        tmp_path: Path, kwargs: dict, needle: str) -> None:
+    # issue 13: run_campaign(CampaignSpec(vehicle="nosuch")) silently returned only error
+    # records (and a bad filter flew every run into an error); both are refused up front
+    from flexlv.analysis.campaign import run_campaign
+
+    spec = CampaignSpec(runs=2, t_final_s=1.0, **kwargs)
+    with pytest.raises(VehicleFileError, match=needle):
+        run_campaign(spec, tmp_path / "campaign.sqlite", check_step=False)
+    assert not (tmp_path / "campaign.sqlite").exists()
