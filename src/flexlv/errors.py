@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 
-class FlexlvInputError(Exception):
-    """Bad user input: a file or an option that cannot be used. The message says why."""
-
-
 def one_line(text: str) -> str:
     """``text`` with every non-printable character (a newline in a field name a file
     smuggled in, a NUL) escaped, so that an error message stays one line."""
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
+
+
+class FlexlvInputError(Exception):
+    """Bad user input: a file or an option that cannot be used. The message says why, on
+    one line (non-printable characters from the input are escaped)."""
+
+    def __str__(self) -> str:
+        return one_line(super().__str__())
 
 
 class InputFileError(FlexlvInputError):

@@ -84,6 +84,18 @@ def verify_store(path: Path) -> tuple[str, dict | None] | None:
             return None  # an empty database (e.g. a 0-byte file): nothing to lose
         if not {"meta", "runs"} <= tables:
             raise DamagedStoreError(str(path), "no meta and runs tables")
+        for table, columns in (("meta", {"key", "value"}), ("runs", {"idx", "record"})):
+            have = {r[1] for r in conn.execute(f"PRAGMA table_info({table})")}
+            if not columns <= have:
+                raise DamagedStoreError(str(path), f"table {table} lacks columns "
+                                        f"{', '.join(sorted(columns - have))}")
+        # the b-trees and pages themselves (a torn page a plain read may miss)
+        problems = [r[0] for r in conn.execute("PRAGMA integrity_check(5)")]
+        if problems != ["ok"]:
+            lines = [ln.strip() for r in problems for ln in str(r).splitlines()
+                     if ln.strip() and "***" not in ln]
+            detail = "; ".join(lines[:3])
+            raise DamagedStoreError(str(path), f"damaged database: {detail}")
         row = conn.execute("SELECT value FROM meta WHERE key = 'spec'").fetchone()
         if row is None:
             raise DamagedStoreError(str(path), "no campaign specification")
