@@ -37,15 +37,20 @@ def test_a_negative_seed_is_refused(tmp_path: Path) -> None:
     assert not (tmp_path / "campaign.sqlite").exists()
 
 
-@pytest.mark.parametrize("bad", ["seed = 1.5", "seed = -3", "runs = 1.5", "runs = 0"])
+@pytest.mark.parametrize("bad", ["seed = 1.5", "seed = -3", "runs = 1.5", "runs = 0",
+                                 "t_final_s = -1.0", "t_final_s = nan",
+                                 'vehicle = "nosuch"', 'filter = "nosuch"', "bogus = 1"])
 def test_campaign_file_numbers_are_checked(tmp_path: Path, bad: str) -> None:
+    # issue 13: these gave tracebacks (t_final_s), runs stored as error (filter) or a
+    # silently truncated value (1.5); each is refused naming the file and the field
     f = tmp_path / "c.toml"
     key = bad.split(" =")[0]
     f.write_text("[campaign]\n" + bad + "\n" + ("" if key == "runs" else "runs = 2\n")
                  + '[[dispersion]]\nname = "thrust"\nhalf_width = 0.01\n')
     code, _, err = run_in_process("montecarlo", "--campaign", str(f), "--out",
                                   str(tmp_path / "o"))
-    _clear(code, err, key)
+    _clear(code, err, "c.toml", f"campaign.{key}")
+    assert not (tmp_path / "o" / "campaign.sqlite").exists()
 
 
 def test_a_campaign_file_that_is_a_folder_or_too_deep_is_refused(tmp_path: Path) -> None:
