@@ -89,11 +89,21 @@ class LinearModel:
         """Eigenvalues of A [1/s]."""
         return np.linalg.eigvals(self.A)
 
-    def to_control(self):
-        """The model as a ``control.StateSpace``."""
+    def to_control(self, name: str | None = None):
+        """The model as a ``control.StateSpace`` that keeps the signal names (states, inputs
+        and outputs as :attr:`states`, :attr:`inputs`, :attr:`outputs`), so that
+        ``control.interconnect`` can connect it by name.
+
+        Parameters
+        ----------
+        name : str, optional
+            System name (default ``"flexlv_t<t>s"``).
+        """
         import control
 
-        return control.ss(self.A, self.B, self.C, self.D)
+        return control.ss(self.A, self.B, self.C, self.D, states=list(self.states),
+                          inputs=list(self.inputs), outputs=list(self.outputs),
+                          name=name or f"flexlv_t{self.t:g}s")
 
 
 def _plus(x0: np.ndarray, dz: np.ndarray) -> np.ndarray:

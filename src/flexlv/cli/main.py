@@ -32,6 +32,12 @@ console = Console(soft_wrap=True)
 VehicleOpt = Annotated[str, typer.Option(
     "--vehicle", "-v", help="Bundled vehicle name (e.g. falcon9) or path of a vehicle TOML file.")]
 OutOpt = Annotated[Path, typer.Option("--out", "-o", help="Output folder (created if missing).")]
+JsonOpt = Annotated[bool, typer.Option(
+    "--json", help="Print one JSON object (the summary and the output folder) on stdout "
+    "instead of the text line.")]
+StrictOpt = Annotated[bool, typer.Option(
+    "--strict", help="Exit with status 1 when the flight (or any run) does not end ok: for "
+    "CI pipelines.")]
 OverwriteOpt = Annotated[bool, typer.Option(
     "--overwrite", help="Replace the results of an earlier job in --out (its files are "
     "removed first, so old and new never mix).")]
@@ -45,9 +51,23 @@ TlsKeyOpt = Annotated[Path | None, typer.Option(
     "--tls-key", help="This client's private key (PEM) for a TLS cluster.")]
 
 
+def _print_version(value: bool) -> None:
+    if value:
+        from flexlv import __version__
+
+        console.print(f"flexlv {__version__}", highlight=False)
+        raise typer.Exit()
+
+
 @app.callback()
-def _root() -> None:
-    """flexlv: ascent flight dynamics and attitude control of flexible launch vehicles."""
+def _root(version: Annotated[bool, typer.Option(
+        "--version", callback=_print_version, is_eager=True,
+        help="Print the version and exit.")] = False) -> None:
+    """flexlv: ascent flight dynamics and attitude control of flexible launch vehicles.
+
+    Exit status: 0 done; 1 with --strict when a flight or a run is not ok; 2 bad input
+    (one line naming the file, field or option); 130 interrupted (finished runs kept).
+    """
 
 
 def _fail(message: str) -> None:
@@ -200,10 +220,13 @@ def simulate(
         help="Plant RK4 steps per flight-computer period. Default: chosen for accuracy on "
         "the fastest dynamics (bending modes, servo): omega h <= 0.4.")] = None,
     bending_filter: Annotated[str, typer.Option("--filter", help=FILTER_HELP)] = "elliptic",
+    as_json: JsonOpt = False,
+    strict: StrictOpt = False,
 ) -> None:
     """Fly the nonlinear 6-DOF ascent and write timeseries.csv, summary.json and plots."""
     from flexlv.analysis.simulate import SimulationOptions
     from flexlv.analysis.simulate import simulate as run_simulation
+    from flexlv.interop.netcdf import flight_dataset, write_netcdf
     from flexlv.plots.flight import (
         plot_controller_commands,
         plot_euler_angles,
@@ -233,6 +256,7 @@ def simulate(
     summary = result.summary()
     with _writing(out):
         df.to_csv(out / "timeseries.csv", index=False, float_format="%.9g")
+        write_netcdf(flight_dataset(result), out / "timeseries.nc")
         (out / "summary.json").write_text(json_text(summary))
         title = vf.vehicle.name.replace("$", r"\$") + ": "  # no mathtext from user text
         save_figure(plot_euler_angles(df, title + "Euler angles and attitude errors"),
@@ -240,6 +264,16 @@ def simulate(
         save_figure(plot_controller_commands(df, title + "controller commands"),
                     str(out / "controller_commands.png"))
         save_figure(plot_trajectory(df, title + "trajectory"), str(out / "trajectory.png"))
+    if as_json:
+        typer.echo(json_text(summary | {"out": str(out)}))
+    else:
+        _print_flight_line(result, summary, out)
+    if strict and result.status != "ok":
+        raise typer.Exit(1)
+
+
+def _print_flight_line(result, summary: dict, out: Path) -> None:
+    """The one-line human summary of a flight."""
     colour = "green" if result.status == "ok" else "red"
     err = summary["max_abs_attitude_error_deg"]
     onset = summary.get("onset_s")
@@ -301,6 +335,7 @@ def linearize(
     import numpy as np
 
     from flexlv.analysis.linearize import linearize_trajectory
+    from flexlv.interop.matlab import write_linear_models_mat
     from flexlv.plots.flight import save_figure
     from flexlv.plots.linear import (
         plot_coefficients_along_trajectory,
@@ -328,6 +363,7 @@ def linearize(
                        "(or per unit xi), m_* and l_* 1/s^2 per rad, m_q and l_p 1/s, inputs rad"},
              "models": res.models()}))
         (out / "design_point.json").write_text(json_text(res.design_point()))
+        write_linear_models_mat(res, out / "linear_models.mat")
         save_figure(plot_rigid_vs_flexible_bode(res), str(out / "bode_rigid_vs_flexible.png"))
         save_figure(plot_poles_along_trajectory(res), str(out / "poles_along_trajectory.png"))
         save_figure(plot_coefficients_along_trajectory(res),
@@ -481,6 +517,8 @@ def montecarlo(
     envelope_runs: Annotated[int, typer.Option(
         "--envelope-runs", min=0, help="Stable runs re-flown for the error-envelope plot.")
     ] = 50,
+    as_json: JsonOpt = False,
+    strict: StrictOpt = False,
 ) -> None:
     """Monte-Carlo campaign of the nonlinear flexible flight: campaign.sqlite (one row per
     finished run), runs.csv, runs.parquet, summary.json and plots."""
@@ -575,6 +613,16 @@ def montecarlo(
         err_console.print(f"[bold yellow]warning:[/bold yellow] {summary['error']} runs raised "
                           f"(first: {escape(summary['first_error'])}); --resume flies them "
                           "again", highlight=False)
+    if as_json:
+        typer.echo(json_text(summary | {"out": str(out)}))
+    else:
+        _print_campaign_line(summary, n_workers, scheduler, out)
+    if strict and summary["stable"] != summary["runs"]:
+        raise typer.Exit(1)
+
+
+def _print_campaign_line(summary: dict, n_workers: int, scheduler, out: Path) -> None:
+    """The one-line human summary of a campaign."""
     console.print(f"{summary['runs']} runs: {summary['stable']} stable, "
                   f"{summary['limit_cycle']} limit cycle, {summary['diverged']} "
                   f"diverged (stable fraction {summary['stable_fraction']:.3f}); wall "

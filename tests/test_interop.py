@@ -1,0 +1,98 @@
+"""Interfaces to MATLAB, python-control and xarray/netCDF, and the CLI conventions
+(``--version``, ``--json``, ``--strict``) of issue 16.
+
+The oracles are the libraries that read the files (scipy.io.loadmat, xarray.open_dataset)
+and flexlv's own in-memory results: a file must hold exactly what the result holds."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flexlv.analysis.linearize import linearize_trajectory
+from flexlv.analysis.simulate import SimulationOptions, simulate
+from flexlv.interop.matlab import channel_systems, write_linear_models_mat
+from flexlv.interop.netcdf import flight_dataset, units_of, write_netcdf
+from test_cli import run_in_process
+
+
+@pytest.fixture(scope="module")
+def lin():
+    return linearize_trajectory("falcon9", np.array([30.0, 71.0, 120.0]))
+
+
+def test_linear_models_mat_holds_every_time_and_the_names(lin, tmp_path: Path) -> None:
+    from scipy.io import loadmat
+
+    mat = loadmat(write_linear_models_mat(lin, tmp_path / "linear_models.mat"))
+    np.testing.assert_array_equal(mat["t_s"][0], lin.times)
+    for channel in ("pitch", "yaw", "roll"):
+        rec = mat[channel][0, 0]
+        models = getattr(lin, channel)
+        for k, m in enumerate(models):
+            for name in "ABCD":  # bit-exact: savemat stores doubles
+                np.testing.assert_array_equal(rec[name][:, :, k] if rec[name].ndim == 3
+                                              else rec[name], getattr(m, name))
+        assert [str(x[0]) for x in rec["states"][:, 0]] == list(models[0].states)
+        assert [str(x[0]) for x in rec["inputs"][:, 0]] == list(models[0].inputs)
+        assert [str(x[0]) for x in rec["outputs"][:, 0]] == list(models[0].outputs)
+
+
+def test_control_systems_keep_the_signal_names(lin) -> None:
+    sys = lin.pitch[1].to_control()
+    assert sys.input_labels == list(lin.pitch[1].inputs)
+    assert sys.output_labels == list(lin.pitch[1].outputs)
+    assert sys.state_labels == list(lin.pitch[1].states)
+    along = channel_systems(lin, "yaw")
+    assert [s.name for s in along] == ["yaw_t30s", "yaw_t71s", "yaw_t120s"]
+    # the same poles as the model's own (python-control's eigen-solver on the same A)
+    np.testing.assert_allclose(np.sort_complex(along[1].poles()),
+                               np.sort_complex(lin.yaw[1].poles()), rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="channel"):
+        channel_systems(lin, "heave")
+
+
+def test_timeseries_netcdf_has_units_on_every_variable(tmp_path: Path) -> None:
+    import xarray as xr
+
+    res = simulate("falcon9", SimulationOptions(t_final=2.0))
+    path = write_netcdf(flight_dataset(res), tmp_path / "timeseries.nc")
+    with xr.open_dataset(path) as ds:
+        df = res.to_pandas()
+        assert set(ds.data_vars) == set(df.columns) - {"time_s"}
+        for name in ds.variables:
+            assert "units" in ds[name].attrs, name
+        assert ds["pitch_deg"].attrs["units"] == "degree"
+        assert ds["qbar_pa"].attrs["units"] == "Pa"
+        assert ds["xi_y1"].attrs["units"] == "m kg0.5"
+        np.testing.assert_array_equal(ds["altitude_m"].values, df["altitude_m"].to_numpy())
+        assert ds.attrs["status"] == res.status
+
+
+def test_every_column_has_a_known_unit() -> None:
+    assert units_of("q_true_deg_s") == "degree s-1"
+    assert units_of("vel_north_mps") == "m s-1"
+    assert units_of("mach") == "1"
+    with pytest.raises(KeyError, match="no unit"):
+        units_of("mystery")
+
+
+def test_version_json_and_strict(tmp_path: Path) -> None:
+    from flexlv import __version__
+
+    code, out, _ = run_in_process("--version")
+    assert code == 0 and out.strip() == f"flexlv {__version__}"
+    code, out, err = run_in_process("simulate", "--t-final", "2", "--json", "--strict",
+                                    "--out", str(tmp_path / "ok"))
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["status"] == "ok" and summary["out"] == str(tmp_path / "ok")
+    assert (tmp_path / "ok" / "timeseries.nc").is_file()
+    # unfiltered, the Falcon 9 bending loop limit-cycles within seconds (docs/decisions.md)
+    code, out, err = run_in_process("simulate", "--filter", "none", "--t-final", "20",
+                                    "--strict", "--json", "--out", str(tmp_path / "bad"))
+    assert code == 1, err
+    assert json.loads(out)["status"] != "ok"
