@@ -17,8 +17,9 @@ $(STAMP): pyproject.toml | $(BIN)/python
 run: $(STAMP)
 	$(BIN)/flexlv reproduce --out results
 
+# CI=1: the property tests run derandomised (tests/conftest.py), whoever runs the target
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	CI=1 $(BIN)/python -m pytest -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -117,8 +117,22 @@ class StudyResult:
 
     @property
     def is_paper_vehicle(self) -> bool:
-        """True for the bundled Falcon 9 (the paper's numbers apply)."""
-        return self.vehicle == "falcon9"
+        """True when the vehicle file declares the paper this project reproduces
+        (``[reference] paper = "arXiv 2309.13032"``): its numbers then apply. The flag is
+        read from the file, so the file loaded by name or by path is treated the same."""
+        return _declares_paper(self.vehicle_file)
+
+
+#: The identifier a vehicle file's ``[reference] paper`` carries for the paper whose numbers
+#: the report compares with ("Modelling, Simulation, and Control of a Flexible Space Launch
+#: Vehicle"); compared without case or spaces.
+PAPER_REFERENCE = "arXiv 2309.13032"
+
+
+def _declares_paper(vehicle_file: object) -> bool:
+    ref = getattr(getattr(vehicle_file, "reference", None), "paper", None)
+    norm = (lambda t: "".join(t.split()).lower())
+    return ref is not None and norm(ref) == norm(PAPER_REFERENCE)
 
 
 def study_filters(vehicle: Vehicle) -> tuple[str, ...]:

@@ -418,10 +418,22 @@ class FilterEntry(_Section):
         return self
 
 
+class Reference(_Section):
+    """What the vehicle file reproduces (``[reference]``, optional).
+
+    ``paper`` names the publication whose published numbers apply to this vehicle, e.g.
+    ``"arXiv 2309.13032"``: the study report then sets that paper's numbers beside flexlv's.
+    The flag is the file's, not its name's, so the same file loaded by path is treated alike.
+    """
+
+    paper: Annotated[str, Field(min_length=1, max_length=200)] | None = None
+
+
 class VehicleFile(_Section):
     """The whole vehicle file."""
 
     vehicle: VehicleInfo
+    reference: Reference = Reference()
     geometry: Geometry
     mass_properties: MassProperties
     fuel_schedule: FuelSchedule
