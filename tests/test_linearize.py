@@ -1,4 +1,13 @@
-"""Linear models: hand-checked rigid case and agreement with the paper's design point."""
+"""Linear models: hand-checked rigid case and agreement with the paper's design point.
+
+What is independent here (docs/testing.md): the rigid short-period poles and gain (the
+paper's mass table and thrust law, flexlv's own aerodynamics), the zero pattern, the
+analytic model against the numerical Jacobian, the third rigid pole and the low zero
+against their closed forms, M_q against the value the paper's own TFrigid implies. What
+is not: the bending poles (stiffness fitted, damping copied) and the modal residues, high-
+frequency gain and large zeros (mode shapes scaled to the paper's residues); those are
+marked ``calibration``, the design-point time ``regression``.
+"""
 
 from __future__ import annotations
 
@@ -53,28 +62,132 @@ def falcon9_linear():
 
 
 def test_design_point_short_period_matches_the_paper(falcon9_linear) -> None:
-    # paper, Eq. TFrigid: theta/delta_E = -0.017725 (s + 0.02853) / (s (s - 0.4067)(s + 0.4557))
-    # [rad/deg]. The issue's tolerance on the two short-period poles is 10 %.
+    """paper, Eq. TFrigid: theta/delta_E = -0.017725 (s + 0.02853) / (s (s - 0.4067)
+    (s + 0.4557)) [rad/deg]. Independent: nothing in the vehicle file was fitted to these.
+    The short-period poles rest on the aerodynamic tables, which are not the paper's (its
+    CFD was not published; flexlv's are Atlas SLV-3D tables by similarity), hence the 10 %
+    (measured: -6.8 % and -2.5 %). The gain is M_delta / 57.3 with M_delta = 9 T (L - x_cg)
+    / J_yy from the paper's thrust law and mass table: only the design-point state (ambient
+    pressure in T, fuel fraction in x_cg and J) is flexlv's, and a 1-s shift of the design
+    time moves J and x_cg by about 0.1 %, so 1 % (measured: 0.53 %)."""
     dp = falcon9_linear.design_point()
     poles = np.array([complex(*p) for p in dp["rigid"]["poles"]])
     assert np.max(poles.real) == pytest.approx(0.4067, rel=0.10)
     assert np.min(poles.real) == pytest.approx(-0.4557, rel=0.10)
-    assert dp["rigid"]["gain"] == pytest.approx(-0.017725, rel=0.10)
-    assert 0.9 < dp["mach"] < 1.6  # the most unstable point is just past Mach 1 (max-q)
+    assert dp["rigid"]["gain"] == pytest.approx(-0.017725, rel=0.01)
     assert dp["input_unit"].startswith("deg") and dp["output_unit"].startswith("rad")
 
 
-def test_design_point_bending_poles_and_zero_pattern(falcon9_linear) -> None:
-    # paper, Eq. TFflex: bending poles s^2 + 0.7826 s + 727.6 (4.293 Hz, zeta 0.0145) and
-    # s^2 + 2.14 s + 5275 (11.559 Hz, zeta 0.0147), within 1 % (issue); zeros: two real
-    # pairs of opposite sign, (s - 193.4)(s + 184.2) and (s + 11.44)(s - 11.58), plus one
-    # near the origin.
+def test_third_rigid_pole_is_gravity_turning_the_velocity(falcon9_linear) -> None:
+    """The paper's TFrigid has a pole at 0 (theta' = q, a pure integrator); flexlv's is at
+    +0.0248 1/s. The difference is gravity: flexlv keeps Z_theta = g C_20 (a tilt of the
+    attitude turns the weight's component across the body, docs/theory.md), the paper
+    drops it. Checked three ways: the analytic model without Z_theta has its pole at 0
+    (the paper's form, to round-off); with it, at the numerical Jacobian's value (1 %, the
+    analytic-vs-numerical agreement of the test below); and at the first-order root of
+    the cubic det(sI - A) = s^3 - (a + M_q) s^2 + (a M_q - b M_alpha) s - c M_alpha,
+    p3 = c M_alpha / (a M_q - b M_alpha) ~ -Z_theta / V, within 2 % (the neglected
+    second-order term is p3 (a + M_q) / (a M_q - b M_alpha) ~ 0.6 %)."""
+    from flexlv.analysis.analytic import channel_state_space
+
+    dp = falcon9_linear.design_point()
+    rigid = sorted(p[0] for p in dp["rigid"]["poles"])
+    p3 = rigid[1]  # the slow one between the short-period pair
+    assert p3 == pytest.approx(0.0248, abs=5e-4)  # as measured: +0.02481
+    c = falcon9_linear.pitch_coefficients[falcon9_linear.design_index]
+    A, _, _, _ = channel_state_space(c, gravity=False)
+    paper_form = np.sort(np.linalg.eigvals(A[:3, :3]).real)
+    assert abs(paper_form[1]) < 1e-12
+    A, _, _, _ = channel_state_space(c, gravity=True)
+    assert np.sort(np.linalg.eigvals(A[:3, :3]).real)[1] == pytest.approx(p3, rel=0.01)
+    V = c.airspeed_mps
+    a, b, cz = c.z_alpha / V, c.rate_coupling, c.z_theta / V
+    first_order = cz * c.m_alpha / (a * c.m_q - b * c.m_alpha)
+    assert p3 == pytest.approx(first_order, rel=0.02)
+    assert p3 == pytest.approx(-cz, rel=0.03)
+
+
+def test_low_zero_is_the_incidence_zero(falcon9_linear) -> None:
+    """The zero near the origin, -0.0197 1/s (paper -0.02853, 31 % off), is the zero of q
+    (hence theta) per delta: s = Z_alpha/V - M_alpha Z_delta / (V M_delta) (expand the
+    Rosenbrock matrix of the alpha-q-theta model along the theta output; Z_theta drops
+    out, so gravity does not move it). flexlv's numbers give -0.01178 - 0.00779 = -0.01957;
+    the numerical Jacobian's zero agrees to 1 % (its extra wind coupling, test below). The
+    flexible TF has the same zero (the paper's -0.02848 vs its rigid -0.02853)."""
+    dp = falcon9_linear.design_point()
+    (z_rigid,) = [z[0] for z in dp["rigid"]["zeros"]]
+    assert z_rigid == pytest.approx(-0.0197, abs=2e-4)  # as measured: -0.01970
+    c = falcon9_linear.pitch_coefficients[falcon9_linear.design_index]
+    V = c.airspeed_mps
+    closed_form = c.z_alpha / V - c.m_alpha * c.z_delta / (V * c.m_delta)
+    assert z_rigid == pytest.approx(closed_form, rel=0.01)
+    (z_flex,) = [z[0] for z in dp["flexible"]["zeros"] if abs(z[0]) < 1.0]
+    assert z_flex == pytest.approx(z_rigid, rel=0.01)
+
+
+def test_papers_rigid_tf_implies_flexlvs_pitch_damping(falcon9_linear) -> None:
+    """Where the low zero's 31 % comes from (docs/decisions.md). The paper's TFrigid gives
+    three equations for the alpha-q model: a + M_q = 0.4067 - 0.4557 (pole sum),
+    a M_q - b M_alpha = -0.4067 x 0.4557 (pole product) and a - r M_alpha = -0.02853 (the
+    zero), with r = Z_delta / (V M_delta) = J_yy / (m V (L - x_cg)) a ratio of mass-table
+    and trajectory quantities, not aerodynamics (taken from flexlv). Solved, they give
+    the paper's M_q = -0.0290 1/s, M_alpha = 0.186 1/s^2 and Z_alpha/V = -0.0200 1/s.
+    flexlv's M_q (C_mq = -4 and Jdot/J) is within 3 % of that, its M_alpha within 10 %
+    (the aerodynamic tolerance above), but its Z_alpha/V = -0.0118 is 41 % smaller: the
+    normal-force slope of flexlv's tables (Atlas SLV-3D by similarity) is about 0.6 of
+    the paper's CFD, with the centre of pressure further forward so that M_alpha stays
+    close. That, not a missing thrust term (which would make the zero -0.066), is the
+    low zero's difference. The recovered paper values are asserted to 1 % (they follow
+    from its 4-digit numbers)."""
+    from scipy.optimize import fsolve
+
+    c = falcon9_linear.pitch_coefficients[falcon9_linear.design_index]
+    b = c.rate_coupling
+    r = c.z_delta / (c.airspeed_mps * c.m_delta)
+    p_up, p_down, zero = 0.4067, -0.4557, -0.02853
+
+    def equations(v: np.ndarray) -> list[float]:
+        a, mq, ma = v
+        return [a + mq - (p_up + p_down), a * mq - b * ma - p_up * p_down,
+                a - r * ma - zero]
+
+    a_p, mq_p, ma_p = fsolve(equations, [-0.02, -0.03, 0.18], xtol=1e-13)
+    assert mq_p == pytest.approx(-0.0290, rel=0.01)
+    assert ma_p == pytest.approx(0.186, rel=0.01)
+    assert a_p == pytest.approx(-0.0200, rel=0.01)
+    assert c.m_q == pytest.approx(mq_p, rel=0.03)
+    assert c.m_alpha == pytest.approx(ma_p, rel=0.10)
+    # the explanation: Z_alpha/V is the coefficient that differs, and by far the most
+    dev = {name: abs(mine / theirs - 1.0) for name, mine, theirs in (
+        ("z_alpha/V", c.z_alpha / c.airspeed_mps, a_p), ("m_q", c.m_q, mq_p),
+        ("m_alpha", c.m_alpha, ma_p))}
+    assert dev["z_alpha/V"] > 0.3 and dev["z_alpha/V"] > 3 * max(dev["m_q"], dev["m_alpha"])
+
+
+@pytest.mark.calibration
+def test_design_point_bending_poles(falcon9_linear) -> None:
+    """Calibration check: paper, Eq. TFflex, bending poles s^2 + 0.7826 s + 727.6 (4.293 Hz,
+    zeta 0.0145) and s^2 + 2.14 s + 5275 (11.559 Hz, zeta 0.0147). The frequencies are the
+    stiffness fit's targets and the damping ratios are copied into the vehicle file, so
+    agreement is by construction; what is left is their shift by the coupling with the
+    rigid dynamics in the flexible TF (measured 1.1e-4 and 1.3e-4 in wn; none in zeta,
+    2e-10): 1e-3 and 1e-6. The damping is the Table's 0.0145 and 0.0147; the TF's printed
+    2.14 is rounded (2.14 / (2 sqrt 5275) = 0.01473)."""
     dp = falcon9_linear.design_point()
     poles = [complex(*p) for p in dp["flexible"]["poles"] if p[1] > 1.0]
     wn = sorted(abs(p) for p in poles)
     zeta = [-p.real / abs(p) for p in sorted(poles, key=abs)]
-    np.testing.assert_allclose(wn, [np.sqrt(727.6), np.sqrt(5275.0)], rtol=0.01)
-    np.testing.assert_allclose(zeta, [0.0145, 0.0147], rtol=0.01)
+    np.testing.assert_allclose(wn, [np.sqrt(727.6), np.sqrt(5275.0)], rtol=1e-3)
+    np.testing.assert_allclose(zeta, [0.0145, 0.0147], rtol=1e-6)
+
+
+def test_design_point_zero_pattern(falcon9_linear) -> None:
+    """paper, Eq. TFflex: zeros in two real pairs of opposite sign, (s - 193.4)(s + 184.2)
+    and (s + 11.44)(s - 11.58), plus one near the origin. The pattern (a real pair of
+    opposite sign per mode) follows from the signs of the modal residues T phi_T sigma_G
+    (+ for mode 1, - for mode 2), which come from the unscaled beam shapes: the calibration
+    does not set them (shape_scale is positive)."""
+    dp = falcon9_linear.design_point()
     zeros = np.array([complex(*z) for z in dp["flexible"]["zeros"]])
     assert np.all(np.abs(zeros.imag) < 1e-6)  # all real, as the paper's
     big = np.sort(zeros.real[np.abs(zeros.real) > 1.0])
@@ -84,21 +197,49 @@ def test_design_point_bending_poles_and_zero_pattern(falcon9_linear) -> None:
 
 
 def test_linearisation_along_the_trajectory(falcon9_linear) -> None:
+    """One model per second, 1 to 165 s. The design point is the most unstable model
+    (largest real pole, by definition); what can be checked is where it lands: inside
+    the stretch of the flight with dynamic pressure within 10 % of its maximum (59-77 s),
+    where M_alpha, proportional to qbar, is largest; the paper's choice rule on any
+    model of this vehicle."""
     res = falcon9_linear
     assert res.times[0] == 1.0 and res.times[-1] == 165.0 and len(res.times) == 165
-    assert res.max_real_pole[res.design_index] == np.max(res.max_real_pole)
     assert len(res.models()) == 165
+    qbar = np.array([c.qbar_pa for c in res.pitch_coefficients])
+    high_q = res.times[qbar >= 0.9 * qbar.max()]
+    assert high_q[0] <= res.times[res.design_index] <= high_q[-1]
+    assert res.max_real_pole[res.design_index] == pytest.approx(
+        max(p[0] for p in res.design_point()["rigid"]["poles"]), rel=1e-9)
 
 
+@pytest.mark.regression
+def test_design_point_time_and_mach(falcon9_linear) -> None:
+    """Regression: the design point flexlv finds is t = 71 s at Mach 1.277, 1 s after max
+    q (70 s, Mach 1.244). The paper does not print the time; this records flexlv's answer
+    (the trajectory's Mach to 1e-3, a margin for platform round-off in the integration)
+    so a change of the trajectory or of the selection shows."""
+    dp = falcon9_linear.design_point()
+    assert dp["t_s"] == 71.0
+    assert dp["mach"] == pytest.approx(1.2774, rel=1e-3)
+
+
+@pytest.mark.calibration
 def test_design_point_high_frequency_gain_and_zeros_match_the_paper(falcon9_linear) -> None:
-    # paper, Eq. TFflex: -0.0142 (s - 193.4)(s + 184.2)(s + 11.44)(s - 11.58)(s + 0.02848) / ...
-    # [rad/deg]. Issue tolerance on the high-frequency gain: 10 %. The zeros follow from the
-    # modal gains, which the vehicle file calibrates to the paper's residues (not to the
-    # zeros), so their agreement to 3 % is a check, not a fit.
+    """Calibration check. paper, Eq. TFflex: -0.0142 (s - 193.4)(s + 184.2)(s + 11.44)
+    (s - 11.58)(s + 0.02848) / ... [rad/deg]. ``shape_scale`` was fitted so that the two
+    modal residues equal the paper's (achieved: 1.4e-5 relative, asserted below to 1e-4).
+    The high-frequency gain is the rigid gain plus those residues, so its error budget is
+    the independent rigid gain's 9.4e-5 rad/deg (0.53 % of -0.017725, see the short-period
+    test), i.e. 0.66 % of -0.0142, plus the residues' 4e-6: 1 % (measured 0.19 %). The
+    four large zeros follow from the same fitted residues and poles with the rigid TF;
+    they carry the same budget, 0.5 % of each (measured: at most 0.12 %)."""
     flex = falcon9_linear.design_point()["flexible"]
-    assert flex["gain"] == pytest.approx(-0.0142, rel=0.10)
+    assert flex["gain"] == pytest.approx(-0.0142, rel=0.01)
     zeros = np.sort([z[0] for z in flex["zeros"] if abs(z[0]) > 1.0])
-    np.testing.assert_allclose(zeros, [-184.2, -11.44, 11.58, 193.4], rtol=0.03)
+    np.testing.assert_allclose(zeros, [-184.2, -11.44, 11.58, 193.4], rtol=5e-3)
+    _, k_paper = bending_modal_gains(PAPER_TFFLEX_NUM, PAPER_TFFLEX_DEN)
+    _, k = bending_modal_gains(flex["num"], flex["den"])
+    np.testing.assert_allclose(k, k_paper, rtol=1e-4)
 
 
 def test_bending_modal_gains_of_the_paper_transfer_function() -> None:
