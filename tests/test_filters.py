@@ -11,6 +11,8 @@ from scipy import optimize, signal
 from flexlv.analysis.filters import (
     FILTER_NAMES,
     PAPER_NOTCH_CENTERS_RAD_S,
+    PAPER_NOTCH_DEPTH_DB,
+    PAPER_NOTCH_WIDTH,
     BendingFilter,
     butterworth_lowpass,
     cascade,
@@ -34,8 +36,11 @@ def db(h: np.ndarray) -> np.ndarray:
 
 
 def same_to_sig(x: float, ref: float, n: int) -> bool:
-    """``x`` and ``ref`` agree when both are rounded to ``n`` significant figures."""
-    return f"{x:.{n}g}" == f"{ref:.{n}g}"
+    """``x`` agrees with ``ref`` printed to ``n`` significant figures: within half a unit of
+    its ``n``-th figure (the printing's own error), plus round-off. Comparing the rounded
+    strings instead fails at a rounding boundary (5274.999999999996 against 5275)."""
+    half_unit = 0.5 * 10.0 ** (np.floor(np.log10(abs(ref))) - n + 1)
+    return abs(x - ref) <= half_unit * (1.0 + 1e-9)
 
 
 def quadratic_factors(poly: tuple[float, ...]) -> list[tuple[float, float]]:
@@ -73,13 +78,34 @@ def test_paper_double_notch_is_exactly_G_N() -> None:
     assert f.prewarp_rad_s == pytest.approx(np.sqrt(727.4))
 
 
-def test_paper_notch_parameters() -> None:
-    # The paper's notches are zeta_p = 37.76 / (2 sqrt 727.4) = 101.7 / (2 sqrt 5275) = 0.700
-    # and 20 log10(37.76 / 0.27) = 20 log10(101.7 / 0.73) = 42.9 dB deep.
-    assert 37.76 / (2 * np.sqrt(727.4)) == pytest.approx(0.700, abs=5e-4)
-    assert 101.7 / (2 * np.sqrt(5275)) == pytest.approx(0.700, abs=5e-4)
-    assert 20 * np.log10(37.76 / 0.27) == pytest.approx(42.9, abs=0.05)
-    assert 20 * np.log10(101.7 / 0.73) == pytest.approx(42.9, abs=0.05)
+def test_library_notch_parameters_are_G_Ns() -> None:
+    """The library's depth and width of the paper's notches (PAPER_NOTCH_DEPTH_DB = 42.9,
+    PAPER_NOTCH_WIDTH = 1.4, the defaults of notch_from_modes) against Eq. G_N, and
+    ``notch()`` built with them against each of G_N's quadratic pairs. From G_N:
+    width 2 zeta_p = 37.76 / sqrt(727.4) = 1.4001, 101.7 / sqrt(5275) = 1.4003; depth
+    20 log10(37.76 / 0.27) = 42.91 dB, 20 log10(101.7 / 0.73) = 42.88 dB. Tolerances from
+    the printed figures: 0.27 and 0.73 have two (+-0.005: +-0.17 dB and +-0.06 dB), 37.76
+    and 101.7 four (+-1.3e-4 and +-4.9e-4 in the width)."""
+    pairs = zip(((0.27, 727.4), (0.73, 5275.0)), (37.76, 101.7), (0.17, 0.06),
+                (1.3e-4, 4.9e-4), strict=True)
+    for (b_num, c), b_den, depth_tol, width_tol in pairs:
+        w0 = np.sqrt(c)
+        assert PAPER_NOTCH_WIDTH == pytest.approx(b_den / w0, abs=width_tol + 5e-4)
+        assert PAPER_NOTCH_DEPTH_DB == pytest.approx(20 * np.log10(b_den / b_num),
+                                                     abs=depth_tol)
+        f = notch(w0, PAPER_NOTCH_DEPTH_DB, PAPER_NOTCH_WIDTH)
+        assert f.num[0] == f.den[0] == 1.0 and f.num[2] == f.den[2] == pytest.approx(c)
+        assert same_to_sig(f.den[1], b_den, 3), (f.den[1], b_den)
+        assert same_to_sig(f.num[1], b_num, 2), (f.num[1], b_num)
+        # its response: 42.9 dB down at the centre (the paper's pair: 42.9 +- printing)
+        assert db(f.frequency_response(w0)) == pytest.approx(-42.9, abs=1e-9)
+        g = BendingFilter("G_N pair", (1.0, b_num, c), (1.0, b_den, c), w0, True)
+        assert db(f.frequency_response(w0)) == pytest.approx(
+            db(g.frequency_response(w0)), abs=depth_tol)
+        # and the same shape around it: within 0.2 dB over +-1 decade
+        w = w0 * np.logspace(-1, 1, 41)
+        np.testing.assert_allclose(db(f.frequency_response(w)), db(g.frequency_response(w)),
+                                   atol=depth_tol + 0.03)
 
 
 def test_notch_from_modes_reproduces_G_N() -> None:
