@@ -100,27 +100,50 @@ def test_sensor_sees_the_local_rotation_by_hand() -> None:
     np.testing.assert_allclose(wm, [0.0, 0.01 + C_SEN * -3.0, 0.0], atol=1e-15)
 
 
-def test_rigid_run_is_unchanged_by_the_structural_model() -> None:
-    # --rigid must reproduce the foundation's rigid vehicle: identical to a vehicle file
-    # without modes
-    vf = load_vehicle("falcon9")
-    bare = vf.model_copy(update={"modes": None, "structure": None})
-    opts = SimulationOptions(t_final=20.0, rigid=True)
-    a = simulate(vf, opts)
-    b = simulate(bare, SimulationOptions(t_final=20.0))
-    np.testing.assert_array_equal(a.states, b.states)
+@pytest.mark.regression
+def test_rigid_run_matches_the_stored_rigid_reference() -> None:
+    """Regression: ``--rigid`` on the full vehicle file (structure and modes present but
+    unused) against a stored rigid flight (tests/data/falcon9_rigid_20s.json, states every
+    2.5 s to 20 s, recorded when this test was written), so a change that lets the
+    structural model leak into the rigid flight fails. Comparing with a file without
+    modes, as this test did before, takes the same code path and proves nothing. Tolerance: the flight is deterministic; 1e-9 relative (and
+    1e-9 absolute for states that pass through zero) leaves room for a different
+    compiler's floating-point contraction, far below any physical change. Regenerate
+    only for an intended change of the rigid dynamics, and say so in the commit."""
+    import json
+    from pathlib import Path
+
+    ref = json.loads((Path(__file__).parent / "data" / "falcon9_rigid_20s.json").read_text())
+    a = simulate(load_vehicle("falcon9"), SimulationOptions(t_final=20.0, rigid=True))
+    assert a.n_modes == 0
+    rows = [int(np.argmin(np.abs(a.times - t))) for t in ref["times_s"]]
+    np.testing.assert_array_equal(a.times[rows], ref["times_s"])
+    np.testing.assert_allclose(a.states[rows], np.asarray(ref["states"]), rtol=1e-9,
+                               atol=1e-9)
 
 
-@pytest.mark.slow
 def test_flexible_flight_logs_bending() -> None:
+    """Eq. omega_m: the gyro reads omega + sigma_G^T xi_dot. From the logged modal rates and
+    the vehicle's sigma_G, measured - true rate must be that sum at every sample (to
+    round-off of the degree conversion, 1e-12 deg/s against rates of 1e-2 deg/s), in
+    pitch (z-plane modes) and yaw (y-plane modes); and it is not zero (the gimbals excite
+    the bending: at least 1e-3 deg/s in pitch, measured 0.0116)."""
+    from flexlv.model.build import vehicle_modes
+
     res = simulate("falcon9", SimulationOptions(t_final=40.0))
     df = res.to_pandas()
     assert res.n_modes == 4
     for col in ("xi_y1", "xi_z2_rate", "sensor_deflection_z_m", "nozzle_deflection_y_m",
                 "pitch_true_error_deg", "q_measured_deg_s", "q_true_deg_s"):
         assert col in df
-    # bending is excited by the gimbals: the measured and true rates differ
-    assert np.max(np.abs(df["q_measured_deg_s"] - df["q_true_deg_s"])) > 0.0
+    ms = vehicle_modes(load_vehicle("falcon9"))
+    assert ms.labels == res.mode_labels
+    for axis, j in (("q", 1), ("r", 2)):
+        predicted = np.rad2deg(sum(ms.sigma_sensor[0, k, j] * df[f"xi_{label}_rate"]
+                                   for k, label in enumerate(ms.labels)))
+        seen = df[f"{axis}_measured_deg_s"] - df[f"{axis}_true_deg_s"]
+        np.testing.assert_allclose(seen, predicted, rtol=0, atol=1e-12)
+    assert np.max(np.abs(df["q_measured_deg_s"] - df["q_true_deg_s"])) > 1e-3
 
 
 def test_unfiltered_flexible_flight_diverges_and_says_so() -> None:
