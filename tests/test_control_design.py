@@ -84,6 +84,87 @@ def test_paper_model_with_paper_controller_reproduces_the_reference_margins() ->
     assert m["elliptic"].phase_margin_deg == pytest.approx(20.0, abs=1.0)
 
 
+def _grid_margins(L: control.StateSpace, w_max: float = 1e3, n: int = 120001
+                  ) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
+    """Gain margins [(dB, rad/s)] and phase margins [(deg, rad/s)] of a SISO loop from its
+    own frequency response on a log grid (1e-3 .. w_max rad/s, 5e-5 decade spacing),
+    written independently of flexlv.analysis.margins: L(jw) (or L(e^{jw dt})) by a linear
+    solve per frequency, crossings by sign change and linear interpolation."""
+    dt = L.dt if L.isdtime(strict=True) else None
+    top = min(w_max, 0.999 * np.pi / dt) if dt else w_max
+    w = np.logspace(-3, np.log10(top), n)
+    s = np.exp(1j * w * dt) if dt else 1j * w
+    A, B, C = np.asarray(L.A), np.asarray(L.B), np.asarray(L.C)
+    eye = np.eye(A.shape[0])
+    h = np.empty(s.shape, complex)
+    for k in range(0, s.size, 4000):  # C (sI - A)^-1 B + D, one solve per frequency
+        chunk = s[k:k + 4000]
+        x = np.linalg.solve(chunk[:, None, None] * eye - A, np.broadcast_to(
+            B, (chunk.size, *B.shape)))
+        h[k:k + 4000] = (C @ x)[:, 0, 0] + L.D[0, 0]
+    gms, pms = [], []
+    for i in np.flatnonzero(np.sign(h.imag[:-1]) != np.sign(h.imag[1:])):
+        f = h.imag[i] / (h.imag[i] - h.imag[i + 1])
+        hr = h.real[i] + f * (h.real[i + 1] - h.real[i])
+        if hr < 0.0:
+            gms.append((-20 * np.log10(-hr), w[i] + f * (w[i + 1] - w[i])))
+    mag = np.abs(h) - 1.0
+    for i in np.flatnonzero(np.sign(mag[:-1]) != np.sign(mag[1:])):
+        f = mag[i] / (mag[i] - mag[i + 1])
+        ph = np.angle(h[i] + f * (h[i + 1] - h[i]), deg=True)
+        pms.append(((ph + 180.0) % 360.0, w[i] + f * (w[i + 1] - w[i])))
+    return gms, pms
+
+
+@pytest.mark.parametrize("loop", ["paper TFflex", "flexlv design point", "flight loop"])
+def test_margins_agree_with_python_control_and_an_independent_grid(falcon9_linear, loop
+                                                                   ) -> None:
+    """Library oracle and in-test oracle for the margins the tables report: the same loop
+    (notch and elliptic) through ``control.stability_margins(returnall=True)`` (python-
+    control 0.10: crossings from the polynomial's roots) and through this test's own
+    frequency grid. Continuous loops on the paper's TFflex and on flexlv's design-point
+    model, and the discrete flight loop (servo, hold, 100 Hz; python-control on its
+    frequency response, 20001 points, as its polynomial method is continuous-only, and
+    its default grid finds spurious low-frequency crossings). Tolerances: 0.01 dB and
+    0.05 deg and 0.1 % in frequency, from the grid's spacing (5e-5 decade, 1.2e-4 in
+    frequency: the interpolation error in |L| at a crossing is below 1e-3 dB); python-control's own
+    root-finding is exact to 1e-6 on these. python-control also reports crossings
+    that are not margins: far above the loop's bandwidth from round-off of the high-order
+    polynomial (305 dB at 4.6e7 rad/s on the elliptic loop) and at G_E's transmission zero
+    (256 dB at 27.58 rad/s), so its list is cut at 1e3 rad/s and 100 dB."""
+    vf = load_vehicle("falcon9")
+    model = (paper_flexible_model() if loop == "paper TFflex"
+             else falcon9_linear.pitch[falcon9_linear.design_index])
+    elements = flight_loop_elements(vf) if loop == "flight loop" else LoopElements()
+    for name in ("notch", "elliptic"):
+        ctrl = (paper_pitch_controller(name) if loop == "paper TFflex"
+                else vehicle_pitch_controller(vf, name, falcon9_linear.design_time))
+        L = open_loop(model, ctrl, elements)
+        m = loop_margins(L)
+        mine = sorted((g.db, g.rad_s) for g in m.gain_margins)
+        grid_gm, grid_pm = _grid_margins(L)
+        if L.isdtime(strict=True):  # python-control's 'poly' method is continuous-only
+            w = np.logspace(-3, np.log10(0.999 * np.pi / L.dt), 20001)
+            gm, pm, _, wpc, wgc, _ = control.stability_margins(control.frd(L, w),
+                                                               returnall=True)
+        else:
+            gm, pm, _, wpc, wgc, _ = control.stability_margins(L, returnall=True)
+        # a "margin" above 100 dB is a transmission zero on the axis (G_E's s^2 + 760.8)
+        keep = (np.asarray(wpc) < 1e3) & (np.abs(20 * np.log10(np.asarray(gm))) < 100.0)
+        ctl = sorted(zip(20 * np.log10(np.asarray(gm)[keep]), np.asarray(wpc)[keep],
+                         strict=True))
+        assert len(mine) == len(ctl) == len(grid_gm), (name, mine, ctl, grid_gm)
+        for (a_db, a_w), (b_db, b_w), (c_db, c_w) in zip(mine, ctl, sorted(grid_gm),
+                                                         strict=True):
+            assert a_db == pytest.approx(b_db, abs=0.01) and a_db == pytest.approx(c_db,
+                                                                                  abs=0.01)
+            assert a_w == pytest.approx(b_w, rel=1e-3) and a_w == pytest.approx(c_w, rel=1e-3)
+        pm_ctl = min(np.asarray(pm)[np.asarray(wgc) < 1e3])
+        pm_grid = min(p for p, _ in grid_pm)
+        assert m.phase_margin_deg == pytest.approx(pm_ctl, abs=0.05)
+        assert m.phase_margin_deg == pytest.approx(pm_grid, abs=0.05)
+
+
 def test_falcon9_design_point_loops_reproduce_the_paper_finding(falcon9_linear) -> None:
     # issue "Done when": unfiltered flexible loop unstable; notch and elliptic stable; the
     # notch has the larger gain and phase margins. flexlv's own design-point model must also
