@@ -14,6 +14,7 @@ import math
 import control
 import numpy as np
 import pytest
+from scipy import optimize
 
 from flexlv.analysis.margins import (
     LoopMargins,
@@ -177,7 +178,9 @@ def test_conditionally_stable_pid_loop_margins_and_their_meaning() -> None:
     assert lo.db < 0.0 < hi.db
     assert m.lower_gain_margin_db == lo.db and m.upper_gain_margin_db == hi.db
     assert m.worst_gain_margin_db == lo.db  # -13.18 dB vs +22.30 dB, sign kept
-    assert lo.db == pytest.approx(-13.18, abs=0.01) and hi.db == pytest.approx(22.30, abs=0.01)
+    # GM = -20 log10 |L(j w_pc)| at the polynomial-root crossovers (derived, not pasted)
+    ref_db = [-20.0 * math.log10(abs(complex(L(1j * w)))) for w in w_ref]
+    assert [lo.db, hi.db] == pytest.approx(ref_db, abs=1e-9)
     assert m.closed_loop_stable
     assert_definitions_hold(L, m)
     # Definition of a gain margin: changing the gain by it puts a closed-loop pole at
@@ -259,9 +262,20 @@ def test_flexible_loop_all_margins_vs_python_control_and_nyquist(
     assert ny.stable == m.closed_loop_stable
     if n_rhp_closed == 0:
         assert m.lower_gain_margin_db < 0.0 < m.upper_gain_margin_db
-        # Bending-peak attenuation (gain stabilisation): both peaks below -6 dB.
-        assert peak_gain_db(L, 27.0) == pytest.approx(-8.84, abs=0.01)
-        assert peak_gain_db(L, 73.0) == pytest.approx(-23.28, abs=0.01)
+        # Bending-peak attenuation (gain stabilisation): both peaks below -6 dB (-8.84 and
+        # -23.28 dB). Reference: the band's maximum of |L(jw)| sampled every 1e-5 relative
+        # (each lightly damped peak, zeta >= 0.01, is 2e-2 wide relative) and polished by
+        # a bounded scalar search: 1e-6 dB.
+        for centre in (27.0, 73.0):
+            band = centre * np.linspace(0.8, 1.2, 40001)
+            mag = np.abs(L(1j * band))
+            k = int(np.argmax(mag))
+            best = optimize.minimize_scalar(
+                lambda w: -abs(complex(L(1j * w))), bounds=(band[max(k - 1, 0)],
+                                                           band[min(k + 1, band.size - 1)]),
+                method="bounded", options={"xatol": 1e-10})
+            assert peak_gain_db(L, centre) == pytest.approx(20 * np.log10(-best.fun),
+                                                            abs=1e-6)
         assert max(peak_gain_db(L, 27.0), peak_gain_db(L, 73.0)) <= -6.0
 
 
@@ -323,7 +337,17 @@ def test_high_order_very_lightly_damped_loop_python_control_misplaces_crossings(
     L = PID * Gf * ACTUATOR * F
     m = loop_margins(L)
     assert_definitions_hold(L, m, tol=1e-7)
-    assert len(m.phase_margins) == 11 and len(m.gain_margins) == 6
+    # none missed: the number of crossings on a uniform 2e-4-rad/s grid over 50-300 rad/s
+    # (the closest pair, 80.576 / 80.690 rad/s, is 570 points apart; the sharpest mode,
+    # zeta 1.9e-4 at 83 rad/s, 150 points across its half-power band) and a dense log
+    # grid elsewhere (11 gain crossovers and 6 phase crossovers)
+    w = np.concatenate([np.logspace(-2, np.log10(50.0), 200_000, endpoint=False),
+                        np.arange(50.0, 300.0, 2e-4), np.logspace(np.log10(300.0), 4, 20_000)])
+    h = np.asarray(L(1j * w)).ravel()
+    n_gc = int(np.sum(np.diff(np.sign(np.abs(h) - 1.0)) != 0))
+    flips = np.flatnonzero(np.diff(np.sign(h.imag)) != 0)
+    n_pc = int(np.sum((h.real[flips] + h.real[flips + 1]) < 0.0))
+    assert len(m.phase_margins) == n_gc and len(m.gain_margins) == n_pc
     pc = python_control_margins(L)
     theirs = [p.rad_s for p in pc.phase_margins]
     for w in unmatched(theirs, [p.rad_s for p in m.phase_margins], rtol=1e-5):
@@ -331,7 +355,10 @@ def test_high_order_very_lightly_damped_loop_python_control_misplaces_crossings(
         assert abs(abs(complex(L(1j * w))) - 1.0) > 1e-3
     ny = nyquist_encirclements(L)
     n_rhp = int(np.sum(np.real(m.closed_loop_poles) > 0))
-    assert ny.closed_loop_rhp_poles == n_rhp == 4
+    # closed-loop RHP poles: roots of num + den of L (unity feedback), counted directly
+    num, den = np.asarray(L.num[0][0], float), np.asarray(L.den[0][0], float)
+    n_roots = int(np.sum(np.roots(np.polyadd(num, den)).real > 0.0))
+    assert ny.closed_loop_rhp_poles == n_rhp == n_roots
     assert not m.closed_loop_stable and not ny.stable
 
 
