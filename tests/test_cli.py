@@ -21,7 +21,7 @@ import pytest
 from hypothesis import given, settings
 
 from flexlv.cli.main import main
-from test_vehicle_file import BASE, mutate, mutations, write_toml
+from test_vehicle_file import BASE, must_be_refused, mutate, mutations, write_toml
 
 FLEXLV = Path(sys.executable).with_name("flexlv")
 COMMAND = [str(FLEXLV)] if FLEXLV.exists() else [sys.executable, "-m", "flexlv.cli.main"]
@@ -167,8 +167,20 @@ def test_simulate_end_to_end(tmp_path: Path) -> None:
         assert all(math.isfinite(v) for v in summary[key].values())
     assert summary["final_altitude_m"] > 100.0
     assert summary["final_speed_mps"] > 10.0
-    assert summary["max_qbar_pa"] > 0.0
-    assert summary["max_gimbal_deg"] >= 0.0
+    # the summary's maxima are the time series' maxima (the CSV's printed precision, 1e-6):
+    # the largest gimbal angle over the nine engines' mu and eta, and the dynamic pressure
+    import pandas as pd
+
+    ts = pd.read_csv(out / "timeseries.csv")
+    gimbal_cols = [c for c in ts.columns if c[:2] in ("mu", "et") and c[-4:] == "_deg"
+                   and "cmd" not in c]
+    assert len(gimbal_cols) == 18
+    assert summary["max_gimbal_deg"] == pytest.approx(ts[gimbal_cols].abs().max().max(),
+                                                      rel=1e-6)
+    assert summary["max_qbar_pa"] == pytest.approx(ts["qbar_pa"].max(), rel=1e-6)
+    assert summary["final_altitude_m"] == pytest.approx(ts["altitude_m"].iloc[-1], rel=1e-6)
+    # the wind (10 kt) and the pitch-over make the loop work; the servo limit bounds it
+    assert 0.0 < summary["max_gimbal_deg"] <= 6.0
 
     for png in ("euler_angles.png", "controller_commands.png"):
         data = (out / png).read_bytes()
@@ -210,6 +222,8 @@ def test_check_on_mutated_files(mutation: tuple) -> None:
     path = write_toml(mutate(BASE, place, kind, choice), _CLI_TMP, "mutated.toml")
     code, out, err = run_in_process("check", "--vehicle", str(path))
     assert code in (0, 2), (code, out, err)
+    if must_be_refused(place, kind):  # a value known to be invalid must not pass
+        assert code == 2, (place, kind, out)
     assert "Traceback" not in out + err
     if code == 2:
         message = err.strip()

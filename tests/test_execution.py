@@ -122,8 +122,23 @@ def test_spec_mismatch_names_keys(tmp_path):
 
 
 # -- execution --------------------------------------------------------------------------------
-def test_default_workers():
-    assert default_workers() >= 1
+def test_default_workers(monkeypatch):
+    """The CPUs this process may use: os.process_cpu_count() (3.13+), else the affinity
+    mask's size, else os.cpu_count(), never below 1; each branch with a known answer."""
+    import os
+
+    if hasattr(os, "process_cpu_count"):
+        assert default_workers() == os.process_cpu_count()
+    elif hasattr(os, "sched_getaffinity"):
+        assert default_workers() == len(os.sched_getaffinity(0))
+    monkeypatch.delattr(os, "process_cpu_count", raising=False)
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 2, 5}, raising=False)
+    assert default_workers() == 3  # an affinity mask of 3 CPUs on a larger machine
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: set())
+    monkeypatch.setattr(os, "cpu_count", lambda: 7)
+    assert default_workers() == 7
+    monkeypatch.setattr(os, "cpu_count", lambda: None)  # "undeterminable"
+    assert default_workers() == 1
 
 
 def test_resume_equals_fresh_run(tmp_path):

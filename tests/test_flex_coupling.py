@@ -106,8 +106,9 @@ def test_rigid_run_matches_the_stored_rigid_reference() -> None:
     unused) against a stored rigid flight (tests/data/falcon9_rigid_20s.json, states every
     2.5 s to 20 s, recorded when this test was written), so a change that lets the
     structural model leak into the rigid flight fails. Comparing with a file without
-    modes, as this test did before, takes the same code path and proves nothing. Tolerance: the flight is deterministic; 1e-9 relative (and
-    1e-9 absolute for states that pass through zero) leaves room for a different
+    modes, as this test did before, takes the same code path and proves nothing.
+    Tolerance: the flight is deterministic; 1e-9 relative (and 1e-9 absolute for states
+    that pass through zero) leaves room for a different
     compiler's floating-point contraction, far below any physical change. Regenerate
     only for an intended change of the rigid dynamics, and say so in the commit."""
     import json

@@ -132,6 +132,33 @@ def mutate(data: dict, path: tuple, kind: str, choice: int = 0) -> dict:
 
 mutations = st.tuples(places, st.sampled_from(MUTATIONS), st.integers(0, 1000))
 
+#: Fields where the "huge" mutation (1e30) is physically impossible and must be refused
+#: (the schema's physical bounds, flexlv.model.schema): masses and line densities beyond any
+#: vehicle that can lift off, stiffness beyond a solid diamond rod of the largest body,
+#: loop gains that only switch between the command limits, lengths beyond the longest body.
+HUGE_IS_INVALID = frozenset({
+    "length_m", "diameter_m", "reference_area_m2", "nozzle_station_m", "sensor_station_m",
+    "damping_reference_length_m", "roll_reference_length_m", "mass_kg", "cg_from_nose_mm",
+    "jxx_kgm2", "jyy_kgm2", "jzz_kgm2", "burn_time_s", "fuel_fraction", "start_fraction",
+    "end_fraction", "vacuum_thrust_kN", "exit_area_m2", "radius_m", "lambda_deg",
+    "natural_frequency_rad_s", "damping_ratio", "rate_limit_deg_s", "position_limit_deg",
+    "mach", "alpha_deg", "center_of_pressure_from_nose_m", "cmq_per_rad", "cnr_per_rad",
+    "clp_per_rad", "gravity_mps2", "north_knots", "east_knots", "down_knots",
+    "vertical_time_s", "pitch_start_deg", "pitch_end_deg", "pitch_end_time_s", "yaw_deg",
+    "roll_deg", "flight_computer_rate_hz", "gimbal_command_limit_deg",
+    "virtual_command_limit_deg", "attitude_gain_deg_per_rad", "integral_ratio_per_s",
+    "rate_gain_deg_per_rad_s", "n_elements", "stiffness_station_m", "bending_stiffness_Nm2",
+    "start_m", "end_m", "line_density_kg_m", "propellant_kg", "station_m",
+    "reference_fuel_fraction", "modes_per_plane", "damping", "shape_scale",
+})
+
+
+def must_be_refused(path: tuple, kind: str) -> bool:
+    """True for a mutation known to make the file invalid: 1e30 in a bounded number."""
+    keys = [k for k in path if isinstance(k, str)]
+    return kind == "huge" and bool(keys) and keys[-1] in HUGE_IS_INVALID and isinstance(
+        _get(BASE, path), int | float)
+
 
 def write_toml(data: dict, directory: Path, name: str = "vehicle.toml") -> Path:
     path = directory / name
@@ -176,8 +203,16 @@ def test_load_by_path_matches_bundled(tmp_path: Path) -> None:
     assert load_vehicle(write_toml(BASE, tmp_path)) == by_name
 
 
-def test_bundled_vehicle_builds() -> None:
-    vf = load_vehicle("falcon9")
+@pytest.mark.parametrize(("name", "n_modes"), [("falcon9", 4), ("titan2", 4)])
+def test_bundled_vehicle_builds(name: str, n_modes: int) -> None:
+    """Every bundled vehicle builds, its bending modes included: the shared helper below
+    accepts a clear refusal of the modes (right for a mutated file), so a bundled file
+    must be held to more: both planes' first two bending modes, finite, ascending."""
+    vf = load_vehicle(name)
+    modes = vehicle_modes(vf, str(resolve_vehicle_path(name)))
+    assert modes.n_modes == n_modes and sorted(modes.planes) == ["y", "y", "z", "z"]
+    assert np.all(np.isfinite(modes.omega)) and np.all(modes.omega > 0.0)
+    assert np.all(np.diff(np.sort(modes.omega[0])) >= 0.0)
     _assert_builds(vf)
 
 
@@ -406,7 +441,24 @@ def test_mutated_files_load_or_are_refused_clearly(mutation: tuple) -> None:
     path_in_file, kind, choice = mutation
     data = mutate(BASE, path_in_file, kind, choice)
     path = write_toml(data, _TMP, "mutated.toml")
-    check_mutated_file(path)
+    result = check_mutated_file(path)
+    if must_be_refused(path_in_file, kind):
+        assert isinstance(result, VehicleFileError), (path_in_file, kind)
+
+
+@pytest.mark.parametrize("key", sorted(HUGE_IS_INVALID))
+def test_a_huge_value_in_a_bounded_field_is_refused(key: str, tmp_path: Path) -> None:
+    """Deterministic complement: 1e30 at every occurrence of each bounded field of the
+    bundled file is refused, naming the field (before the bounds, 1e30 kg/m of line
+    density or 1e30 deg/rad of gain loaded)."""
+    places = [p for p in ALL_PATHS if must_be_refused(p, "huge")
+              and [k for k in p if isinstance(k, str)][-1] == key]
+    if not places:
+        pytest.skip(f"{key} is not a number in the bundled file")
+    for place in places[:12]:
+        path = write_toml(mutate(BASE, place, "huge"), tmp_path)
+        result = check_mutated_file(path)
+        assert isinstance(result, VehicleFileError), place
 
 
 @pytest.mark.parametrize("kind", MUTATIONS)

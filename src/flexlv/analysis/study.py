@@ -129,10 +129,13 @@ class StudyResult:
 PAPER_REFERENCE = "arXiv 2309.13032"
 
 
+def _normalised(text: str) -> str:
+    return "".join(text.split()).lower()
+
+
 def _declares_paper(vehicle_file: object) -> bool:
     ref = getattr(getattr(vehicle_file, "reference", None), "paper", None)
-    norm = (lambda t: "".join(t.split()).lower())
-    return ref is not None and norm(ref) == norm(PAPER_REFERENCE)
+    return ref is not None and _normalised(ref) == _normalised(PAPER_REFERENCE)
 
 
 def study_filters(vehicle: Vehicle) -> tuple[str, ...]:

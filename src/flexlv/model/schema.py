@@ -18,6 +18,29 @@ Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 
+# Physical bounds (issue 18: nonsense values such as a line density of 1e30 kg/m loaded).
+# Each is derived from the schema's own largest vehicle, so no real vehicle comes near it:
+#: Heaviest vehicle that can lift off: 64 engines x 20,000 kN (the propulsion bounds) / g0.
+MAX_VEHICLE_MASS_KG = 64 * 20000e3 / 9.80665  # 1.3e8 kg (Saturn V: 2.9e6, Starship: 5e6)
+#: Largest cross-section, diameter 50 m (the geometry bound) [m^2].
+_MAX_AREA_M2 = 3.141592653589793 * 25.0**2
+#: Line density of the largest cross-section filled with osmium (22,590 kg/m^3, the densest
+#: element) [kg/m] (Falcon 9's heaviest band: 17,000 kg/m).
+MAX_LINE_DENSITY_KG_M = 22590.0 * _MAX_AREA_M2  # 4.4e7
+#: Propellant per tank length: the largest cross-section full of a propellant of 2,000
+#: kg/m^3 (denser than any: N2O4 1,443, LOX 1,141, solid APCP ~1,800) [kg/m].
+MAX_TANK_DENSITY_KG_M = 2000.0 * _MAX_AREA_M2  # 3.9e6
+#: Bending stiffness of a solid diamond rod (E = 1.2e12 Pa, the stiffest material) of the
+#: largest diameter, E pi D^4 / 64 [N m^2] (Falcon 9: 2.6e11).
+MAX_BENDING_STIFFNESS_NM2 = 1.2e12 * 3.141592653589793 * 50.0**4 / 64.0  # 3.7e17
+#: Attitude-loop gains [deg per rad, deg per rad/s]: at 1e5 a 1-mrad (0.06-deg) error, the
+#: size of an IMU's alignment accuracy, asks for 100 deg of command, over twice the 45-deg
+#: command limit: the loop would only switch between its limits (the paper's: 214, 115).
+MAX_LOOP_GAIN = 1.0e5
+#: Integral ratio of the PI law [1/s]: a zero above the highest flight-computer rate
+#: (10 kHz, the control bound) is beyond what the sampled law can represent.
+MAX_INTEGRAL_RATIO_PER_S = 1.0e4
+
 
 class FieldError(ValueError):
     """A consistency error raised by a model validator, about one field of the model.
@@ -56,8 +79,11 @@ class Geometry(_Section):
     reference_area_m2: Annotated[float, Field(gt=0.0, le=2000.0, allow_inf_nan=False)]
     nozzle_station_m: NonNegative
     sensor_station_m: NonNegative
-    damping_reference_length_m: Positive | None = None
-    roll_reference_length_m: Positive | None = None
+    # reference lengths of aerodynamic coefficients: at most the longest body (500 m)
+    damping_reference_length_m: Annotated[float, Field(gt=0.0, le=500.0,
+                                                       allow_inf_nan=False)] | None = None
+    roll_reference_length_m: Annotated[float, Field(gt=0.0, le=500.0,
+                                                    allow_inf_nan=False)] | None = None
 
     @model_validator(mode="after")
     def _stations_inside(self) -> Geometry:
@@ -73,7 +99,8 @@ class Geometry(_Section):
 class MassProperties(_Section):
     fuel_fraction: list[Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]] = Field(
         min_length=2)
-    mass_kg: list[Positive]
+    mass_kg: list[Annotated[float, Field(gt=0.0, le=MAX_VEHICLE_MASS_KG,
+                                         allow_inf_nan=False)]]
     cg_from_nose_mm: list[NonNegative]
     jxx_kgm2: list[Positive]
     jyy_kgm2: list[Positive]
@@ -140,7 +167,9 @@ class Actuator(_Section):
 class Aerodynamics(_Section):
     alpha_deg: list[Annotated[float, Field(ge=0.0, le=180.0, allow_inf_nan=False)]] = Field(
         min_length=2)
-    mach: list[NonNegative] = Field(min_length=1)
+    # tables beyond Mach 100 are not a launch-vehicle ascent (orbital speed is Mach ~25-30)
+    mach: list[Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)]] = Field(
+        min_length=1)
     axial_force_coefficient: list[list[Finite]]
     normal_force_coefficient: list[list[Finite]]
     center_of_pressure_from_nose_m: list[list[Finite]]
@@ -213,7 +242,8 @@ class Guidance(_Section):
     vertical_time_s: NonNegative
     pitch_start_deg: Annotated[float, Field(ge=-90.0, le=90.0, allow_inf_nan=False)]
     pitch_end_deg: Annotated[float, Field(ge=-90.0, le=90.0, allow_inf_nan=False)]
-    pitch_end_time_s: Positive
+    # at most an hour, as burn_time_s
+    pitch_end_time_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)]
     yaw_deg: Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)]
     roll_deg: Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)] = 0.0
 
@@ -225,13 +255,18 @@ class Guidance(_Section):
         return self
 
 
+_LoopGain = Annotated[float, Field(ge=-MAX_LOOP_GAIN, le=MAX_LOOP_GAIN, allow_inf_nan=False)]
+_IntegralRatio = Annotated[float, Field(ge=0.0, le=MAX_INTEGRAL_RATIO_PER_S,
+                                        allow_inf_nan=False)]
+
+
 class ChannelGains(_Section):
     """Gains of one channel: constants, or tables on ``schedule_time_s`` (gain scheduling,
     linear in time, held beyond the ends)."""
 
-    attitude_gain_deg_per_rad: Finite | list[Finite]
-    integral_ratio_per_s: NonNegative | list[NonNegative]
-    rate_gain_deg_per_rad_s: Finite | list[Finite]
+    attitude_gain_deg_per_rad: _LoopGain | list[_LoopGain]
+    integral_ratio_per_s: _IntegralRatio | list[_IntegralRatio]
+    rate_gain_deg_per_rad_s: _LoopGain | list[_LoopGain]
     schedule_time_s: list[NonNegative] | None = None
 
     @model_validator(mode="after")
@@ -274,7 +309,8 @@ class Control(_Section):
 class MassSegment(_Section):
     start_m: NonNegative
     end_m: NonNegative
-    line_density_kg_m: NonNegative
+    line_density_kg_m: Annotated[float, Field(ge=0.0, le=MAX_LINE_DENSITY_KG_M,
+                                              allow_inf_nan=False)]
 
     @model_validator(mode="after")
     def _ordered(self) -> MassSegment:
@@ -293,13 +329,17 @@ class Tank(_Section):
     def _ordered(self) -> Tank:
         if self.end_m <= self.start_m:
             raise FieldError("end_m", "end_m must be aft of start_m")
+        if self.propellant_kg / (self.end_m - self.start_m) > MAX_TANK_DENSITY_KG_M:
+            raise FieldError("propellant_kg", f"{self.propellant_kg:g} kg in "
+                             f"{self.end_m - self.start_m:g} m of tank is denser than any "
+                             "propellant filling the largest body (2,000 kg/m^3, 50 m)")
         return self
 
 
 class PointMass(_Section):
     name: str = ""
     station_m: NonNegative
-    mass_kg: Positive
+    mass_kg: Annotated[float, Field(gt=0.0, le=MAX_VEHICLE_MASS_KG, allow_inf_nan=False)]
 
 
 class Structure(_Section):
@@ -307,7 +347,8 @@ class Structure(_Section):
 
     n_elements: Annotated[int, Field(ge=4, le=2000)] = 140
     stiffness_station_m: list[NonNegative] = Field(min_length=1)
-    bending_stiffness_Nm2: list[Positive]  # noqa: N815
+    bending_stiffness_Nm2: list[Annotated[float, Field(  # noqa: N815
+        gt=0.0, le=MAX_BENDING_STIFFNESS_NM2, allow_inf_nan=False)]]
     segment: list[MassSegment] = Field(min_length=1)
     tank: list[Tank] = Field(default_factory=list)
     point_mass: list[PointMass] = Field(default_factory=list)
@@ -334,7 +375,9 @@ class Modes(_Section):
     modes_per_plane: Annotated[int, Field(ge=1, le=10)] = 2
     damping: list[Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)]] = Field(
         min_length=1)
-    shape_scale: list[Annotated[float, Field(gt=0.0, allow_inf_nan=False)]] | None = None
+    # 1/scale^2 is the mode's generalised mass relative to the beam's: above 100 a mode
+    # 1e4 times lighter than the beam model, beyond any correction (Falcon 9: 1.7, 1.8)
+    shape_scale: list[Annotated[float, Field(gt=0.0, le=100.0, allow_inf_nan=False)]] | None = None
 
     @model_validator(mode="after")
     def _consistent(self) -> Modes:
