@@ -107,14 +107,20 @@ def test_nominal_flight_loop_is_stable_everywhere_and_matches_the_margin_poles(f
     np.testing.assert_allclose(np.sort(np.abs(z)), np.sort(np.abs(poles)), atol=1e-9)
 
 
-@pytest.mark.parametrize(("name", "band"), [("notch", (0.035, 0.055)),
-                                            ("elliptic", (0.27, 0.36))])
-def test_falcon9_linear_thresholds(falcon9, name, band) -> None:
-    # independent linear analysis: notch 4.5 %, elliptic 31.4 % (measured here 4.45 % and
-    # 30.9 %, critical at the end of the burn)
+@pytest.mark.regression
+@pytest.mark.parametrize(("name", "expected"), [("notch", 0.04453125),
+                                                ("elliptic", 0.309375)])
+def test_falcon9_linear_thresholds(falcon9, name, expected) -> None:
+    """Regression: the linear analysis (no random runs: the 16 corners, every second of the
+    flight) is deterministic and its bisection grid discrete (0.6 k / 2^n to a 0.25 %
+    bracket), so the recorded thresholds are asserted exactly: notch 4.45 %, elliptic
+    30.9 %, both set at the end of the burn (165 s). The paper's Monte-Carlo values are
+    3 % and 34 % (its nonlinear runs; flexlv's nonlinear thresholds are in
+    test_verdicts.py, with the difference explained there and in docs/decisions.md #29)."""
     vf, lin = falcon9
     res = linear_robustness_threshold(vf, name, linearization=lin)
-    assert band[0] < res.threshold_fraction < band[1]
+    assert res.threshold_fraction == pytest.approx(expected, abs=1e-12)
+    assert res.critical_time_s == 165.0
     assert res.first_unstable_fraction - res.threshold_fraction <= res.tolerance + 1e-12
     assert res.critical_time_s in set(lin.times.tolist())
     assert res.critical_channel in ("pitch", "yaw")

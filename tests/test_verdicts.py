@@ -114,14 +114,36 @@ def test_margins_json_has_the_flight_loop_and_the_papers_convention(tmp_path) ->
     assert "paper's convention" in out
 
 
+# paper, end of Nonlinear Simulation and Conclusion: the elliptic filter stays stable to
+# +-34 % of modal frequency and shape variation, the double notch to +-3 %
+PAPER_THRESHOLD = {"notch": 0.03, "elliptic": 0.34}
+# flexlv's bisection from [0, 0.6] halves the bracket each level, so a threshold can only be
+# 0.6 k / 2^n: these are the values it finds (stable level, first unstable level) with 16
+# corners + 8 seeded random runs per level, recorded when the outcome classes settled
+# (docs/decisions.md #29); one run changing its verdict moves them by a bracket (>= 0.9 %)
+FLEXLV_THRESHOLD = {"notch": (0.046875, 0.05625), "elliptic": (0.35625, 0.365625)}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize(("name", "lo", "hi"), [("notch", 0.03, 0.05), ("elliptic", 0.30, 0.38)])
-def test_robustness_thresholds_linear_beside_nonlinear(falcon9, name, lo, hi) -> None:
-    # issue 12: notch within 3-5 %, elliptic within 30-38 % (paper 3 % and 34 %), the
-    # linear threshold (corner dispersions on the linear flight loop along the trajectory)
-    # within 5 points of the nonlinear one
+@pytest.mark.regression
+@pytest.mark.parametrize("name", ["notch", "elliptic"])
+def test_robustness_thresholds_linear_beside_nonlinear(falcon9, name) -> None:
+    """Regression with the paper beside it. flexlv's thresholds are exactly the recorded
+    bisection levels (the draws are seeded, the bisection grid is discrete, so the band is
+    the value itself). Against the paper: notch +-4.7 % for its 3 %, elliptic +-35.6 % for
+    its 34 %; the finding the paper draws, an elliptic tolerance an order of magnitude
+    above the notch's, is checked independently of the exact numbers in test_study. The
+    difference is what the paper does not publish (its mode shapes, actuator, sampling and
+    run count; docs/decisions.md #29). The elliptic threshold is set at the end of the
+    burn, where flexlv's control moment is largest (the linear loop at the design point
+    alone tolerates 41 %); the notch's is the same at the design point (4.45 %). The
+    linear threshold (corner dispersions on the linear flight loop along the trajectory)
+    must lie within 5 points of the nonlinear one (measured 0.2 and 4.7)."""
     res = robustness_threshold(falcon9, name, runs_per_level=8, workers=2, tolerance=0.01)
-    assert lo <= res.threshold_fraction <= hi, res.levels
+    stable, unstable = FLEXLV_THRESHOLD[name]
+    assert res.threshold_fraction == pytest.approx(stable, abs=1e-12), res.levels
+    assert res.first_unstable_fraction == pytest.approx(unstable, abs=1e-12), res.levels
+    assert abs(res.threshold_fraction - PAPER_THRESHOLD[name]) < 0.02  # 1.7 and 1.6 points
     rec = res.to_dict()
     assert rec["linear_threshold_fraction"] == pytest.approx(res.linear.threshold_fraction)
     assert abs(rec["linear_threshold_fraction"] - res.threshold_fraction) <= 0.05
