@@ -2,9 +2,11 @@
 
 Checks that the file validates and loads by name, that its nominal rigid and
 elliptic-filtered flexible flights reach burnout (156 s) with small attitude errors, that its
-beam modes are the ones its file documents, that it has two engines, and that the
-trajectory linearisation finds a design point. The figures quoted in ``titan2.toml`` are
-the ones measured here (tools/titan2_tables.py derives the file's numbers).
+beam modes are the ones its file documents (the first is a calibration target; both are
+checked against an independent solver), that it has two engines, and that the trajectory
+linearisation finds a design point. The burnout state is a marked regression: flexlv's
+numbers, not published ones. The figures quoted in ``titan2.toml`` are the ones measured
+here (tools/titan2_tables.py derives the file's numbers).
 """
 
 from __future__ import annotations
@@ -64,16 +66,38 @@ def test_mass_layout_matches_table(vf) -> None:
         assert 0.99 < lo <= hi < 1.01, (f, lo, hi)
 
 
-def test_modes_are_the_documented_ones(vf) -> None:
+@pytest.mark.calibration
+def test_first_mode_is_the_calibration_target(vf) -> None:
+    """Calibration check: the uniform EI was fitted (tools/titan2_tables.py --calibrate)
+    so that the first bending mode at 50 % fuel is 4.5 Hz (an assumption, the file's
+    [structure] comment); EI is kept to 7 digits, so 1e-6. Damping: copied from the file."""
     modes = vehicle_modes(vf, str(resolve_vehicle_path(NAME)))
     assert modes.n_modes == 4                       # 2 per plane
     assert sorted(modes.planes) == ["y", "y", "z", "z"]
     f_hz = np.sort(modes.omega[0]) / (2 * np.pi)
-    # calibrated: 4.5 Hz first mode at 50 % fuel (the file's [structure] comment), 12.2 Hz second
-    np.testing.assert_allclose(f_hz, [4.5, 4.5, 12.2, 12.2], rtol=2e-3)
+    np.testing.assert_allclose(f_hz[:2], [4.5, 4.5], rtol=1e-6)
     np.testing.assert_allclose(np.sort(modes.damping), [0.015] * 4)
     # first bending mode well above the elliptic filter's 10-rad/s passband
     assert f_hz[0] * 2 * np.pi > 2.5 * 10.0
+
+
+@pytest.mark.parametrize("fuel", [1.0, 0.5, 0.1, 0.0])
+def test_modes_match_an_independent_solver(vf, fuel: float) -> None:
+    """Independent check: the first two bending frequencies (the second, 12.2 Hz at 50 %,
+    was not fitted: it follows from the mass layout) at the reference and at unfitted fuel
+    fractions against the Rayleigh-Ritz solver of tests/beam_oracles.py. Titan's layout
+    has ten density steps, so the polynomial basis needs degree 60 (against 80 it moves
+    the frequencies by at most 2e-6; the FE gap at degree 60 is at most 3.5e-6 over the
+    table's fuel nodes): 2e-5 as for Falcon 9."""
+    from beam_oracles import ritz_modes
+    from flexlv.model.structure import beam_modes, bending_stiffness
+
+    modes, md = beam_modes(vf, fuel, n_elastic=2)
+    omega, _ = ritz_modes(md.stations, bending_stiffness(vf, md.stations), md.line_density,
+                          md.point_mass, md.point_inertia, degree=60)
+    np.testing.assert_allclose(modes.omega[2:4], omega[2:4], rtol=2e-5)
+    if fuel == 0.5:
+        assert omega[3] / (2 * np.pi) == pytest.approx(12.2, abs=0.05)  # the file's 12.2 Hz
 
 
 @pytest.mark.parametrize("rigid", [True, False], ids=["rigid", "flexible-elliptic"])
@@ -90,10 +114,28 @@ def test_nominal_flight_reaches_burnout(rigid: bool) -> None:
     # it follows the programme (90 -> 30 deg) and heads along the 72-deg azimuth
     assert s["final_euler_deg"]["pitch"] == pytest.approx(30.0, abs=MAX_PITCH_YAW_ERROR_DEG)
     assert s["final_euler_deg"]["yaw"] == pytest.approx(72.0, abs=MAX_PITCH_YAW_ERROR_DEG)
-    # a first-stage ascent: measured 83.6 km, 2.61 km/s, max q 30.9 kPa
-    assert 70e3 < s["final_altitude_m"] < 100e3
-    assert 2300.0 < s["final_speed_mps"] < 2900.0
-    assert 25e3 < s["max_qbar_pa"] < 37e3
+
+
+# flexlv's burnout state of the nominal flight (elliptic filter), as measured when recorded:
+# rigid 83.680 km, 2610.2 m/s, max q 30.995 kPa; flexible 83.674 km, 2610.2 m/s, 30.997 kPa
+BURNOUT = {"rigid": (83680.0, 2610.2, 30995.0), "flexible-elliptic": (83674.0, 2610.2, 30997.0)}
+
+
+@pytest.mark.regression
+@pytest.mark.parametrize("rigid", [True, False], ids=["rigid", "flexible-elliptic"])
+def test_burnout_state_regression(rigid: bool) -> None:
+    """Regression, not a comparison with the real vehicle: the altitude, speed and peak
+    dynamic pressure at burnout flexlv computes for titan2, recorded. They are not checked
+    against published Gemini-Titan staging conditions: the figures this file's sources
+    give (Wikipedia, the Gemini press kits' fact sheets) do not include a BECO state we
+    are sure of, and flexlv's guidance is a linear pitch programme, not Titan's. The band,
+    1e-3, is far above platform round-off and below any change of the trajectory's
+    physics (the flexible flight differs from the rigid one by 7e-5)."""
+    s = simulate(NAME, SimulationOptions(rigid=rigid, bending_filter="elliptic")).summary()
+    alt, speed, qbar = BURNOUT["rigid" if rigid else "flexible-elliptic"]
+    assert s["final_altitude_m"] == pytest.approx(alt, rel=1e-3)
+    assert s["final_speed_mps"] == pytest.approx(speed, rel=1e-3)
+    assert s["max_qbar_pa"] == pytest.approx(qbar, rel=1e-3)
 
 
 def test_linearisation_gives_a_design_point() -> None:
@@ -104,8 +146,10 @@ def test_linearisation_gives_a_design_point() -> None:
     assert 0.8 < dp["mach"] < 2.0
     up = max(p[0] for p in dp["rigid"]["poles"])
     assert 1.0 < up < 1.6
-    # the flexible TF carries the pitch-plane bending poles (4.5 and 12.2 Hz)
+    # the flexible TF carries the pitch-plane bending poles, the beam's modes (4.5 and 12.2
+    # Hz), shifted by their coupling with the rigid dynamics (measured < 1e-4): 1e-3
     w = sorted(np.hypot(re, im) for re, im in dp["flexible"]["poles"] if im > 1.0)
-    np.testing.assert_allclose(w, [2 * np.pi * 4.5, 2 * np.pi * 12.2], rtol=5e-3)
+    modes = vehicle_modes(load_vehicle(NAME))
+    np.testing.assert_allclose(w, np.sort(modes.omega[0])[[0, 2]], rtol=1e-3)
     # a positive delta_E gives a negative pitch moment: negative high-frequency gain
     assert dp["rigid"]["gain"] < 0.0 and dp["flexible"]["gain"] < 0.0
