@@ -3,13 +3,15 @@ beside flexlv's, every figure and table is written, and a second vehicle runs th
 
 from __future__ import annotations
 
+import json
 import re
+import shutil
 from pathlib import Path
 
 import pytest
 
 from flexlv.analysis.study import StudySettings, reproduce_study
-from flexlv.report.study import write_study
+from flexlv.report.study import comparison_rows, write_study
 
 FIGURES = ("bending_shapes.png", "bode_rigid_vs_flexible.png", "step_comparison.png",
            "loop_bode_comparison.png", "nichols.png", "euler_angles_notch.png",
@@ -19,6 +21,25 @@ FIGURES = ("bending_shapes.png", "bode_rigid_vs_flexible.png", "step_comparison.
 TABLES = ("inertial_data.csv", "mode_frequencies.csv", "mode_shapes.csv", "design_point.json",
           "linear_models.json", "margins_notch.json", "margins_elliptic.json", "flights.json",
           "runs.csv", "robustness_elliptic.json", "robustness_notch.json")
+
+
+# Tolerance of each numeric row of the report's paper comparison (relative to the paper's
+# value), the reason in tests/test_linearize.py and tests/test_filters.py: independent
+# rows (short-period poles: flexlv's aerodynamics, not the paper's; rigid gain: the
+# paper's mass table and thrust law), calibration rows (frequencies, residues and what
+# follows from them: the fit's error), G_E (4 printed figures).
+ROW_TOLERANCE = (
+    ("bending mode", 1e-6),                     # calibration target
+    ("TFrigid unstable pole", 0.10),            # independent
+    ("TFrigid stable pole", 0.10),              # independent
+    ("TFrigid gain", 0.01),                     # independent
+    ("TFflex high-frequency gain", 0.01),       # calibration
+    ("TFflex zero", 5e-3),                      # calibration
+    ("TFflex bending pole: wn", 1e-3),          # calibration
+    ("TFflex bending pole: zeta", 3e-3),        # copied; the TF's 2.14 is rounded (2.3e-3)
+    ("TFflex modal gain", 1e-4),                # calibration
+    ("G_E", 5e-4),                              # independent (scipy's ellip), 4 figures
+)
 
 
 @pytest.mark.slow
@@ -32,9 +53,20 @@ def test_quick_falcon9_study_report(tmp_path: Path) -> None:
     assert text.count("data:image/png;base64,") >= len(FIGURES)
     assert not re.search(r'src="(?!data:)', text)
     # the paper's numbers stand beside flexlv's (Eqs. TFrigid, TFflex, G_E, thresholds)
-    for paper_number in ("0.4067", "-0.4557", "-0.017725", "-0.0142", "193.4", "0.69201",
-                         "760.8", "34 %", "3 %"):
-        assert paper_number in text, paper_number
+    assert "The paper's numbers beside flexlv's" in text
+    # ... and flexlv's column agrees with them to what each comparison supports; the paper
+    # column is the report's constant, so only flexlv's column can fail
+    rows = [r for r in comparison_rows(res)
+            if isinstance(r[1], float | int) and isinstance(r[2], float | int)]
+    assert len(rows) >= 20
+    for quantity, ref, mine, _ in rows:
+        tol = next((t for prefix, t in ROW_TOLERANCE if quantity.startswith(prefix)), None)
+        assert tol is not None, f"no stated tolerance for the report row {quantity!r}"
+        assert mine == pytest.approx(ref, rel=tol), quantity
+    # the JSON the report is written from holds the same design point
+    dp = json.loads((tmp_path / "design_point.json").read_text())
+    assert dp["t_s"] == res.linearization.design_point()["t_s"]
+    assert dp["rigid"]["gain"] == pytest.approx(-0.017725, rel=0.01)
     # the study's verdicts (the paper's findings)
     assert res.flights["elliptic"].status == "ok" and res.flights["notch"].status == "ok"
     assert res.flights["none"].status != "ok"
@@ -62,3 +94,22 @@ def test_second_vehicle_runs_through_reproduce_quick(tmp_path: Path) -> None:
     assert "The paper's numbers beside flexlv's" not in text  # Falcon 9 only
     for name in FIGURES + TABLES:
         assert (tmp_path / name).exists(), name
+
+
+def test_paper_comparison_follows_the_vehicle_files_flag(tmp_path: Path) -> None:
+    """The report's paper comparison is chosen by the file's ``[reference] paper`` flag, not
+    by the vehicle's name: the bundled Falcon 9 by name and a copy of it by path both
+    declare it; titan2, and the copy with the flag removed, do not."""
+    from flexlv.analysis.study import _declares_paper
+    from flexlv.model.vehicle import load_vehicle, resolve_vehicle_path
+
+    assert _declares_paper(load_vehicle("falcon9"))
+    copy = tmp_path / "my_rocket.toml"
+    shutil.copy(resolve_vehicle_path("falcon9"), copy)
+    assert _declares_paper(load_vehicle(copy))
+    assert not _declares_paper(load_vehicle("titan2"))
+    text = copy.read_text(encoding="utf-8")
+    assert 'paper = "arXiv 2309.13032"' in text
+    copy.write_text(text.replace('paper = "arXiv 2309.13032"', 'paper = "another paper"'),
+                    encoding="utf-8")
+    assert not _declares_paper(load_vehicle(copy))
