@@ -282,14 +282,18 @@ def raw(rst: str) -> dict[str, Any]:
     result = read_binary(rst)
     z = np.round(result.mesh.nodes[:, 2], 6)
     st, inv, cnt = np.unique(z, return_inverse=True, return_counts=True)
-    means, peaks = [], []
+    means, peaks, fractions = [], [], []
     for i in range(result.nsets):
         nodes, d = result.nodal_solution(i)
         assert np.array_equal(nodes, result.mesh.nnum)
         means.append(np.column_stack([np.bincount(inv, d[:, j]) / cnt for j in range(3)]))
         peaks.append(np.max(np.abs(d)))
+        # lateral fraction by its definition (modes_io docs): the squared station means of
+        # the two lateral components over the station means of the squared displacement
+        lateral = np.sum(means[-1][:, :2] ** 2)
+        fractions.append(lateral / np.sum(np.bincount(inv, np.sum(d**2, axis=1)) / cnt))
     return {"freq": np.asarray(result.time_values), "stations": st, "means": means,
-            "peaks": peaks}
+            "peaks": peaks, "fractions": np.asarray(fractions)}
 
 
 @pytest.fixture(scope="module")
@@ -316,9 +320,13 @@ def test_ansys_frequencies_and_classification(imported, raw: dict[str, Any]) -> 
     print("lateral fractions of the kept modes:", fractions)
     assert [m.frequency_hz for m in imported] == raw["freq"][[0, 1, 3, 4]].tolist()
     # bending of this stubby 1 x 1 x 5 column: the rest of the energy is the axial motion
-    # of the rotating sections (zero mean over a section); observed 0.816 and 0.719
+    # of the rotating sections (zero mean over a section): 0.8163 and 0.7187. Reference:
+    # the fraction computed by its definition from the reader's raw nodal solution (the
+    # raw fixture); the same sums in another order, so round-off: 1e-9 (the file's single
+    # precision is in both)
+    np.testing.assert_allclose([m.lateral_fraction for m in imported],
+                               raw["fractions"][[0, 1, 3, 4]], rtol=1e-9)
     for m in imported:
-        assert 0.7 < m.lateral_fraction < 0.9
         assert m.damping == 0.02
     assert imported[0].lateral_fraction == pytest.approx(imported[1].lateral_fraction)
 
