@@ -212,7 +212,9 @@ def test_bundled_vehicle_builds(name: str, n_modes: int) -> None:
     modes = vehicle_modes(vf, str(resolve_vehicle_path(name)))
     assert modes.n_modes == n_modes and sorted(modes.planes) == ["y", "y", "z", "z"]
     assert np.all(np.isfinite(modes.omega)) and np.all(modes.omega > 0.0)
-    assert np.all(np.diff(np.sort(modes.omega[0])) >= 0.0)
+    # mode order y1, z1, y2, z2: each pair equal (axisymmetric), the second above the first
+    w = modes.omega[0]
+    assert w[0] == w[1] and w[2] == w[3] and w[2] > 1.5 * w[0]
     _assert_builds(vf)
 
 
