@@ -1,5 +1,6 @@
-"""Test configuration: CI runs the property tests derandomised (reproducible), local runs
-keep exploring new examples."""
+"""Test configuration: with ``CI`` set the property tests run derandomised (reproducible);
+``make test`` and ``.ci/run`` set ``CI=1`` themselves, so a CI run does not depend on its
+runner setting it. A bare ``pytest`` keeps exploring new examples."""
 
 from __future__ import annotations
 
