@@ -40,9 +40,10 @@ def test_textbook_roots() -> None:
 @pytest.mark.parametrize("n_elements", [20, 70])
 def test_uniform_free_free_beam_matches_textbook(n_elements: int) -> None:
     """Hermite-cubic elements with consistent mass over-estimate an eigenvalue by
-    ``(beta h)^4 / 720`` to leading order (Strang & Fix, An Analysis of the Finite Element
-    Method, sec. 6.3; the error is O(h^{2(k+1-m)}) = h^4 for cubics, m = 2), so beta L is
-    high by a quarter of that, ``(beta h)^4 / 2880``. The computed error must be that
+    O(h^{2(k+1-m)}) = O(h^4) (cubics, k = 3, for the 4th-order beam operator, m = 2;
+    Strang & Fix, An Analysis of the Finite Element Method, ch. 6), with the leading term
+    ``(beta h)^4 / 720`` for the uniform free-free beam, so beta L is high by a quarter of
+    that, ``(beta h)^4 / 2880``. The computed error must be that
     prediction to 5 % (the next term is O(h^6)), plus 2e-8 of round-off (the eigenvalues
     are ~1e8 times the smallest rigid-body residue): this pins the convergence order, not
     just a bound."""
@@ -83,8 +84,9 @@ def test_modes_are_mass_normalised() -> None:
 def test_sample_reproduces_nodal_values_and_interpolates_cubically() -> None:
     """At a node ``sample`` returns the nodal values; between nodes it must be the cubic
     Hermite interpolant of the element (w = H1 w_i + l H2 t_i + H3 w_j + l H4 t_j with
-    H1 = 1 - 3x^2 + 2x^3, H2 = x - 2x^2 + x^3, H3 = 3x^2 - 2x^3, H4 = x^3 - x^2; Cook et
-    al., Concepts and Applications of FEA, sec. 2.4), written out here independently, and
+    H1 = 1 - 3x^2 + 2x^3, H2 = x - 2x^2 + x^3, H3 = 3x^2 - 2x^3, H4 = x^3 - x^2, the
+    beam element's shape functions in any FE text, e.g. Cook, Malkus & Plesha, Concepts
+    and Applications of Finite Element Analysis), written out here independently, and
     its derivative. A check at a node alone would pass for linear interpolation too."""
     s = np.linspace(0.0, 10.0, 11)
     modes = free_free_modes(s, np.full(10, 1e6), np.full(10, 10.0), n_modes=4)
