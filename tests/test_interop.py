@@ -96,3 +96,17 @@ def test_version_json_and_strict(tmp_path: Path) -> None:
                                     "--strict", "--json", "--out", str(tmp_path / "bad"))
     assert code == 1, err
     assert json.loads(out)["status"] != "ok"
+
+
+def test_importing_the_plots_leaves_the_backend_alone() -> None:
+    # issue 16: every plots module called matplotlib.use("Agg") when imported, switching a
+    # notebook user's backend; the CLI chooses Agg at its own entry point instead
+    import subprocess
+    import sys
+
+    code = ("import matplotlib; matplotlib.use('svg'); import flexlv.plots.flight, "
+            "flexlv.plots.campaign, flexlv.plots.control, flexlv.plots.linear, "
+            "flexlv.plots.modes, flexlv.report.study; print(matplotlib.get_backend())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "svg"

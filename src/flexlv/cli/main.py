@@ -786,6 +786,11 @@ def vehicles() -> None:
 
 def main() -> None:
     """Entry point: run the app, turning input errors into exit status 2."""
+    import matplotlib
+
+    # the command line writes figures to files: a non-interactive backend, chosen here at
+    # the edge (the plots modules leave a notebook's or an application's backend alone)
+    matplotlib.use("Agg")
     try:
         app(standalone_mode=True)
     except FlexlvInputError as exc:

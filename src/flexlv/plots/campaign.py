@@ -5,16 +5,13 @@ from __future__ import annotations
 
 import itertools
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from flexlv.core.outputs import METRIC_NAMES  # noqa: E402
-from flexlv.flight.outcome import Outcome  # noqa: E402
+from flexlv.core.outputs import METRIC_NAMES
+from flexlv.flight.outcome import Outcome
 
 #: Columns of a runs table that are not dispersed factors: identity, outcome (every field
 #: of :class:`~flexlv.flight.outcome.Outcome`), step and metrics.

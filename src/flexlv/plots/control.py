@@ -6,16 +6,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from flexlv.analysis.control_design import LoopAnalysis  # noqa: E402
-from flexlv.analysis.margins import frequency_grid, loop_response  # noqa: E402
+from flexlv.analysis.control_design import LoopAnalysis
+from flexlv.analysis.margins import frequency_grid, loop_response
 
 
 def _label(a: LoopAnalysis) -> str:

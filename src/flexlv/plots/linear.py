@@ -2,14 +2,11 @@
 
 from __future__ import annotations
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from flexlv.analysis.linearize import TrajectoryLinearization  # noqa: E402
+from flexlv.analysis.linearize import TrajectoryLinearization
 
 
 def _freqresp(rec: dict, w: np.ndarray) -> np.ndarray:

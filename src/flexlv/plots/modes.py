@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import matplotlib
+import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from flexlv.analysis.modal import ModalAnalysisResult  # noqa: E402
+from flexlv.analysis.modal import ModalAnalysisResult
 
 
 def plot_bending_shapes(res: ModalAnalysisResult, title: str = "") -> Figure:
