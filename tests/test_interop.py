@@ -110,3 +110,24 @@ def test_importing_the_plots_leaves_the_backend_alone() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "svg"
+
+
+def test_every_commands_help_renders_without_glitches() -> None:
+    # issue 16: "<str>" for --filter, "( and [] tables)" (rich ate "[campaign]"), a
+    # Falcon-9-only "(165 s)" default; every command's help is rendered and read here
+    from typer.testing import CliRunner
+
+    from flexlv.cli.main import app
+
+    runner = CliRunner()
+    commands = [c.name or c.callback.__name__ for c in app.registered_commands]
+    assert {"simulate", "montecarlo", "linearize", "robustness", "reproduce"} <= set(commands)
+    for name in commands:
+        res = runner.invoke(app, [name, "--help"], terminal_width=200)
+        assert res.exit_code == 0, (name, res.output)
+        text = res.output
+        assert "Usage" in text and "--help" in text, name
+        for glitch in ("<str>", "( and", "[] tables", "(165 s)", "None"):
+            assert glitch not in text, (name, glitch)
+    res = runner.invoke(app, ["--help"], terminal_width=200)
+    assert "--version" in res.output and "130" in res.output

@@ -22,15 +22,19 @@ from flexlv.report.jsonfile import json_text
 app = typer.Typer(
     name="flexlv",
     help="Flight dynamics and attitude control of flexible launch vehicles.",
+    epilog="Exit status: 0 done; 1 with --strict when a flight or a run does not end ok; "
+    "2 bad input (one line naming the file, field or option); 130 interrupted (every "
+    "finished run kept).",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
 )
 err_console = Console(stderr=True, soft_wrap=True)
 console = Console(soft_wrap=True)
 
 VehicleOpt = Annotated[str, typer.Option(
-    "--vehicle", "-v", help="Bundled vehicle name (e.g. falcon9) or path of a vehicle TOML file.")]
+    "--vehicle", "-v", metavar="NAME|FILE",
+    help="Bundled vehicle name (e.g. falcon9) or path of a vehicle TOML file.")]
 OutOpt = Annotated[Path, typer.Option("--out", "-o", help="Output folder (created if missing).")]
 JsonOpt = Annotated[bool, typer.Option(
     "--json", help="Print one JSON object (the summary and the output folder) on stdout "
@@ -214,12 +218,14 @@ def simulate(
         "--wind-knots", help="Constant wind \\[knots] along north and the same along east "
         "(the paper: 10). Default: the vehicle file's wind.")] = None,
     t_final: Annotated[float | None, typer.Option(
-        "--t-final", help="End time \\[s]. Default: end of the fuel schedule (165 s).")] = None,
+        "--t-final", help="End time \\[s]. Default: the end of the vehicle's fuel "
+        "schedule.")] = None,
     substeps: Annotated[int | None, typer.Option(
         "--substeps", min=1, max=100,
         help="Plant RK4 steps per flight-computer period. Default: chosen for accuracy on "
         "the fastest dynamics (bending modes, servo): omega h <= 0.4.")] = None,
-    bending_filter: Annotated[str, typer.Option("--filter", help=FILTER_HELP)] = "elliptic",
+    bending_filter: Annotated[str, typer.Option(
+        "--filter", metavar="NAME", help=FILTER_HELP)] = "elliptic",
     as_json: JsonOpt = False,
     strict: StrictOpt = False,
 ) -> None:
@@ -326,7 +332,8 @@ def linearize(
     overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
     times: Annotated[str | None, typer.Option(
-        "--times", help="Comma-separated linearisation times [s]. Default: every second "
+        "--times", metavar="T1,T2,...", help="Comma-separated linearisation times \\[s]. "
+        "Default: every second "
         "from 1 s to the end of the burn.")] = None,
 ) -> None:
     """Linear pitch models along the trajectory and the design point (transfer functions
@@ -382,7 +389,8 @@ def analyze(
     overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
     bending_filter: Annotated[str, typer.Option(
-        "--filter", help=FILTER_HELP + " Its margins go to margins.json; the comparison "
+        "--filter", metavar="NAME",
+        help=FILTER_HELP + " Its margins go to margins.json; the comparison "
         "plots show notch and elliptic (and this one).")] = "elliptic",
     flights: Annotated[bool, typer.Option(
         "--flights/--no-flights", help="Also fly the nonlinear flight with wind for each "
@@ -477,7 +485,10 @@ def _campaign_spec(vehicle: str, bending_filter: str, runs: int, spread: float |
         return CampaignSpec.from_toml(campaign)
     v = _prepare(vehicle)  # bad vehicle input -> one message, exit 2
     filt = _filter(v, bending_filter)
-    if spread is None or not (0.0 <= spread < 1.0):
+    if spread is None:
+        _fail("--spread is required without --campaign: give the relative modal variation "
+              "in [0, 1) (0.34 = +-34 %)")
+    if not (0.0 <= spread < 1.0):
         _fail(f"--spread {spread}: give the relative modal variation in [0, 1) (0.34 = +-34 %)"
               " or a --campaign file")
     try:
@@ -492,18 +503,21 @@ def montecarlo(
     out: OutOpt,
     overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
-    bending_filter: Annotated[str, typer.Option("--filter", help=FILTER_HELP)] = "elliptic",
+    bending_filter: Annotated[str, typer.Option(
+        "--filter", metavar="NAME", help=FILTER_HELP)] = "elliptic",
     runs: Annotated[int, typer.Option("--runs", min=1, max=10_000_000,
                                       help="Number of runs.")] = 100,
     spread: Annotated[float | None, typer.Option(
-        "--spread", help="The paper's campaign: modal frequencies and mode shapes uniform "
-        "within +-spread (relative, 0.34 = +-34 %), corners of the box first.")] = None,
+        "--spread", help="Required unless --campaign. The paper's campaign: modal frequencies "
+        "and mode shapes uniform within +-spread (relative, 0.34 = +-34 %), corners of the "
+        "box first.")] = None,
     seed: Annotated[int, typer.Option("--seed", min=0, help="Campaign seed (>= 0); run i "
                                       "uses the stream (seed, i).")] = 0,
     workers: Annotated[int | None, typer.Option(
         "--workers", min=1, help="Local worker processes (default: all cores).")] = None,
     scheduler: Annotated[str | None, typer.Option(
-        "--scheduler", help="Dask scheduler address: run on that cluster (tls://HOST:PORT "
+        "--scheduler", metavar="ADDRESS",
+        help="Dask scheduler address: run on that cluster (tls://HOST:PORT "
         "with --tls-ca/--tls-cert/--tls-key; tcp:// is clear text: loopback or a network "
         "you trust, docs/campaigns.md Security).")] = None,
     tls_ca: TlsCaOpt = None,
@@ -512,7 +526,7 @@ def montecarlo(
     resume: Annotated[bool, typer.Option(
         "--resume", help="Continue the interrupted campaign in --out (same options).")] = False,
     campaign: Annotated[Path | None, typer.Option(
-        "--campaign", help="Campaign TOML ([campaign] and [[dispersion]] tables) instead of "
+        "--campaign", help="Campaign TOML (\\[campaign] and \\[\\[dispersion]] tables) instead of "
         "--filter/--runs/--spread/--seed.")] = None,
     envelope_runs: Annotated[int, typer.Option(
         "--envelope-runs", min=0, help="Stable runs re-flown for the error-envelope plot.")
@@ -636,7 +650,8 @@ def robustness(
     out: OutOpt,
     overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
-    bending_filter: Annotated[str, typer.Option("--filter", help=FILTER_HELP)] = "elliptic",
+    bending_filter: Annotated[str, typer.Option(
+        "--filter", metavar="NAME", help=FILTER_HELP)] = "elliptic",
     runs_per_level: Annotated[int, typer.Option(
         "--runs-per-level", min=0, help="Random runs per level, besides the 16 corners of "
         "the box.")] = 16,
@@ -650,7 +665,8 @@ def robustness(
     workers: Annotated[int | None, typer.Option(
         "--workers", min=1, help="Local worker processes (default: all cores).")] = None,
     scheduler: Annotated[str | None, typer.Option(
-        "--scheduler", help="Dask scheduler address (tls://HOST:PORT with --tls-ca/"
+        "--scheduler", metavar="ADDRESS",
+        help="Dask scheduler address (tls://HOST:PORT with --tls-ca/"
         "--tls-cert/--tls-key, or tcp://HOST:PORT on a network you trust).")] = None,
     tls_ca: TlsCaOpt = None,
     tls_cert: TlsCertOpt = None,
