@@ -208,6 +208,14 @@ def _actuated(model: LinearModel, elements: LoopElements) -> tuple[np.ndarray, .
     Aa[n + 1, n + 1] = -2.0 * elements.actuator_zeta * wn
     Ba = np.zeros((n + 2, 1))
     Ba[n + 1, 0] = wn**2
+    E = getattr(model, "E", None)
+    if E is not None:
+        # tail-wags-dog: the plant feels the servo's acceleration
+        # delta'' = wn^2 (u - delta) - 2 zeta wn delta'
+        e = np.asarray(E, float)[:, 0]
+        Aa[:n, n] += -wn**2 * e
+        Aa[:n, n + 1] += -2.0 * elements.actuator_zeta * wn * e
+        Ba[:n, 0] += wn**2 * e
     Ca = np.hstack([C, np.zeros((C.shape[0], 2))])
     return Aa, Ba, Ca
 

@@ -73,6 +73,9 @@ class LinearModel:
     states: tuple[str, ...]
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
+    #: Tail-wags-dog input matrix of a model without actuator states: ``x' = A x + B u +
+    #: E u''`` (the engines' inertial reaction to the gimbal acceleration); None without.
+    E: np.ndarray | None = field(default=None, repr=False)
 
     def subsystem(self, states: list[str], inputs: list[str], outputs: list[str]
                   ) -> LinearModel:
@@ -81,9 +84,31 @@ class LinearModel:
         si = [self.states.index(s) for s in states]
         ii = [self.inputs.index(s) for s in inputs]
         oi = [self.outputs.index(s) for s in outputs]
+        E = None if self.E is None else self.E[np.ix_(si, ii)]
         return LinearModel(t=self.t, A=self.A[np.ix_(si, si)], B=self.B[np.ix_(si, ii)],
                            C=self.C[np.ix_(oi, si)], D=self.D[np.ix_(oi, ii)],
-                           states=tuple(states), inputs=tuple(inputs), outputs=tuple(outputs))
+                           states=tuple(states), inputs=tuple(inputs), outputs=tuple(outputs),
+                           E=E)
+
+    def transfer_function(self, input_index: int = 0, output_index: int = 0):
+        """SISO ``(num, den)`` from one input to one output, descending powers of s,
+        including the tail-wags-dog term ``C (sI - A)^-1 E s^2`` when the model has one
+        (then the transfer function is biproper)."""
+        import control
+
+        def tf(Bcol):
+            sys = control.ss2tf(control.ss(self.A, Bcol, self.C[output_index:output_index + 1],
+                                           self.D[output_index:output_index + 1,
+                                                  input_index:input_index + 1]))
+            return (np.atleast_1d(np.squeeze(sys.num[0][0])),
+                    np.atleast_1d(np.squeeze(sys.den[0][0])))
+
+        num, den = tf(self.B[:, input_index:input_index + 1])
+        if self.E is not None:
+            num_e, den_e = tf(self.E[:, input_index:input_index + 1])
+            num_e = num_e * (den[0] / den_e[0]) if den_e.shape == den.shape else num_e
+            num = np.polyadd(num, np.polymul(num_e, [1.0, 0.0, 0.0]))
+        return num, den
 
     def poles(self) -> np.ndarray:
         """Eigenvalues of A [1/s]."""
@@ -114,8 +139,9 @@ def _reduce(xdot: np.ndarray) -> np.ndarray:
     return np.concatenate([xdot[:IX_QUAT], np.zeros(3), xdot[IX_QUAT + 4 :]])
 
 
-def state_names(n_engines: int, n_modes: int) -> tuple[str, ...]:
-    """Names of the minimal linear-model states."""
+def state_names(n_engines: int, n_modes: int, n_slosh: int = 0) -> tuple[str, ...]:
+    """Names of the minimal linear-model states (slosh element ``k``: ``slosh{k}_y_m``,
+    ``slosh{k}_z_m``, then their rates)."""
     names = ["north_m", "east_m", "down_m", "u_mps", "v_mps", "w_mps",
              "dtheta_x_rad", "dtheta_y_rad", "dtheta_z_rad", "p_radps", "q_radps", "r_radps"]
     for i in range(n_engines):
@@ -124,6 +150,8 @@ def state_names(n_engines: int, n_modes: int) -> tuple[str, ...]:
         names += [f"mu{i}_rate_radps", f"eta{i}_rate_radps"]
     names += [f"xi{k + 1}" for k in range(n_modes)]
     names += [f"xi{k + 1}_rate" for k in range(n_modes)]
+    names += [f"slosh{k + 1}_{ax}{suffix}" for suffix in ("_m", "_rate_mps")
+              for ax in ("y", "z") for k in range(n_slosh)]
     return tuple(names)
 
 
@@ -156,6 +184,14 @@ def linearize_point(p: VehicleParams, allocation: np.ndarray, t: float, x0: np.n
         rates, true attitude.
     """
     n_eng = p.engine_lambda.shape[0]
+    twd = p.engine_moving_mass > 0.0 or p.engine_inertia > 0.0
+    E = None
+    if twd and not actuator:
+        # gimbals following the command: the reaction to the gimbal acceleration becomes
+        # the E u'' term, measured as the change of the command column it causes through
+        # the servo's acceleration (wn^2 per unit command); the rest without it
+        p_on = p
+        p = p._replace(engine_moving_mass=0.0, engine_inertia=0.0, engine_cg_offset=0.0)
     nf = p.n_modes
     n = x0.shape[0] - 1
     f0 = derivatives(t, x0, u0, p)
@@ -183,7 +219,19 @@ def linearize_point(p: VehicleParams, allocation: np.ndarray, t: float, x0: np.n
         Bu[:, j] = (_reduce(derivatives(t, x0, u0 + du, p))
                     - _reduce(derivatives(t, x0, u0 - du, p))) / (2 * eps)
         Bu[ia : ia + 3, j] = 0.0
-    names = list(state_names(n_eng, nf))
+    if twd and not actuator:
+        Eu = np.zeros((n, 2 * n_eng))
+        for j in range(2 * n_eng):
+            du = np.zeros(2 * n_eng)
+            du[j] = eps
+            on = (_reduce(derivatives(t, x0, u0 + du, p_on))
+                  - _reduce(derivatives(t, x0, u0 - du, p_on))) / (2 * eps)
+            Eu[:, j] = (on - Bu[:, j]) / (p.act_wn ** 2)
+        Eu[ia : ia + 3, :] = 0.0
+        # the servo's own rows are not plant rows
+        Eu[IX_GIMBAL - 1 : IX_GIMBAL - 1 + 4 * n_eng, :] = 0.0
+        E = Eu @ allocation
+    names = list(state_names(n_eng, nf, p.n_slosh))
     ig = IX_GIMBAL - 1  # minimal-state index of the first gimbal angle
     if actuator:
         B = Bu @ allocation
@@ -193,6 +241,8 @@ def linearize_point(p: VehicleParams, allocation: np.ndarray, t: float, x0: np.n
         keep = [k for k in range(n) if not (ig <= k < ig + 4 * n_eng)]
         A = A[np.ix_(keep, keep)]
         B = B[keep]
+        if E is not None:
+            E = E[keep]
         names = [names[k] for k in keep]
     del f0
     ns = len(names)
@@ -220,7 +270,8 @@ def linearize_point(p: VehicleParams, allocation: np.ndarray, t: float, x0: np.n
                "q_meas_radps", "r_meas_radps", "roll_true_rad", "pitch_true_rad",
                "yaw_true_rad")
     return LinearModel(t=t, A=A, B=B, C=C, D=np.zeros((9, 3)), states=tuple(names),
-                       inputs=("delta_a_rad", "delta_e_rad", "delta_r_rad"), outputs=outputs)
+                       inputs=("delta_a_rad", "delta_e_rad", "delta_r_rad"), outputs=outputs,
+                       E=E)
 
 
 def _plane_modes(planes: tuple[str, ...], plane: str) -> list[str]:
@@ -229,19 +280,33 @@ def _plane_modes(planes: tuple[str, ...], plane: str) -> list[str]:
             for name in (f"xi{k + 1}", f"xi{k + 1}_rate")]
 
 
-def pitch_channel(model: LinearModel, planes: tuple[str, ...]) -> LinearModel:
+def _plane_slosh(model: LinearModel, axis: str) -> list[str]:
+    """Slosh states (displacement, then rate) along body ``axis`` ("y" or "z")."""
+    return ([s for s in model.states if s.startswith("slosh") and s.endswith(f"_{axis}_m")]
+            + [s for s in model.states if s.startswith("slosh")
+               and s.endswith(f"_{axis}_rate_mps")])
+
+
+def pitch_channel(model: LinearModel, planes: tuple[str, ...], *, slosh: bool = True
+                  ) -> LinearModel:
     """Pitch channel (the paper's decoupling): body w, q, pitch attitude and the bending
-    modes in the pitch (z) plane; input delta_E, outputs measured and true pitch and the
+    modes in the pitch (z) plane, and the slosh masses moving along body z (if the model
+    has them and ``slosh``); input delta_E, outputs measured and true pitch and the
     measured pitch rate."""
-    return model.subsystem(["w_mps", "q_radps", "dtheta_y_rad", *_plane_modes(planes, "z")],
+    extra = _plane_slosh(model, "z") if slosh else []
+    return model.subsystem(["w_mps", "q_radps", "dtheta_y_rad", *_plane_modes(planes, "z"),
+                            *extra],
                            ["delta_e_rad"], ["pitch_meas_rad", "pitch_true_rad", "q_meas_radps"])
 
 
-def yaw_channel(model: LinearModel, planes: tuple[str, ...]) -> LinearModel:
-    """Yaw channel: body v, r, yaw attitude and the bending modes in the yaw (y) plane;
-    input delta_R, outputs measured and true yaw (body-axis rotations) and the measured
-    yaw rate."""
-    return model.subsystem(["v_mps", "r_radps", "dtheta_z_rad", *_plane_modes(planes, "y")],
+def yaw_channel(model: LinearModel, planes: tuple[str, ...], *, slosh: bool = True
+                ) -> LinearModel:
+    """Yaw channel: body v, r, yaw attitude and the bending modes in the yaw (y) plane and
+    the slosh masses moving along body y; input delta_R, outputs measured and true yaw
+    (body-axis rotations) and the measured yaw rate."""
+    extra = _plane_slosh(model, "y") if slosh else []
+    return model.subsystem(["v_mps", "r_radps", "dtheta_z_rad", *_plane_modes(planes, "y"),
+                            *extra],
                            ["delta_r_rad"], ["yaw_meas_rad", "yaw_true_rad", "r_meas_radps"])
 
 
@@ -375,6 +440,13 @@ class TrajectoryLinearization:
         return pd.DataFrame(rows)
 
 
+def with_modes_at_rest(x_rigid: np.ndarray, p: VehicleParams) -> np.ndarray:
+    """A state of the rigid plant (no modal states) extended by ``p``'s bending modes at
+    zero deflection; the slosh states, which follow the modal block, are kept."""
+    ix = IX_GIMBAL + 4 * p.engine_lambda.shape[0]
+    return np.concatenate([x_rigid[:ix], np.zeros(2 * p.n_modes), x_rigid[ix:]])
+
+
 def linearize_trajectory(vehicle, times: np.ndarray | None = None) -> TrajectoryLinearization:
     """Frozen-time channel models along the nominal (rigid) trajectory and the design point.
 
@@ -421,7 +493,7 @@ def linearize_trajectory(vehicle, times: np.ndarray | None = None) -> Trajectory
     pitch, yaw, roll, cp, cy, cr, poles, max_re = [], [], [], [], [], [], [], []
     for k, t in zip(idx, times, strict=True):
         # the modes are linearised about zero deflection on the rigid trajectory
-        x = np.concatenate([nominal.states[k], np.zeros(2 * p.n_modes)])
+        x = with_modes_at_rest(nominal.states[k], p)
         lm = linearize_point(p, fcp.allocation, float(t), x, nominal.commands[k],
                              actuator=False)
         pitch.append(pitch_channel(lm, planes))
@@ -430,12 +502,12 @@ def linearize_trajectory(vehicle, times: np.ndarray | None = None) -> Trajectory
         cp.append(pitch_coefficients(p, fcp.allocation, float(t), x, planes))
         cy.append(yaw_coefficients(p, fcp.allocation, float(t), x, planes))
         cr.append(roll_coefficients(p, fcp.allocation, float(t), x))
-        pl = pitch_channel(lm, ()).poles()
+        pl = pitch_channel(lm, (), slosh=False).poles()
         poles.append(pl)
         max_re.append(float(np.max(pl.real)))
     max_re = np.asarray(max_re)
     d = int(np.argmax(max_re))
-    rigid = pitch_channel(pitch[d], ())
+    rigid = pitch_channel(pitch[d], (), slosh=False)
     flex = pitch[d]
     per_deg = DEG  # transfer functions per degree of delta_E, as the paper's
     rec_r = _tf_record(control.ss(rigid.A, rigid.B, rigid.C[0:1], 0), per_deg)

@@ -256,7 +256,7 @@ def initial_conditions(p: VehicleParams, fcp: FlightComputerParams) -> tuple[np.
     """Plant state and flight-computer state at lift-off: at rest on the pad, on the
     reference attitude, engines centred."""
     n_eng = p.engine_lambda.shape[0]
-    x0 = np.zeros(state_size(n_eng, p.n_modes))
+    x0 = np.zeros(state_size(n_eng, p.n_modes, p.n_slosh))
     x0[IX_QUAT : IX_QUAT + 4] = guidance_quaternion(0.0, fcp)
     z0 = np.zeros(flight_computer_state_size(fcp))
     return x0, z0

@@ -12,7 +12,15 @@ from numba import njit
 
 from flexlv.core.atmosphere import us1976
 from flexlv.core.interpolation import bilinear, grid_index
-from flexlv.core.params import IX_GIMBAL, IX_OMEGA, IX_POS, IX_QUAT, IX_VEL, VehicleParams
+from flexlv.core.params import (
+    IX_GIMBAL,
+    IX_OMEGA,
+    IX_POS,
+    IX_QUAT,
+    IX_VEL,
+    ROTATION_VARIABLE_MASS,
+    VehicleParams,
+)
 from flexlv.core.rotations import dcm_tuple, quat_multiply
 
 
@@ -247,6 +255,282 @@ def propulsion_loads(gimbals: np.ndarray, xi: np.ndarray, thrust: float, xcg: fl
 
 
 @njit(cache=True, inline="always")
+def mass_flow_rate(f: float, fdot: float, fn: np.ndarray, mass: np.ndarray) -> float:
+    """Propellant mass flow leaving the vehicle [kg/s] (positive while burning).
+
+    ``-dm/dt`` of the piecewise-linear mass table of :func:`mass_properties`: the slope
+    ``dm/df`` [kg] of the interval holding ``f`` times the fuel-fraction rate ``fdot``
+    [1/s]; zero outside the table (held) and once the schedule ends.
+    """
+    i, _ = grid_index(fn, f)
+    inside = fn[0] <= f <= fn[fn.shape[0] - 1]
+    if not inside:
+        return 0.0
+    return -fdot * (mass[i + 1] - mass[i]) / (fn[i + 1] - fn[i])
+
+
+@njit(cache=True, inline="always")
+def jet_damping_moment(omega: tuple, mdot_engine: float, cos_lam: np.ndarray,
+                       sin_lam: np.ndarray, radius: np.ndarray, gimbal_station: float,
+                       xcg: float):
+    """Jet-damping moment of the exhaust about the CG in body axes [N m].
+
+    Thomson, *Introduction to Space Dynamics* (1961), Ch. 9 (variable-mass bodies), and
+    Eke & Mao (2000), for a body whose mass leaves through its nozzles: the flow carries
+    out the angular momentum ``mdot r_e x (omega x r_e)`` of the matter it takes, so
+    ``M_jd = - sum_i mdot_i r_i x (omega x r_i) = - sum_i mdot_i (|r_i|^2 omega -
+    r_i (r_i . omega))`` with ``r_i`` the exit of engine ``i`` relative to the CG
+    (the gimbal position of Eq. ContForces; docs/theory.md derives it).
+
+    Parameters
+    ----------
+    omega : tuple of 3 float
+        Body angular velocity [rad/s].
+    mdot_engine : float
+        Mass flow of each engine [kg/s].
+    cos_lam, sin_lam, radius : ndarray
+        Engine angular positions (cos, sin) and radii [m].
+    gimbal_station, xcg : float
+        Nozzle station and CG station from the nose [m].
+    """
+    Mx = My = Mz = 0.0
+    for i in range(cos_lam.shape[0]):
+        rx, ry, rz = engine_arm_cs(cos_lam[i], sin_lam[i], radius[i], gimbal_station, xcg)
+        r2 = rx * rx + ry * ry + rz * rz
+        rw = rx * omega[0] + ry * omega[1] + rz * omega[2]
+        Mx -= mdot_engine * (r2 * omega[0] - rx * rw)
+        My -= mdot_engine * (r2 * omega[1] - ry * rw)
+        Mz -= mdot_engine * (r2 * omega[2] - rz * rw)
+    return Mx, My, Mz
+
+
+@njit(cache=True, inline="always")
+def tail_wags_dog_loads(gimbal_acc: np.ndarray, cos_lam: np.ndarray, sin_lam: np.ndarray,
+                        radius: np.ndarray, gimbal_station: float, xcg: float,
+                        moving_mass: float, cg_offset: float, inertia_gimbal: float):
+    """Inertial reaction of the gimballed engines on the vehicle ("tail-wags-dog").
+
+    Engine ``i`` turns about its gimbal by the body-axis rotation
+    ``theta_i = R_e1(lambda_i) [0, eta_i, mu_i]`` (the small-angle form of Eq.
+    engineForce); its CG, ``l_R`` aft of the gimbal, moves by ``d_i = theta_i x (-l_R e1)``.
+    The reaction on the vehicle is the force ``-m_R d_i''`` and, about the CG, the moment
+    ``-(I_cg theta_i'' + rho_i x m_R d_i'')`` with ``rho_i`` the engine CG relative to the
+    vehicle CG and ``I_cg = I_R - m_R l_R^2`` (Greensite, *Analysis and Design of Space
+    Vehicle Flight Control Systems*, 1970, Ch. 5, "tail-wags-dog"; in pitch it is
+    ``-(m_R l_R l_c + I_R) eta''``, whence the zeros ``omega_twd^2 = T l_c / (m_R l_R l_c
+    + I_R)``). Rate-product (Coriolis) terms of the engine motion are neglected.
+
+    Parameters
+    ----------
+    gimbal_acc : ndarray (2 n_eng,)
+        Gimbal angular accelerations (mu_0'', eta_0'', ...) [rad/s^2].
+    cos_lam, sin_lam, radius : ndarray
+        Engine angular positions (cos, sin) and radii [m].
+    gimbal_station, xcg : float
+        Gimbal station and CG station from the nose [m].
+    moving_mass, cg_offset, inertia_gimbal : float
+        Engine moving mass m_R [kg], its CG offset aft of the gimbal l_R [m] and its
+        transverse inertia about the gimbal I_R [kg m^2].
+
+    Returns
+    -------
+    force, moment, couple : tuple of 3 floats each
+        Total reaction force [N], its moment about the CG [N m], and the pure couple part
+        ``-sum I_cg theta''`` [N m] (it drives the bending modes through sigma_T).
+    """
+    i_cg = inertia_gimbal - moving_mass * cg_offset * cg_offset
+    Fx = Fy = Fz = 0.0
+    Mx = My = Mz = 0.0
+    Cx = Cy = Cz = 0.0
+    for i in range(cos_lam.shape[0]):
+        cl, sl = cos_lam[i], sin_lam[i]
+        mu_dd, eta_dd = gimbal_acc[2 * i], gimbal_acc[2 * i + 1]
+        ay = cl * eta_dd - sl * mu_dd  # theta'' about body y
+        az = sl * eta_dd + cl * mu_dd  # theta'' about body z
+        # d'' = theta'' x (-l_R e1) = (0, -l_R az, l_R ay); reaction -m_R d''
+        fy = moving_mass * cg_offset * az
+        fz = -moving_mass * cg_offset * ay
+        rx, ry, rz = engine_arm_cs(cl, sl, radius[i], gimbal_station, xcg)
+        rx -= cg_offset
+        Fy += fy
+        Fz += fz
+        cy = -i_cg * ay
+        cz = -i_cg * az
+        Cy += cy
+        Cz += cz
+        Mx += ry * fz - rz * fy
+        My += -rx * fz + cy
+        Mz += rx * fy + cz
+    return (Fx, Fy, Fz), (Mx, My, Mz), (Cx, Cy, Cz)
+
+
+@njit(cache=True, inline="always")
+def slosh_frequency_squared(axial_specific_force: float, kappa: float) -> float:
+    """Slosh natural frequency squared [rad^2/s^2] of a cylindrical tank mode.
+
+    Abramson, NASA SP-106 (1966), Ch. 6 / Dodge, SwRI (2000), Ch. 3:
+    ``omega_n^2 = (a xi_n / R) tanh(xi_n h / R)`` with the axial specific force ``a``
+    [m/s^2] (thrust and drag over mass: the field that restores the free surface) and
+    ``kappa = (xi_n / R) tanh(xi_n h / R)`` [1/m] from the tank geometry and fill level
+    (:func:`flexlv.model.slosh.slosh_kappa`). No restoring field (``a <= 0``, coast) gives
+    zero: the liquid floats.
+    """
+    if axial_specific_force <= 0.0:
+        return 0.0
+    return axial_specific_force * kappa
+
+
+@njit(cache=True, inline="always")
+def _table_value(table: np.ndarray, i: int, w: float, k: int) -> float:
+    """Column ``k`` of a (n_n, n) table on fuel-fraction nodes, linear (one node: constant)."""
+    if table.shape[0] == 1:
+        return table[0, k]
+    return table[i, k] + w * (table[i + 1, k] - table[i, k])
+
+
+@njit(cache=True)
+def slosh_coupled_accelerations(x: np.ndarray, ix_s: int, ns: int, m: float, J: tuple,
+                                Jdot: tuple, xcg: float, g_body: tuple, force: tuple,
+                                moment: tuple, axial_specific_force: float, fuel: float,
+                                p: VehicleParams) -> np.ndarray:
+    """Accelerations of the vehicle carrying spring-mass slosh elements (Eq. RigidDyn with
+    slosh).
+
+    The body reference point O is the CG of the mass table (slosh masses at rest). The
+    rigid part has mass ``m_r = m - sum m_n``, first moment ``-sum m_n b_n e1`` and inertia
+    ``J - sum m_n b_n^2`` about the transverse axes (``b_n = x_cg - s_n``, ``s_n`` the
+    station of slosh mass ``n``); each slosh mass sits at ``rho_n = (b_n, y_n, z_n)`` and
+    moves laterally against the spring ``k_n = m_n omega_n^2`` and damper
+    ``c_n = 2 zeta_n m_n omega_n`` (:func:`slosh_frequency_squared`). Newton-Euler for
+    the rigid part and each mass, internal reactions eliminated (Bryson, *Control of
+    Spacecraft and Aircraft*, 1994, Ch. 11; Abramson SP-106 Ch. 6 for the model):
+
+    * ``m A + omega' x S + sum m_n rho_n'' = F + m g - omega x (omega x S) - 2 omega x P``
+    * ``S x A + J_f omega' + sum m_n rho_n x rho_n'' = M + S x g - J' omega -
+      omega x J_r omega - sum m_n rho_n x (omega x (omega x rho_n) + 2 omega x rho_n')``
+    * ``m_n (A + omega' x rho_n + rho_n'')_lat = m_n g_lat - k_n r_n - c_n r_n' -
+      m_n (omega x (omega x rho_n) + 2 omega x rho_n')_lat``
+
+    with ``A`` the inertial acceleration of O in body axes, ``S = sum m_n (0, y_n, z_n)``,
+    ``P = sum m_n rho_n'``, ``J_f = J_r + sum m_n (|rho_n|^2 I - rho_n rho_n^T)``. The
+    symmetric mass matrix is solved for ``(A, omega', y_n'', z_n'')``.
+
+    Parameters
+    ----------
+    x : ndarray
+        State vector; slosh states from ``ix_s``: y (ns), z (ns), y' (ns), z' (ns) [m, m/s].
+    ix_s, ns : int
+        Index of the first slosh state and number of slosh elements.
+    m : float
+        Vehicle mass of the table [kg].
+    J, Jdot : tuple of 3 float
+        Principal inertias about the table CG [kg m^2] and their rates [kg m^2/s].
+    xcg : float
+        CG station from the nose [m].
+    g_body : tuple of 3 float
+        Gravity in body axes [m/s^2].
+    force, moment : tuple of 3 float
+        External force [N] on the rigid part and its moment about O [N m] (aerodynamics,
+        thrust, tail-wags-dog, jet damping).
+    axial_specific_force : float
+        Restoring field along body x [m/s^2].
+    fuel : float
+        Fuel fraction [-] (the slosh tables' abscissa).
+    p : VehicleParams
+        Slosh tables and damping.
+
+    Returns
+    -------
+    ndarray (6 + 2 ns,)
+        ``A`` (3) [m/s^2], ``omega'`` (3) [rad/s^2], ``y_n''`` (ns), ``z_n''`` (ns) [m/s^2].
+    """
+    nn = 6 + 2 * ns
+    M = np.zeros((nn, nn))
+    r = np.zeros(nn)
+    w0, w1, w2 = x[IX_OMEGA], x[IX_OMEGA + 1], x[IX_OMEGA + 2]
+    si, sw = grid_index(p.slosh_fuel_nodes, fuel)
+    Jxr, Jyr, Jzr = J[0], J[1], J[2]
+    Sy = Sz = 0.0
+    Py = Pz = 0.0
+    Jf = np.zeros((3, 3))
+    for n in range(ns):
+        mn = _table_value(p.slosh_mass, si, sw, n)
+        if mn <= 1e-12 * m:
+            # an empty tank: no sloshing mass, its states stay where they are
+            M[6 + n, 6 + n] = 1.0
+            M[6 + ns + n, 6 + ns + n] = 1.0
+            continue
+        b = xcg - _table_value(p.slosh_station, si, sw, n)
+        y, z = x[ix_s + n], x[ix_s + ns + n]
+        yd, zd = x[ix_s + 2 * ns + n], x[ix_s + 3 * ns + n]
+        Jyr -= mn * b * b
+        Jzr -= mn * b * b
+        Sy += mn * y
+        Sz += mn * z
+        Py += mn * yd
+        Pz += mn * zd
+        # J_f contribution m (|rho|^2 I - rho rho^T)
+        r2 = b * b + y * y + z * z
+        rho = (b, y, z)
+        for a in range(3):
+            for c in range(3):
+                Jf[a, c] -= mn * rho[a] * rho[c]
+            Jf[a, a] += mn * r2
+        # omega x rho, omega x (omega x rho), omega x rho'
+        wr = (w1 * z - w2 * y, w2 * b - w0 * z, w0 * y - w1 * b)
+        wwr = (w1 * wr[2] - w2 * wr[1], w2 * wr[0] - w0 * wr[2], w0 * wr[1] - w1 * wr[0])
+        wv = (w1 * zd - w2 * yd, -w0 * zd, w0 * yd)
+        acc = (wwr[0] + 2.0 * wv[0], wwr[1] + 2.0 * wv[1], wwr[2] + 2.0 * wv[2])
+        # moment rows: - m rho x acc
+        r[3] -= mn * (y * acc[2] - z * acc[1])
+        r[4] -= mn * (z * acc[0] - b * acc[2])
+        r[5] -= mn * (b * acc[1] - y * acc[0])
+        # slosh rows
+        om2 = slosh_frequency_squared(axial_specific_force, _table_value(p.slosh_kappa, si,
+                                                                           sw, n))
+        om = np.sqrt(om2)
+        k = mn * om2
+        cdamp = 2.0 * p.slosh_zeta[n] * mn * om
+        iy, iz = 6 + n, 6 + ns + n
+        r[iy] = mn * (g_body[1] - acc[1]) - k * y - cdamp * yd
+        r[iz] = mn * (g_body[2] - acc[2]) - k * z - cdamp * zd
+        M[iy, iy] = mn
+        M[iz, iz] = mn
+        M[1, iy] = M[iy, 1] = mn
+        M[2, iz] = M[iz, 2] = mn
+        # rho x e_y = (-z, 0, b); rho x e_z = (y, -b, 0)
+        M[3, iy] = M[iy, 3] = -mn * z
+        M[5, iy] = M[iy, 5] = mn * b
+        M[3, iz] = M[iz, 3] = mn * y
+        M[4, iz] = M[iz, 4] = -mn * b
+    Jf[0, 0] += Jxr
+    Jf[1, 1] += Jyr
+    Jf[2, 2] += Jzr
+    for a in range(3):
+        M[a, a] = m
+        for c in range(3):
+            M[3 + a, 3 + c] = Jf[a, c]
+    # [S x] with S = (0, Sy, Sz): rows of omega' x S = -[S x] omega' in the force rows
+    Sx = ((0.0, -Sz, Sy), (Sz, 0.0, 0.0), (-Sy, 0.0, 0.0))
+    for a in range(3):
+        for c in range(3):
+            M[a, 3 + c] = -Sx[a][c]
+            M[3 + a, c] = Sx[a][c]
+    # force rows: F + m g - omega x (omega x S) - 2 omega x P
+    wS = (w1 * Sz - w2 * Sy, -w0 * Sz, w0 * Sy)
+    wwS = (w1 * wS[2] - w2 * wS[1], w2 * wS[0] - w0 * wS[2], w0 * wS[1] - w1 * wS[0])
+    wP = (w1 * Pz - w2 * Py, -w0 * Pz, w0 * Py)
+    for a in range(3):
+        r[a] = force[a] + m * g_body[a] - wwS[a] - 2.0 * wP[a]
+    # moment rows: M + S x g - J' omega - omega x J_r omega (+ the slosh terms above)
+    Sg = (Sy * g_body[2] - Sz * g_body[1], Sz * g_body[0], -Sy * g_body[0])
+    r[3] += moment[0] + Sg[0] - Jdot[0] * w0 - w1 * w2 * (Jzr - Jyr)
+    r[4] += moment[1] + Sg[1] - Jdot[1] * w1 - w2 * w0 * (Jxr - Jzr)
+    r[5] += moment[2] + Sg[2] - Jdot[2] * w2 - w0 * w1 * (Jyr - Jxr)
+    return np.linalg.solve(M, r)
+
+
+@njit(cache=True, inline="always")
 def wind_velocity(altitude_m: float, wind_alt: np.ndarray, wind_ned: np.ndarray):
     """Wind (air-mass) velocity in the inertial NED frame [m/s] at ``altitude_m`` [m].
 
@@ -419,7 +703,12 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
 
     Translational and rotational dynamics of Eq. RigidDyn (with the ``Jdot omega`` term),
     quaternion kinematics, position kinematics, the TVC actuators, and the bending modes
-    of Eq. FlexDyn (driven by the unbent engine forces, as in the paper).
+    of Eq. FlexDyn (driven by the unbent engine forces, as in the paper). Beyond the paper,
+    each switched on by the vehicle record: propellant slosh
+    (:func:`slosh_coupled_accelerations`), the engines' inertial reaction
+    (:func:`tail_wags_dog_loads`, also driving the modes) and the jet-damping moment of the
+    variable-mass rotational equation (:func:`jet_damping_moment`). With all three off the
+    equations, and their floating-point operations, are the paper's.
 
     Parameters
     ----------
@@ -454,34 +743,74 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
                                   p.gimbal_station, p.phi_nozzle, p.sigma_nozzle, mi, mw,
                                   p.gimbal_offset)
 
-    for i in range(3):
-        xdot[IX_POS + i] = C[3 * i] * u_ + C[3 * i + 1] * v_ + C[3 * i + 2] * w_
-    # m (Vdot + omega x V) = m g R_I^B e3 + F_aero + F_T
-    g = p.gravity
-    xdot[IX_VEL] = g * C[6] + (Fa[0] + Ft[0]) / m - (qr * w_ - rr * v_)
-    xdot[IX_VEL + 1] = g * C[7] + (Fa[1] + Ft[1]) / m - (rr * u_ - pr * w_)
-    xdot[IX_VEL + 2] = g * C[8] + (Fa[2] + Ft[2]) / m - (pr * v_ - qr * u_)
-    # Jdot omega + J omegadot + omega x J omega = M_aero + tau   (J principal)
-    Jx, Jy, Jz = J
-    xdot[IX_OMEGA] = (Ma[0] + Mt[0] - Jdot[0] * pr - (qr * rr * (Jz - Jy))) / Jx
-    xdot[IX_OMEGA + 1] = (Ma[1] + Mt[1] - Jdot[1] * qr - (rr * pr * (Jx - Jz))) / Jy
-    xdot[IX_OMEGA + 2] = (Ma[2] + Mt[2] - Jdot[2] * rr - (pr * qr * (Jy - Jx))) / Jz
-    # qdot = 1/2 q * [0, omega]
-    q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
-    xdot[IX_QUAT] = 0.5 * (-q1 * pr - q2 * qr - q3 * rr)
-    xdot[IX_QUAT + 1] = 0.5 * (q0 * pr + q2 * rr - q3 * qr)
-    xdot[IX_QUAT + 2] = 0.5 * (q0 * qr - q1 * rr + q3 * pr)
-    xdot[IX_QUAT + 3] = 0.5 * (q0 * rr + q1 * qr - q2 * pr)
     wn, zeta, rl, pl = p.act_wn, p.act_zeta, p.act_rate_limit, p.act_pos_limit
     for j in range(2 * n_eng):
         d_angle, d_rate = actuator_derivatives(x[IX_GIMBAL + j], x[ig_rate + j], u[j], wn, zeta,
                                                rl, pl)
         xdot[IX_GIMBAL + j] = d_angle
         xdot[ig_rate + j] = d_rate
+    # tail-wags-dog: the inertial reaction of the gimbal accelerations just computed
+    twd = p.engine_moving_mass > 0.0 or p.engine_inertia > 0.0
+    if twd:
+        Ftw, Mtw, Ctw = tail_wags_dog_loads(xdot[ig_rate : ig_rate + 2 * n_eng],
+                                            p.engine_cos_lambda, p.engine_sin_lambda,
+                                            p.engine_radius, p.gimbal_station, xcg,
+                                            p.engine_moving_mass, p.engine_cg_offset,
+                                            p.engine_inertia)
+        Fu = (Fu[0] + Ftw[0], Fu[1] + Ftw[1], Fu[2] + Ftw[2])
+        Ft = (Ft[0] + Ftw[0], Ft[1] + Ftw[1], Ft[2] + Ftw[2])
+        Mt = (Mt[0] + Mtw[0], Mt[1] + Mtw[1], Mt[2] + Mtw[2])
+    else:
+        Ctw = (0.0, 0.0, 0.0)
+    if p.rotational_equation == ROTATION_VARIABLE_MASS and thrust > 0.0:
+        mdot = mass_flow_rate(f, fdot, p.fuel_nodes, p.mass_nodes) / n_eng
+        Mj = jet_damping_moment((pr, qr, rr), mdot, p.engine_cos_lambda, p.engine_sin_lambda,
+                                p.engine_radius, p.gimbal_station, xcg)
+        Mt = (Mt[0] + Mj[0], Mt[1] + Mj[1], Mt[2] + Mj[2])
+
+    for i in range(3):
+        xdot[IX_POS + i] = C[3 * i] * u_ + C[3 * i + 1] * v_ + C[3 * i + 2] * w_
+    g = p.gravity
+    Jx, Jy, Jz = J
+    ns = p.n_slosh
+    if ns == 0:
+        # m (Vdot + omega x V) = m g R_I^B e3 + F_aero + F_T
+        xdot[IX_VEL] = g * C[6] + (Fa[0] + Ft[0]) / m - (qr * w_ - rr * v_)
+        xdot[IX_VEL + 1] = g * C[7] + (Fa[1] + Ft[1]) / m - (rr * u_ - pr * w_)
+        xdot[IX_VEL + 2] = g * C[8] + (Fa[2] + Ft[2]) / m - (pr * v_ - qr * u_)
+        # Jdot omega + J omegadot + omega x J omega = M_aero + tau   (J principal)
+        xdot[IX_OMEGA] = (Ma[0] + Mt[0] - Jdot[0] * pr - (qr * rr * (Jz - Jy))) / Jx
+        xdot[IX_OMEGA + 1] = (Ma[1] + Mt[1] - Jdot[1] * qr - (rr * pr * (Jx - Jz))) / Jy
+        xdot[IX_OMEGA + 2] = (Ma[2] + Mt[2] - Jdot[2] * rr - (pr * qr * (Jy - Jx))) / Jz
+    else:
+        ix_s = ix_xi + 2 * nf
+        force = (Fa[0] + Ft[0], Fa[1] + Ft[1], Fa[2] + Ft[2])
+        acc = slosh_coupled_accelerations(
+            x, ix_s, ns, m, J, Jdot, xcg, (g * C[6], g * C[7], g * C[8]), force,
+            (Ma[0] + Mt[0], Ma[1] + Mt[1], Ma[2] + Mt[2]), force[0] / m, f, p)
+        xdot[IX_VEL] = acc[0] - (qr * w_ - rr * v_)
+        xdot[IX_VEL + 1] = acc[1] - (rr * u_ - pr * w_)
+        xdot[IX_VEL + 2] = acc[2] - (pr * v_ - qr * u_)
+        xdot[IX_OMEGA] = acc[3]
+        xdot[IX_OMEGA + 1] = acc[4]
+        xdot[IX_OMEGA + 2] = acc[5]
+        for n in range(2 * ns):
+            xdot[ix_s + n] = x[ix_s + 2 * ns + n]
+            xdot[ix_s + 2 * ns + n] = acc[6 + n]
+    # qdot = 1/2 q * [0, omega]
+    q0, q1, q2, q3 = q[0], q[1], q[2], q[3]
+    xdot[IX_QUAT] = 0.5 * (-q1 * pr - q2 * qr - q3 * rr)
+    xdot[IX_QUAT + 1] = 0.5 * (q0 * pr + q2 * rr - q3 * qr)
+    xdot[IX_QUAT + 2] = 0.5 * (q0 * qr - q1 * rr + q3 * pr)
+    xdot[IX_QUAT + 3] = 0.5 * (q0 * rr + q1 * qr - q2 * pr)
     for k in range(nf):
         gen_force = (modal_value(p.phi_nozzle, mi, mw, k, 0) * Fu[0]
                      + modal_value(p.phi_nozzle, mi, mw, k, 1) * Fu[1]
                      + modal_value(p.phi_nozzle, mi, mw, k, 2) * Fu[2])
+        if twd:
+            # the engines' reaction couple acts on the structure through the nozzle slope
+            gen_force += (modal_value(p.sigma_nozzle, mi, mw, k, 1) * Ctw[1]
+                          + modal_value(p.sigma_nozzle, mi, mw, k, 2) * Ctw[2])
         om = modal_frequency(p.mode_omega, mi, mw, k)
         xdot[ix_xi + k] = x[ix_xi + nf + k]
         xdot[ix_xi + nf + k] = (

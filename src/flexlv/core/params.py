@@ -13,7 +13,9 @@ import numpy as np
 
 # --- state vector layout -------------------------------------------------------------
 # x = [r_I (3), V_B (3), q (4), omega_B (3), gimbal angles (2 n_eng),
-#      gimbal rates (2 n_eng), modal displacements xi (n_f), modal rates (n_f)]
+#      gimbal rates (2 n_eng), modal displacements xi (n_f), modal rates (n_f),
+#      slosh displacements y (n_s), z (n_s), slosh rates y' (n_s), z' (n_s)]
+# (the slosh block is empty unless the vehicle couples slosh: n_s = 0)
 IX_POS = 0  # inertial position of the CG, NED at the launch point [m]
 IX_VEL = 3  # CG velocity w.r.t. the inertial frame, in body axes [m/s]
 IX_QUAT = 6  # attitude quaternion, body -> inertial, scalar first
@@ -21,9 +23,19 @@ IX_OMEGA = 10  # angular velocity of the body w.r.t. inertial, body axes [rad/s]
 IX_GIMBAL = 13  # gimbal angles (mu_0, eta_0, mu_1, eta_1, ...) [rad]
 
 
-def state_size(n_engines: int, n_modes: int) -> int:
-    """Length of the state vector for ``n_engines`` engines and ``n_modes`` bending modes."""
+def state_size(n_engines: int, n_modes: int, n_slosh: int = 0) -> int:
+    """Length of the state vector for ``n_engines`` engines, ``n_modes`` bending modes and
+    ``n_slosh`` slosh elements (each moves in both lateral planes: 4 states)."""
+    return IX_GIMBAL + 4 * n_engines + 2 * n_modes + 4 * n_slosh
+
+
+def slosh_index(n_engines: int, n_modes: int) -> int:
+    """Index of the first slosh state (lateral displacement y of slosh element 0) [m]."""
     return IX_GIMBAL + 4 * n_engines + 2 * n_modes
+
+
+ROTATION_PAPER = 0  # Eq. RigidDyn as the paper writes it: d(J omega)/dt = M
+ROTATION_VARIABLE_MASS = 1  # variable-mass form with the jet-damping moment
 
 
 class VehicleParams(NamedTuple):
@@ -83,6 +95,23 @@ class VehicleParams(NamedTuple):
     # dispersions of a campaign (zero for the nominal vehicle)
     gimbal_offset: np.ndarray  # (2 n_eng,) thrust misalignment per gimbal axis [rad]
     gyro_bias: np.ndarray  # (3,) rate-gyro bias, body axes [rad/s]
+    # --- couplings beyond the paper (defaults: off, the paper's model) -----------------
+    # propellant slosh: equivalent spring-mass elements (one per tank and slosh mode),
+    # tabulated on fuel fraction by the model layer (flexlv.model.slosh)
+    n_slosh: int = 0
+    slosh_fuel_nodes: np.ndarray = np.zeros(1)  # (n_sn,) ascending fuel fractions [-]
+    slosh_mass: np.ndarray = np.zeros((1, 0))  # (n_sn, n_s) sloshing mass m_n [kg]
+    slosh_station: np.ndarray = np.zeros((1, 0))  # (n_sn, n_s) station of m_n from nose [m]
+    # (n_sn, n_s) omega_n^2 per unit axial specific force, (xi_n / R) tanh(xi_n h / R) [1/m]
+    slosh_kappa: np.ndarray = np.zeros((1, 0))
+    slosh_zeta: np.ndarray = np.zeros(0)  # (n_s,) damping ratio [-]
+    # tail-wags-dog: each gimballed engine's moving mass, CG offset aft of its gimbal and
+    # inertia about the gimbal (transverse axes); zero = no inertial reaction
+    engine_moving_mass: float = 0.0  # [kg]
+    engine_cg_offset: float = 0.0  # [m]
+    engine_inertia: float = 0.0  # [kg m^2]
+    # rotational equation: ROTATION_PAPER or ROTATION_VARIABLE_MASS (jet damping)
+    rotational_equation: int = 0
 
 
 class FlightComputerParams(NamedTuple):

@@ -84,7 +84,55 @@ def vehicle_params(vf: VehicleFile, *, wind_knots: float | None = None,
         **_modal_fields(modes),
         gimbal_offset=np.zeros(2 * len(prop.engines)),
         gyro_bias=np.zeros(3),
+        **coupling_fields(vf),
     )
+
+
+def coupling_fields(vf: VehicleFile, *, slosh: bool | None = None,
+                    tail_wags_dog: bool | None = None,
+                    rotational_equation: str | None = None) -> dict:
+    """The ``VehicleParams`` fields of the couplings beyond the paper, as the file switches
+    them (or as the keyword arguments override the file's switches).
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    slosh : bool, optional
+        Couple the ``[[slosh.tanks]]`` (default: ``slosh.enabled``).
+    tail_wags_dog : bool, optional
+        Engine inertial reaction (default: ``propulsion.tail_wags_dog``).
+    rotational_equation : {"paper", "variable_mass"}, optional
+        Default: ``dynamics.rotational_equation``.
+    """
+    from flexlv.core.params import ROTATION_PAPER, ROTATION_VARIABLE_MASS
+    from flexlv.model.slosh import slosh_tables
+
+    out: dict = {}
+    use_slosh = (vf.slosh is not None and vf.slosh.enabled) if slosh is None else slosh
+    if use_slosh and vf.slosh is not None and vf.slosh.tanks:
+        out.update(slosh_tables(vf.slosh.tanks))
+    prop = vf.propulsion
+    use_twd = prop.tail_wags_dog if tail_wags_dog is None else tail_wags_dog
+    if use_twd:
+        out.update(engine_moving_mass=float(prop.engine_moving_mass_kg),
+                   engine_cg_offset=float(prop.engine_cg_offset_m),
+                   engine_inertia=float(prop.engine_inertia_kgm2))
+    eq = vf.dynamics.rotational_equation if rotational_equation is None else rotational_equation
+    out["rotational_equation"] = ROTATION_VARIABLE_MASS if eq == "variable_mass" else \
+        ROTATION_PAPER
+    return out
+
+
+def with_couplings(p: VehicleParams, vf: VehicleFile, **switches) -> VehicleParams:
+    """``p`` with the couplings switched as :func:`coupling_fields` says (a plant record
+    with slosh, tail-wags-dog or jet damping on or off, everything else unchanged)."""
+    base = VehicleParams._field_defaults
+    reset = {k: base[k] for k in ("n_slosh", "slosh_fuel_nodes", "slosh_mass",
+                                  "slosh_station", "slosh_kappa", "slosh_zeta",
+                                  "engine_moving_mass", "engine_cg_offset", "engine_inertia")}
+    reset.update(coupling_fields(vf, **switches))
+    return p._replace(**reset)
 
 
 def _modal_fields(modes: ModeSet | None) -> dict:

@@ -126,6 +126,38 @@ class Vehicle:
         f = self.filter(bending_filter)
         return flight_computer_params(self.file, flight_computer_sos(f, self.flight_computer_dt))
 
+    def with_couplings(self, *, slosh: bool | None = None, tail_wags_dog: bool | None = None,
+                       rotational_equation: str | None = None) -> Vehicle:
+        """The same vehicle with the couplings beyond the paper switched (None: as the
+        file says): ``slosh`` (``[slosh] enabled``), ``tail_wags_dog``
+        (``[propulsion] tail_wags_dog``), ``rotational_equation`` ("paper" or
+        "variable_mass"). The file carried by the result says so too, so every job
+        (rigid plants included) flies the same switches. A campaign prepares its workers'
+        vehicle from :attr:`key`, i.e. from the file as written."""
+        import dataclasses
+
+        from flexlv.model.build import with_couplings
+
+        vf = self.file
+        update: dict = {}
+        if slosh is not None:
+            if vf.slosh is None:
+                raise VehicleFileError(self.where, "slosh", "the vehicle declares no "
+                                       "[[slosh.tanks]]")
+            update["slosh"] = vf.slosh.model_copy(update={"enabled": bool(slosh)})
+        if tail_wags_dog is not None:
+            update["propulsion"] = vf.propulsion.model_copy(
+                update={"tail_wags_dog": bool(tail_wags_dog)})
+        if rotational_equation is not None:
+            if rotational_equation not in ("paper", "variable_mass"):
+                raise ValueError("rotational_equation must be 'paper' or 'variable_mass', "
+                                 f"got {rotational_equation!r}")
+            update["dynamics"] = vf.dynamics.model_copy(
+                update={"rotational_equation": rotational_equation})
+        new_file = vf.model_copy(update=update)
+        return dataclasses.replace(self, file=new_file,
+                                   params=with_couplings(self.params, new_file))
+
     def describe_filters(self) -> list[dict]:
         """Name, origin and coefficients of each filter (``flexlv vehicles`` / ``check``)."""
         out = []

@@ -121,6 +121,21 @@ class Propulsion(_Section):
     vacuum_thrust_kN: Annotated[float, Field(gt=0.0, le=20000.0, allow_inf_nan=False)]  # noqa: N815
     exit_area_m2: Annotated[float, Field(ge=0.0, le=100.0, allow_inf_nan=False)]
     engines: list[Engine] = Field(min_length=1, max_length=64)
+    # tail-wags-dog: each gimballed engine's moving mass, CG offset aft of the gimbal and
+    # transverse inertia about the gimbal; tail_wags_dog switches the reaction on
+    engine_moving_mass_kg: Annotated[float, Field(ge=0.0, le=1e5, allow_inf_nan=False)] = 0.0
+    engine_cg_offset_m: Annotated[float, Field(ge=0.0, le=20.0, allow_inf_nan=False)] = 0.0
+    engine_inertia_kgm2: Annotated[float, Field(ge=0.0, le=1e7, allow_inf_nan=False)] = 0.0
+    tail_wags_dog: bool = True
+
+    @model_validator(mode="after")
+    def _engine_inertia(self) -> Propulsion:
+        point = self.engine_moving_mass_kg * self.engine_cg_offset_m ** 2
+        if self.engine_inertia_kgm2 < point * (1.0 - 1e-12):
+            raise FieldError("engine_inertia_kgm2", f"engine_inertia_kgm2 = "
+                             f"{self.engine_inertia_kgm2:g} is below m l^2 = {point:g} (the "
+                             "inertia about the gimbal includes the point-mass part)")
+        return self
 
     @model_validator(mode="after")
     def _positive_at_sea_level(self) -> Propulsion:
@@ -349,6 +364,53 @@ class Modes(_Section):
         return self
 
 
+class SloshTank(_Section):
+    """One propellant tank of the slosh model (``[[slosh.tanks]]``): an upright circular
+    cylinder with a flat bottom, its liquid mass tabulated on the vehicle's fuel fraction."""
+
+    name: str = Field(min_length=1, max_length=64)
+    bottom_station_m: NonNegative
+    top_station_m: NonNegative
+    radius_m: Annotated[float, Field(gt=0.0, le=25.0, allow_inf_nan=False)]
+    liquid_density_kg_m3: Annotated[float, Field(gt=0.0, le=25000.0, allow_inf_nan=False)]
+    fuel_fraction: list[Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]] = Field(
+        min_length=2)
+    liquid_mass_kg: list[NonNegative]
+    damping_ratio: Annotated[float, Field(ge=0.0, lt=1.0, allow_inf_nan=False)]
+    modes: Annotated[int, Field(ge=1, le=3)] = 1
+
+    @model_validator(mode="after")
+    def _consistent(self) -> SloshTank:
+        if self.top_station_m >= self.bottom_station_m:
+            raise FieldError("top_station_m", "top_station_m must lie forward of "
+                             "bottom_station_m (stations grow from the nose aft)")
+        if len(self.liquid_mass_kg) != len(self.fuel_fraction):
+            raise FieldError("liquid_mass_kg", f"liquid_mass_kg has {len(self.liquid_mass_kg)}"
+                             f" values but fuel_fraction has {len(self.fuel_fraction)}")
+        if not _strictly_monotonic(self.fuel_fraction):
+            raise FieldError("fuel_fraction", "fuel_fraction must be strictly monotonic")
+        h = max(self.liquid_mass_kg) / (self.liquid_density_kg_m3 * np.pi * self.radius_m ** 2)
+        length = self.bottom_station_m - self.top_station_m
+        if h > length * (1.0 + 1e-9):
+            raise FieldError("liquid_mass_kg", f"the liquid ({max(self.liquid_mass_kg):g} kg) "
+                             f"fills {h:.3g} m of a {length:.3g}-m tank")
+        return self
+
+
+class Slosh(_Section):
+    """Propellant slosh (``[slosh]``): the tanks and whether they couple into the flight."""
+
+    enabled: bool = True
+    tanks: list[SloshTank] = Field(default_factory=list, max_length=16)
+
+
+class Dynamics(_Section):
+    """Options of the equations of motion (``[dynamics]``)."""
+
+    rotational_equation: Annotated[str, Field(pattern="^(paper|variable_mass)$")] = \
+        "variable_mass"
+
+
 FILTER_KINDS = ("notch", "elliptic", "butterworth", "transfer_function")
 #: Fields each kind of ``[[filters]]`` entry takes (besides name, kind, description).
 _FILTER_FIELDS: dict[str, tuple[str, ...]] = {
@@ -434,6 +496,8 @@ class VehicleFile(_Section):
     structure: Structure | None = None
     modes: Modes | None = None
     filters: list[FilterEntry] = Field(default_factory=list, max_length=32)
+    slosh: Slosh | None = None
+    dynamics: Dynamics = Dynamics()
 
     @model_validator(mode="after")
     def _cross_checks(self) -> VehicleFile:
@@ -482,6 +546,15 @@ class VehicleFile(_Section):
                 raise FieldError(f"filters[{i}].name", f"filter name {n!r} is used twice")
             if n == "none":
                 raise FieldError(f"filters[{i}].name", "'none' is reserved for no filter")
+        if self.slosh is not None:
+            for i, tank in enumerate(self.slosh.tanks):
+                if tank.bottom_station_m > L:
+                    raise FieldError(f"slosh.tanks[{i}].bottom_station_m", f"tank bottom "
+                                     f"{tank.bottom_station_m:g} m lies outside the body "
+                                     f"(length_m = {L:g})")
+                if tank.radius_m > r_max * (1.0 + 1e-9):
+                    raise FieldError(f"slosh.tanks[{i}].radius_m", f"radius_m = "
+                                     f"{tank.radius_m:g} exceeds the body radius {r_max:g} m")
         if self.modes is not None and self.modes.source == "beam" and self.structure is None:
             raise FieldError("modes.source", "source = 'beam' needs a [structure] section")
         return self
