@@ -344,3 +344,79 @@ def test_jet_damping_makes_the_torque_free_energy_fall(falcon9):
         out[eq] = 0.5 * J1 * x[IX_OMEGA + 1] ** 2 / (0.5 * p.inertia_nodes[-1, 1] * 1e-4)
     assert out[ROTATION_PAPER] > 1.0
     assert out[ROTATION_VARIABLE_MASS] < 1.0
+
+
+# --- linear models and the design point ----------------------------------------------
+
+@pytest.fixture(scope="module")
+def coupled_linear(falcon9):
+    from flexlv.analysis.linearize import linearize_trajectory
+
+    v = falcon9.with_couplings(slosh=True, tail_wags_dog=True)
+    return v, linearize_trajectory(v, np.array([40.0, 60.0, 80.0]))
+
+
+def test_design_point_has_a_pole_at_each_tank_slosh_frequency(coupled_linear):
+    """A pole of the design-point pitch model lies within 10 % of each tank's slosh
+    frequency (issue 14; the coupling to the vehicle moves it by about m_n / m = 2 %), with
+    the tank's damping ratio."""
+    _, lin = coupled_linear
+    dp = lin.design_point()
+    poles = lin.pitch[lin.design_index].poles()
+    assert len(dp["slosh"]) == 2
+    for tank in dp["slosh"]:
+        w = 2 * np.pi * tank["frequency_hz"]
+        near = poles[np.argmin(np.abs(np.abs(poles) - w))]
+        assert abs(abs(near) - w) < 0.10 * w
+        assert -near.real / abs(near) == pytest.approx(tank["damping"], rel=0.2)
+    assert any(s.startswith("slosh") for s in lin.pitch[lin.design_index].states)
+    assert any(s.startswith("slosh") for s in lin.yaw[lin.design_index].states)
+
+
+def test_design_point_tail_wags_dog_record(coupled_linear):
+    """design_point.json's tail_wags_dog: the per-engine formula and the flexible model's
+    zero near it (the bending modes and the sensor slope move it by about 2 %)."""
+    _, lin = coupled_linear
+    twd = lin.design_point()["tail_wags_dog"]
+    w = np.sqrt(twd["thrust_n"] * twd["gimbal_to_cg_m"] / (
+        twd["engine_mass_kg"] * twd["engine_cg_offset_m"] * twd["gimbal_to_cg_m"]
+        + twd["engine_inertia_kgm2"]))
+    assert twd["zero_rad_s"] == pytest.approx(w, rel=1e-12)
+    assert twd["model_zero_rad_s"] == pytest.approx(w, rel=0.05)
+
+
+def test_paper_design_point_keeps_its_keys(falcon9):
+    """With the couplings off the design point still carries the paper's record; the slosh
+    and tail-wags-dog entries say they are not coupled."""
+    from flexlv.analysis.linearize import linearize_trajectory
+
+    dp = linearize_trajectory(falcon9, np.array([60.0])).design_point()
+    assert all(not s["coupled"] for s in dp["slosh"])
+    assert dp["tail_wags_dog"]["coupled"] is False
+    assert dp["tail_wags_dog"]["model_zero_rad_s"] is None
+
+
+def test_slosh_command(tmp_path):
+    """flexlv slosh writes slosh.json in the issue's format and the figure."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from flexlv.cli.main import app
+
+    r = CliRunner().invoke(app, ["slosh", "--vehicle", "falcon9", "--time", "60",
+                                 "--out", str(tmp_path)])
+    assert r.exit_code == 0, r.output
+    data = json.loads((tmp_path / "slosh.json").read_text())
+    assert data["t_s"] == 60.0 and data["axial_acceleration_mps2"] > 9.0
+    keys = {"name", "radius_m", "fill_height_m", "liquid_mass_kg", "slosh_mass_kg",
+            "fixed_mass_kg", "attachment_station_m", "frequency_hz", "damping"}
+    assert [t["name"] for t in data["tanks"]] == ["LOX", "RP-1"]
+    for t in data["tanks"]:
+        assert keys <= set(t)
+        assert t["frequency_hz"] == pytest.approx(np.sqrt(
+            data["axial_acceleration_mps2"] * 1.8412 / t["radius_m"]
+            * np.tanh(1.8412 * t["fill_height_m"] / t["radius_m"])) / (2 * np.pi), rel=1e-12)
+    assert (tmp_path / "slosh_along_flight.png").stat().st_size > 1000
+    bad = CliRunner().invoke(app, ["slosh", "--time", "999", "--out", str(tmp_path)])
+    assert bad.exit_code == 2

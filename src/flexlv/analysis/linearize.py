@@ -321,7 +321,7 @@ def _tf_record(sys_ss, scale: float) -> dict:
     """num/den/poles/zeros/gain of a SISO state-space model scaled by ``scale``."""
     import control
 
-    tf = control.ss2tf(sys_ss) * scale
+    tf = (control.ss2tf(sys_ss) if isinstance(sys_ss, control.StateSpace) else sys_ss) * scale
     tf = control.minreal(tf, tol=1e-9, verbose=False)
     num = np.atleast_1d(np.squeeze(tf.num[0][0]))
     den = np.atleast_1d(np.squeeze(tf.den[0][0]))
@@ -387,6 +387,10 @@ class TrajectoryLinearization:
     rigid: dict = field(repr=False)
     flexible: dict = field(repr=False)
     wall_time_s: float = 0.0
+    #: Each tank mode's slosh frequency at the design point (``[[slosh.tanks]]``).
+    slosh: tuple = ()
+    #: The tail-wags-dog zero at the design point (engine data and formula), or None.
+    tail_wags_dog: dict | None = None
 
     @property
     def design_time(self) -> float:
@@ -401,7 +405,9 @@ class TrajectoryLinearization:
                 "input_unit": "deg (delta_E)", "output_unit": "rad (pitch attitude at the "
                 "sensor)", "rigid": self.rigid, "flexible": self.flexible,
                 "pitch_coefficients": self.pitch_coefficients[d].to_dict(),
-                "roll_coefficients": self.roll_coefficients[d].to_dict()}
+                "roll_coefficients": self.roll_coefficients[d].to_dict(),
+                **({"slosh": list(self.slosh)} if self.slosh else {}),
+                **({"tail_wags_dog": self.tail_wags_dog} if self.tail_wags_dog else {})}
 
     def models(self) -> list[dict]:
         """``linear_models.json`` content: per time, conditions, coefficients and poles."""
@@ -511,11 +517,50 @@ def linearize_trajectory(vehicle, times: np.ndarray | None = None) -> Trajectory
     flex = pitch[d]
     per_deg = DEG  # transfer functions per degree of delta_E, as the paper's
     rec_r = _tf_record(control.ss(rigid.A, rigid.B, rigid.C[0:1], 0), per_deg)
-    rec_f = _tf_record(control.ss(flex.A, flex.B, flex.C[0:1], 0), per_deg)
+    if flex.E is None:
+        rec_f = _tf_record(control.ss(flex.A, flex.B, flex.C[0:1], 0), per_deg)
+    else:
+        rec_f = _tf_record(control.tf(*flex.transfer_function(0, 0)), per_deg)
     wall = _time.perf_counter() - start
+    slosh, twd = _design_point_couplings(v, float(times[d]), nominal, idx[d], rec_f)
     return TrajectoryLinearization(
         times=times, mach=nominal.channel("mach")[idx], qbar=nominal.channel("qbar_pa")[idx],
         pitch=tuple(pitch), yaw=tuple(yaw), roll=tuple(roll), planes=planes,
         pitch_coefficients=tuple(cp), yaw_coefficients=tuple(cy), roll_coefficients=tuple(cr),
         rigid_pitch_poles=poles, max_real_pole=max_re, design_index=d, rigid=rec_r,
-        flexible=rec_f, wall_time_s=wall)
+        flexible=rec_f, wall_time_s=wall, slosh=slosh, tail_wags_dog=twd)
+
+
+def _design_point_couplings(v, t: float, nominal, k: int, flexible: dict
+                            ) -> tuple[tuple, dict | None]:
+    """``design_point.json``'s ``slosh`` (each tank mode's frequency at the design point's
+    fill level and axial field, whether the model couples it) and ``tail_wags_dog`` (the
+    formula's zero per engine, and the flexible model's zero nearest to it when the
+    engines' inertia is coupled)."""
+    from flexlv.analysis.slosh import axial_specific_force, slosh_states_at, tail_wags_dog_zero
+    from flexlv.core.dynamics import fuel_fraction
+
+    vf = v.file
+    p = v.plant(rigid=True)
+    slosh: tuple = ()
+    if vf.slosh is not None and vf.slosh.tanks:
+        a = axial_specific_force(p, t, nominal.states[k], nominal.commands[k])
+        f, _ = fuel_fraction(t, p.burn_time, p.fuel_start, p.fuel_end)
+        slosh = tuple({"tank": s.name, "frequency_hz": s.frequency_hz,
+                       "slosh_mass_kg": s.slosh_mass_kg, "damping": s.damping,
+                       "coupled": bool(vf.slosh.enabled)} for s in slosh_states_at(vf, f, a))
+    prop = vf.propulsion
+    if prop.engine_moving_mass_kg <= 0.0 and prop.engine_inertia_kgm2 <= 0.0:
+        return slosh, None
+    data = p._replace(engine_moving_mass=prop.engine_moving_mass_kg,
+                      engine_cg_offset=prop.engine_cg_offset_m,
+                      engine_inertia=prop.engine_inertia_kgm2)
+    twd = tail_wags_dog_zero(data, t, nominal.states[k])
+    twd["coupled"] = bool(prop.tail_wags_dog)
+    twd["model_zero_rad_s"] = None
+    if prop.tail_wags_dog and twd["zero_rad_s"]:
+        zeros = [complex(*z) for z in flexible["zeros"]]
+        if zeros:
+            near = min(zeros, key=lambda z: abs(abs(z) - twd["zero_rad_s"]))
+            twd["model_zero_rad_s"] = float(abs(near))
+    return slosh, twd

@@ -329,6 +329,39 @@ def linearize(
 
 
 @app.command()
+def slosh(
+    out: OutOpt,
+    vehicle: VehicleOpt = "falcon9",
+    time: Annotated[float | None, typer.Option(
+        "--time", help="Time of the snapshot [s]. Default: maximum dynamic pressure.")] = None,
+) -> None:
+    """Propellant slosh of the vehicle's tanks (equivalent spring-mass model): slosh.json at
+    --time and slosh_along_flight.png (frequency and sloshing mass along the flight)."""
+    import math
+
+    from flexlv.analysis.slosh import slosh_analysis
+    from flexlv.plots.flight import save_figure
+    from flexlv.plots.linear import plot_slosh_along_flight
+
+    if time is not None and not (math.isfinite(time) and time >= 0.0):
+        _fail(f"--time {time}: must be a finite time >= 0 s")
+    v = _prepare(vehicle)
+    if v.file.slosh is None or not v.file.slosh.tanks:
+        _fail(f"--vehicle {vehicle}: {v.name} declares no [[slosh.tanks]]")
+    if time is not None and time > v.params.burn_time:
+        _fail(f"--time {time}: must lie within the flight (0 .. {v.params.burn_time:g} s)")
+    res = slosh_analysis(v, time)
+    out = _out_dir(out)
+    with _writing(out):
+        (out / "slosh.json").write_text(json_text(res.to_dict()))
+        save_figure(plot_slosh_along_flight(res), str(out / "slosh_along_flight.png"))
+    tanks = ", ".join(f"{s.name} {s.frequency_hz:.3f} Hz ({s.slosh_mass_kg / 1000:.2f} t)"
+                      for s in res.tanks)
+    console.print(f"{res.vehicle} at t = {res.t_s:g} s, axial {res.axial_acceleration_mps2:.2f}"
+                  f" m/s^2: {tanks}  -> {out}", highlight=False, markup=False)
+
+
+@app.command()
 def analyze(
     out: OutOpt,
     vehicle: VehicleOpt = "falcon9",

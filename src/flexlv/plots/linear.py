@@ -73,3 +73,24 @@ def plot_coefficients_along_trajectory(res: TrajectoryLinearization, title: str 
     fig.suptitle(title or "Linear-model coefficients along the trajectory (dashed: design point)")
     fig.tight_layout()
     return fig
+
+
+def plot_slosh_along_flight(res) -> Figure:
+    """Slosh frequency and sloshing mass of each tank mode along the nominal flight
+    (:class:`flexlv.analysis.slosh.SloshAnalysis`)."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for k, name in enumerate(res.names):
+        a1.plot(res.times, res.frequency_hz[:, k], label=name)
+        a2.plot(res.times, res.slosh_mass_kg[:, k] / 1000.0, label=name)
+    a1.axvline(res.t_s, color="0.5", ls=":", lw=1)
+    a2.axvline(res.t_s, color="0.5", ls=":", lw=1)
+    a1.set_ylabel("slosh frequency [Hz]")
+    a2.set_ylabel("sloshing mass [t]")
+    a2.set_xlabel("time [s]")
+    a1.legend()
+    a1.grid(True, alpha=0.3)
+    a2.grid(True, alpha=0.3)
+    a1.set_title(f"{res.vehicle}: first slosh modes along the flight"
+                 f"{'' if res.coupled else ' (not coupled in its flight)'}")
+    fig.tight_layout()
+    return fig
