@@ -276,7 +276,7 @@ def jet_damping_moment(omega: tuple, mdot_engine: float, cos_lam: np.ndarray,
     """Jet-damping moment of the exhaust about the CG in body axes [N m].
 
     Thomson, *Introduction to Space Dynamics* (1961), Ch. 9 (variable-mass bodies), and
-    Eke & Mao (2000), for a body whose mass leaves through its nozzles: the flow carries
+    Eke & Mao (2002), for a body whose mass leaves through its nozzles: the flow carries
     out the angular momentum ``mdot r_e x (omega x r_e)`` of the matter it takes, so
     ``M_jd = - sum_i mdot_i r_i x (omega x r_i) = - sum_i mdot_i (|r_i|^2 omega -
     r_i (r_i . omega))`` with ``r_i`` the exit of engine ``i`` relative to the CG
@@ -456,9 +456,12 @@ def slosh_coupled_accelerations(x: np.ndarray, ix_s: int, ns: int, m: float, J: 
     for n in range(ns):
         mn = _table_value(p.slosh_mass, si, sw, n)
         if mn <= 1e-12 * m:
-            # an empty tank: no sloshing mass, its states stay where they are
+            # an empty tank: no sloshing mass acts on the vehicle; its (meaningless) states
+            # relax to zero (y'' = -y - y'), so a linear model has no spurious free poles
             M[6 + n, 6 + n] = 1.0
             M[6 + ns + n, 6 + ns + n] = 1.0
+            r[6 + n] = -x[ix_s + n] - x[ix_s + 2 * ns + n]
+            r[6 + ns + n] = -x[ix_s + ns + n] - x[ix_s + 3 * ns + n]
             continue
         b = xcg - _table_value(p.slosh_station, si, sw, n)
         y, z = x[ix_s + n], x[ix_s + ns + n]
