@@ -420,3 +420,19 @@ def test_slosh_command(tmp_path):
     assert (tmp_path / "slosh_along_flight.png").stat().st_size > 1000
     bad = CliRunner().invoke(app, ["slosh", "--time", "999", "--out", str(tmp_path)])
     assert bad.exit_code == 2
+
+
+def test_campaign_dispersions_of_the_couplings(falcon9):
+    """slosh_frequency scales omega (kappa by (1 + d)^2), the others scale by (1 + d)."""
+    from flexlv.analysis.campaign import Factor, apply_factors
+
+    p = falcon9.with_couplings(slosh=True, tail_wags_dog=True).params
+    q = apply_factors(p, {Factor("slosh_frequency", 0, "a"): 0.1,
+                          Factor("slosh_mass", 0, "b"): -0.2,
+                          Factor("slosh_damping", 0, "c"): 0.5,
+                          Factor("engine_inertia", 0, "d"): 0.3})
+    assert np.allclose(np.sqrt(q.slosh_kappa), 1.1 * np.sqrt(p.slosh_kappa))
+    assert np.allclose(q.slosh_mass, 0.8 * p.slosh_mass)
+    assert np.allclose(q.slosh_zeta, 1.5 * p.slosh_zeta)
+    assert q.engine_inertia == pytest.approx(1.3 * p.engine_inertia)
+    assert np.array_equal(apply_factors(p, {}).slosh_mass, p.slosh_mass)

@@ -65,6 +65,11 @@ DISPERSIONS: dict[str, tuple[str, str]] = {
     "actuator_frequency": ("scale", "TVC servo natural frequency"),
     "actuator_damping": ("scale", "TVC servo damping ratio"),
     "actuator_rate_limit": ("scale", "TVC servo rate limit"),
+    # couplings beyond the paper (issue 14): act only where the vehicle couples them
+    "slosh_frequency": ("scale", "slosh natural frequency of every tank mode"),
+    "slosh_mass": ("scale", "sloshing mass of every tank mode"),
+    "slosh_damping": ("scale", "slosh damping ratio of every tank mode"),
+    "engine_inertia": ("scale", "engine inertia about the gimbal (tail-wags-dog)"),
 }
 DISTRIBUTIONS = ("uniform", "normal", "list")
 
@@ -434,7 +439,30 @@ def apply_factors(p, factors: dict[Factor, float], numbers: np.ndarray | None = 
         rep["act_zeta"] = p.act_zeta * act["actuator_damping"]
     if "actuator_rate_limit" in present:
         rep["act_rate_limit"] = p.act_rate_limit * act["actuator_rate_limit"]
+    rep.update(_coupling_factors(p, factors))
     return p._replace(**rep)
+
+
+def _coupling_factors(p, factors: dict[Factor, float]) -> dict:
+    """The record fields of the slosh and tail-wags-dog dispersions: the frequency scales
+    ``kappa`` by ``(1 + d)^2`` (``omega^2 = a kappa``), mass, damping and engine inertia
+    scale by ``1 + d``."""
+    scale = {"slosh_frequency": 1.0, "slosh_mass": 1.0, "slosh_damping": 1.0,
+             "engine_inertia": 1.0}
+    for f, value in factors.items():
+        if f.dispersion in scale:
+            scale[f.dispersion] += value
+    present = {f.dispersion for f in factors}
+    rep = {}
+    if "slosh_frequency" in present:
+        rep["slosh_kappa"] = p.slosh_kappa * scale["slosh_frequency"] ** 2
+    if "slosh_mass" in present:
+        rep["slosh_mass"] = p.slosh_mass * scale["slosh_mass"]
+    if "slosh_damping" in present:
+        rep["slosh_zeta"] = p.slosh_zeta * scale["slosh_damping"]
+    if "engine_inertia" in present:
+        rep["engine_inertia"] = p.engine_inertia * scale["engine_inertia"]
+    return rep
 
 
 # ------------------------------------------------------------------------------------------

@@ -62,12 +62,16 @@ class StudySettings:
     envelope_runs: int = 50
     workers: int = 1
     campaign_filter: str | None = None
+    #: Analyse slosh, tail-wags-dog and jet damping (:func:`coupling_study`) when the
+    #: vehicle declares tanks or engine inertia (beyond the paper; a few minutes).
+    couplings: bool = True
 
     @classmethod
     def quick(cls, workers: int = 1) -> StudySettings:
-        """A study in under a minute: corners only, 4 % bisection width, 32 runs."""
+        """A study in under a minute: corners only, 4 % bisection width, 32 runs, no
+        coupling study."""
         return cls(runs_per_level=0, tolerance=0.04, campaign_runs=32, envelope_runs=8,
-                   workers=workers)
+                   workers=workers, couplings=False)
 
 
 @dataclass(frozen=True)
@@ -114,6 +118,8 @@ class StudyResult:
     robustness: dict[str, RobustnessResult] = field(repr=False)
     filters: tuple[str, ...] = ("notch", "elliptic")
     step_times_s: dict[str, float] = field(default_factory=dict)
+    #: Slosh / tail-wags-dog / jet-damping study (:class:`CouplingStudy`), or None.
+    couplings: object | None = field(default=None, repr=False)
 
     @property
     def is_paper_vehicle(self) -> bool:
@@ -192,8 +198,20 @@ def reproduce_study(vehicle: Vehicle | str = "falcon9", settings: StudySettings 
         rob[name] = robustness_threshold(v, name, runs_per_level=st.runs_per_level,
                                          tolerance=st.tolerance, workers=st.workers,
                                          linearization=lin)
+    couplings = None
+    vf = v.file
+    if st.couplings and ((vf.slosh is not None and vf.slosh.tanks)
+                         or vf.propulsion.engine_inertia_kgm2 > 0.0):
+        from flexlv.analysis.couplings import coupling_study
+
+        start = time.perf_counter()
+        couplings = coupling_study(v, tuple(n for n in names if n in ("elliptic", "notch"))
+                                   or names[:1])
+        times["couplings"] = time.perf_counter() - start
+        clock[0] = time.perf_counter()
     step("done")
     return StudyResult(vehicle=str(vehicle) if not isinstance(vehicle, Vehicle) else v.key
                        or v.name, vehicle_file=v.file, prepared=v, settings=st, modes=modes,
                        flights=flights, linearization=lin, loops=loops, campaign=campaign,
-                       robustness=rob, filters=names, step_times_s=times)
+                       robustness=rob, filters=names, step_times_s=times,
+                       couplings=couplings)

@@ -362,6 +362,45 @@ def slosh(
 
 
 @app.command()
+def couplings(
+    out: OutOpt,
+    vehicle: VehicleOpt = "falcon9",
+) -> None:
+    """Slosh, tail-wags-dog and jet damping switched on alone and together: pitch-loop
+    margins, nominal flights and the minimum slosh damping along the flight
+    (couplings.json, couplings.html, minimum_slosh_damping.png)."""
+    import base64
+
+    from flexlv.analysis.couplings import coupling_study
+    from flexlv.plots.flight import save_figure
+    from flexlv.report.couplings import couplings_html, write_coupling_figures
+
+    v = _prepare(vehicle)
+    if (v.file.slosh is None or not v.file.slosh.tanks) and \
+            v.file.propulsion.engine_inertia_kgm2 <= 0.0:
+        _fail(f"--vehicle {vehicle}: {v.name} declares no [[slosh.tanks]] and no engine "
+              "inertia")
+    names = tuple(n for n in ("elliptic", "notch") if n in v.filters)
+    res = coupling_study(v, names)
+    out = _out_dir(out)
+    with _writing(out):
+        (out / "couplings.json").write_text(json_text(res.to_dict()))
+        imgs = ""
+        for name, figure, caption in write_coupling_figures(res):
+            save_figure(figure, str(out / name))
+            data = base64.b64encode((out / name).read_bytes()).decode("ascii")
+            imgs += f'<figure><img alt="{caption}" src="data:image/png;base64,{data}"></figure>'
+        (out / "couplings.html").write_text(
+            "<!DOCTYPE html><html><head><meta charset='utf-8'><title>flexlv couplings"
+            "</title></head><body>" + "\n".join(couplings_html(res, imgs)) + "</body></html>\n")
+    for m in res.margins:
+        console.print(f"{m['case']:>14} {m['filter']:>9}: stable {m['stable']}, GM "
+                      f"{m['upper_gain_margin_db']} dB, PM {m['phase_margin_deg']} deg",
+                      highlight=False, markup=False)
+    console.print(f"-> {out}", highlight=False, markup=False)
+
+
+@app.command()
 def analyze(
     out: OutOpt,
     vehicle: VehicleOpt = "falcon9",

@@ -332,6 +332,12 @@ def write_study(res: StudyResult, out: Path) -> Path:
     fig("mc", "robustness_levels.png", plot_robustness_levels(
         {n: list(r.levels) for n, r in res.robustness.items()}),
         "Robustness to modal uncertainty: stable fraction of each level")
+    if res.couplings is not None:
+        from flexlv.report.couplings import write_coupling_figures
+
+        (out / "couplings.json").write_text(json_text(res.couplings.to_dict()))
+        for name, figure, caption in write_coupling_figures(res.couplings):
+            fig("couplings", name, figure, caption)
     report = out / "report.html"
     report.write_text(_html(res, out, inertial, summaries, figs))
     return report
@@ -457,6 +463,10 @@ def _html(res: StudyResult, out: Path, inertial: pd.DataFrame, summaries: dict,
                              "linear: stable up to [+- %]", "linear: critical time [s]",
                              "levels", "wall time [s]"]),
               figures("mc")]
+    if res.couplings is not None:
+        from flexlv.report.couplings import couplings_html
+
+        parts += couplings_html(res.couplings, figures("couplings"))
     style = ("body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
              "table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #bbb;"
              "padding:3px 8px;font-size:90%}th{background:#eee}img{max-width:100%}"
