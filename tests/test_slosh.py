@@ -436,3 +436,29 @@ def test_campaign_dispersions_of_the_couplings(falcon9):
     assert np.allclose(q.slosh_zeta, 1.5 * p.slosh_zeta)
     assert q.engine_inertia == pytest.approx(1.3 * p.engine_inertia)
     assert np.array_equal(apply_factors(p, {}).slosh_mass, p.slosh_mass)
+
+
+def test_minimum_slosh_damping_and_report_section(falcon9, tmp_path):
+    """The paper's elliptic loop phase-stabilises Falcon 9's slosh at 60 s (stable with no
+    slosh damping: minimum 0); without a bending filter the loop is unstable whatever the
+    slosh damping (the bending modes: nan). The report section renders the study."""
+    from flexlv.analysis.couplings import CouplingStudy, minimum_slosh_damping
+    from flexlv.report.couplings import couplings_html, write_coupling_figures
+
+    v = falcon9.with_couplings(slosh=True)
+    t = np.array([60.0])
+    assert minimum_slosh_damping(v, "elliptic", t)[0] == 0.0
+    assert np.isnan(minimum_slosh_damping(v, "none", t)[0])
+    cs = CouplingStudy(vehicle="falcon9", margins=({
+        "case": "slosh", "filter": "elliptic", "design_point_t_s": 60.0, "stable": True,
+        "upper_gain_margin_db": 6.0, "phase_margin_deg": 15.9, "phase_crossover_rad_s": 2.4,
+        "paper_stable": True, "paper_upper_gain_margin_db": 7.3,
+        "paper_phase_margin_deg": 20.4, "unstable_times_s": []},),
+        flights=({"case": "slosh", "filter": "elliptic", "status": "ok", "cause": "",
+                  "t_end_s": 165.0, "max_slosh_m": 0.004},),
+        damping_times_s=t, minimum_damping={"elliptic": np.zeros(1)},
+        slosh_frequency_hz={"LOX": [0.65]})
+    text = "".join(couplings_html(cs, ""))
+    assert "phase-stabilised" in text and "Slosh, tail-wags-dog" in text
+    assert write_coupling_figures(cs)[0][0] == "minimum_slosh_damping.png"
+    assert cs.to_dict()["minimum_slosh_damping"]["by_filter"]["elliptic"] == [0.0]
