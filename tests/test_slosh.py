@@ -462,3 +462,33 @@ def test_minimum_slosh_damping_and_report_section(falcon9, tmp_path):
     assert "phase-stabilised" in text and "Slosh, tail-wags-dog" in text
     assert write_coupling_figures(cs)[0][0] == "minimum_slosh_damping.png"
     assert cs.to_dict()["minimum_slosh_damping"]["by_filter"]["elliptic"] == [0.0]
+
+
+def test_analytic_pitch_model_with_slosh_matches_the_numerical_channel(coupled_linear):
+    """Eq. PitchLinearModel with the slosh masses (analytic coefficients) has the poles of
+    the numerical pitch channel (central differences of the nonlinear plant) to 1 %, the
+    accuracy the rigid analytic model is held to (tests/test_linearize.py)."""
+    from flexlv.analysis.analytic import pitch_coefficients, slosh_channel_state_space
+    from flexlv.analysis.linearize import with_modes_at_rest
+    from flexlv.analysis.simulate import SimulationOptions, simulate
+    from flexlv.analysis.slosh import axial_specific_force
+
+    v0, lin = coupled_linear
+    v = v0.with_couplings(tail_wags_dog=False)
+    t = 60.0
+    nom = simulate(v, SimulationOptions(rigid=True, t_final=t))
+    x = with_modes_at_rest(nom.states[-1], v.params)
+    fcp = v.flight_computer("none")
+    planes = v.modes.planes
+    c = pitch_coefficients(v.params, fcp.allocation, t, x, planes)
+    a = axial_specific_force(v.plant(rigid=True), t, nom.states[-1], nom.commands[-1])
+    A, _, _, names = slosh_channel_state_space(c, v.params, t, a)
+    from flexlv.analysis.linearize import linearize_point, pitch_channel
+
+    num = pitch_channel(linearize_point(v.params, fcp.allocation, t, x, nom.commands[-1],
+                                        actuator=False), planes).poles()
+    ana = np.linalg.eigvals(A)
+    assert len(ana) == len(num) and sum(n.startswith("slosh") for n in names) == 4
+    for pole in num[np.abs(num) > 0.1]:
+        nearest = ana[np.argmin(np.abs(ana - pole))]
+        assert abs(nearest - pole) < 0.01 * abs(pole)

@@ -370,3 +370,98 @@ def roll_state_space(c: RollCoefficients) -> tuple[np.ndarray, np.ndarray, np.nd
     B = np.array([[0.0], [c.l_delta_a]])
     C = np.array([[1.0, 0.0]])
     return A, B, C
+
+
+def slosh_channel_state_space(c: ChannelCoefficients, p: VehicleParams, t: float,
+                              axial_specific_force: float
+                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
+    """Eq. PitchLinearModel with the pitch-plane slosh masses (spring-mass model).
+
+    The linearised pitch-plane form of :func:`flexlv.core.dynamics.slosh_coupled_accelerations`
+    (Bryson 1994, Ch. 11; Abramson SP-106 Ch. 6), with ``w = V alpha``, the sloshing masses
+    ``m_n`` at ``b_n = x_cg - s_n`` ahead of the CG and their displacements ``z_n``::
+
+        m V alpha' + sum m_n z_n''             = m V alpha'_rigid
+        J q' - sum m_n b_n z_n''               = J q'_rigid - sum m_n a z_n
+        m_n (V alpha' - b_n q' + z_n'')        = m_n (u0 q + Z_theta theta)
+                                                 - m_n omega_n^2 z_n - 2 zeta_n m_n omega_n z_n'
+
+    where ``alpha'_rigid``, ``q'_rigid`` are the rows of :func:`channel_state_space` (the
+    paper's coefficients, bending included), ``a`` the axial specific force and
+    ``omega_n^2 = a kappa_n``; the slosh forces do not drive the bending modes (as in the
+    nonlinear model). Solved for the accelerations, it is a state space with the states of
+    :func:`channel_state_space` followed by ``z_n`` and ``z_n'``.
+
+    Parameters
+    ----------
+    c : ChannelCoefficients
+        Pitch coefficients (:func:`pitch_coefficients`) at ``t``.
+    p : VehicleParams
+        Vehicle with its slosh tables (``p.n_slosh`` elements).
+    t : float
+        Time [s].
+    axial_specific_force : float
+        ``a`` [m/s^2] (:func:`flexlv.analysis.slosh.axial_specific_force`).
+
+    Returns
+    -------
+    A, B, C : ndarray
+    states : tuple of str
+    """
+    from flexlv.core.dynamics import fuel_fraction, vehicle_mass_properties
+
+    A0, B0, C0, names = channel_state_space(c)
+    ns = p.n_slosh
+    n0 = A0.shape[0]
+    n = n0 + 2 * ns
+    f, _ = fuel_fraction(t, p.burn_time, p.fuel_start, p.fuel_end)
+    _, xcg, _, _ = vehicle_mass_properties(t, p)
+    nodes = p.slosh_fuel_nodes
+
+    def col(table: np.ndarray, k: int) -> float:
+        return float(np.interp(f, nodes, table[:, k])) if nodes.shape[0] > 1 else \
+            float(table[0, k])
+
+    mn = np.array([col(p.slosh_mass, k) for k in range(ns)])
+    b = np.array([xcg - col(p.slosh_station, k) for k in range(ns)])
+    a = max(float(axial_specific_force), 0.0)
+    om2 = np.array([a * col(p.slosh_kappa, k) for k in range(ns)])
+    V, m, J = c.airspeed_mps, c.mass_kg, c.inertia_kgm2
+    # accelerations u_acc = (alpha', q', z_1'', ..., z_ns''): M u_acc = R x + Rb delta
+    M = np.zeros((2 + ns, 2 + ns))
+    R = np.zeros((2 + ns, n))
+    Rb = np.zeros((2 + ns, 1))
+    M[0, 0] = m * V
+    M[1, 1] = J
+    R[0, :n0] = m * V * A0[0]
+    Rb[0] = m * V * B0[0]
+    R[1, :n0] = J * A0[1]
+    Rb[1] = J * B0[1]
+    for k in range(ns):
+        iz, izd = n0 + k, n0 + ns + k
+        M[0, 2 + k] = mn[k]
+        M[1, 2 + k] = -mn[k] * b[k]
+        M[2 + k, 0] = mn[k] * V
+        M[2 + k, 1] = -mn[k] * b[k]
+        M[2 + k, 2 + k] = mn[k] if mn[k] > 0.0 else 1.0
+        R[1, iz] = -mn[k] * a
+        R[2 + k, 1] = mn[k] * V * c.rate_coupling
+        R[2 + k, 2] = mn[k] * c.z_theta
+        R[2 + k, iz] = -mn[k] * om2[k] if mn[k] > 0.0 else -1.0
+        R[2 + k, izd] = (-2.0 * p.slosh_zeta[k] * mn[k] * np.sqrt(om2[k]) if mn[k] > 0.0
+                         else -1.0)
+    acc = np.linalg.solve(M, np.hstack([R, Rb]))
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    A[:n0, :n0] = A0
+    B[:n0] = B0
+    A[0], B[0] = acc[0, :n], acc[0, n:]
+    A[1], B[1] = acc[1, :n], acc[1, n:]
+    for k in range(ns):
+        A[n0 + k, n0 + ns + k] = 1.0
+        A[n0 + ns + k], B[n0 + ns + k] = acc[2 + k, :n], acc[2 + k, n:]
+    C = np.zeros((C0.shape[0], n))
+    C[:, :n0] = C0
+    names = (*names, *(f"slosh{k + 1}_z_m" for k in range(ns)),
+             *(f"slosh{k + 1}_z_rate_mps" for k in range(ns)))
+    return A, B, C, names

@@ -179,6 +179,12 @@ class SimulationResult:
             # modal coordinate [m kg^0.5] and its rate, named by plane and mode number
             cols[f"xi_{label}"] = self.states[:, ix_xi + k]
             cols[f"xi_{label}_rate"] = self.states[:, ix_xi + self.n_modes + k]
+        # slosh displacements [m] (body y, z) of each slosh element, after the modes
+        ns = (self.states.shape[1] - ix_xi - 2 * self.n_modes) // 4
+        ix_s = ix_xi + 2 * self.n_modes
+        for k in range(ns):
+            cols[f"slosh{k + 1}_y_m"] = self.states[:, ix_s + k]
+            cols[f"slosh{k + 1}_z_m"] = self.states[:, ix_s + ns + k]
         return pd.DataFrame(cols)
 
     def summary(self, check_after_s: float = 10.0) -> dict:
