@@ -492,3 +492,47 @@ def test_analytic_pitch_model_with_slosh_matches_the_numerical_channel(coupled_l
     for pole in num[np.abs(num) > 0.1]:
         nearest = ana[np.argmin(np.abs(ana - pole))]
         assert abs(nearest - pole) < 0.01 * abs(pole)
+
+
+# --- the vehicle-file sections ---------------------------------------------------------
+
+def _falcon9_data() -> dict:
+    import tomllib
+    from importlib.resources import files
+
+    return tomllib.loads((files("flexlv.model") / "vehicles" / "falcon9.toml").read_text())
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda d: d["slosh"]["tanks"][0].update(top_station_m=55.0), "top_station_m"),
+    (lambda d: d["slosh"]["tanks"][0].update(liquid_density_kg_m3=500.0), "liquid_mass_kg"),
+    (lambda d: d["slosh"]["tanks"][0].update(radius_m=2.5), "radius_m"),
+    (lambda d: d["slosh"]["tanks"][0].update(liquid_mass_kg=[1.0]), "liquid_mass_kg"),
+    (lambda d: d["slosh"]["tanks"][0].update(modes=4), "modes"),
+    (lambda d: d["propulsion"].update(engine_inertia_kgm2=100.0), "engine_inertia_kgm2"),
+    (lambda d: d["dynamics"].update(rotational_equation="newton"), "rotational_equation"),
+])
+def test_vehicle_file_refuses_inconsistent_couplings(edit, field, tmp_path):
+    """A tank whose top is aft of its bottom, whose liquid overflows it or that is wider
+    than the body; an engine inertia about the gimbal below m_R l_R^2; an unknown equation:
+    each refused, naming the field."""
+    import tomli_w
+
+    from flexlv.errors import VehicleFileError
+    from flexlv.model.vehicle import read_vehicle_file
+
+    data = _falcon9_data()
+    edit(data)
+    path = tmp_path / "v.toml"
+    path.write_text(tomli_w.dumps(data))
+    with pytest.raises(VehicleFileError, match=field):
+        read_vehicle_file(path)
+
+
+def test_default_rotational_equation_is_variable_mass():
+    """A vehicle file without [dynamics] flies the variable-mass equation (issue 14)."""
+    from flexlv.model.schema import VehicleFile
+
+    data = _falcon9_data()
+    del data["dynamics"]
+    assert VehicleFile.model_validate(data).dynamics.rotational_equation == "variable_mass"
