@@ -52,7 +52,8 @@ class ChannelCoefficients:
     m_alpha : float
         M_alpha [1/s^2]: pitch acceleration per rad of incidence (> 0: unstable).
     m_q : float
-        M_q [1/s]: aerodynamic damping minus ``Jdot / J``.
+        M_q [1/s]: aerodynamic damping minus ``Jdot / J`` (and minus the jet damping with
+        the variable-mass rotational equation).
     z_theta : float
         Z_theta [m/s^2/rad]: gravity component along the lateral axis per rad of attitude.
     z_delta, m_delta : float
@@ -105,7 +106,8 @@ class RollCoefficients:
     t_s : float
         Time [s].
     l_p : float
-        L_p [1/s]: aerodynamic roll damping minus ``Jdot_xx / J_xx``.
+        L_p [1/s]: aerodynamic roll damping minus ``Jdot_xx / J_xx`` (and minus the jet
+        damping with the variable-mass rotational equation).
     l_delta_a : float
         L_deltaA [1/s^2] per rad of delta_A.
     """
@@ -205,6 +207,27 @@ class _Point:
         return dforce, dmoment
 
 
+def jet_damping_coefficients(p: VehicleParams, t: float, thrust_total: float,
+                             xcg: float) -> np.ndarray:
+    """Jet-damping coefficients ``D_j = sum_i mdot_i (|r_i|^2 - r_ij^2)`` [N m s/rad] about
+    body x, y, z (the linearisation of :func:`flexlv.core.dynamics.jet_damping_moment`,
+    Thomson 1961 Ch. 9: ``M_jd,j = -D_j omega_j``); zero with the paper's rotational
+    equation or without thrust."""
+    from flexlv.core.dynamics import fuel_fraction, mass_flow_rate
+    from flexlv.core.params import ROTATION_VARIABLE_MASS
+
+    if p.rotational_equation != ROTATION_VARIABLE_MASS or thrust_total <= 0.0:
+        return np.zeros(3)
+    f, fdot = fuel_fraction(t, p.burn_time, p.fuel_start, p.fuel_end)
+    n_eng = p.engine_lambda.shape[0]
+    mdot = mass_flow_rate(f, fdot, p.fuel_nodes, p.mass_nodes) / n_eng
+    r = np.column_stack([np.full(n_eng, -(p.gimbal_station - xcg)),
+                         -p.engine_radius * p.engine_sin_lambda,
+                         p.engine_radius * p.engine_cos_lambda])
+    r2 = np.sum(r * r, axis=1)
+    return mdot * np.array([np.sum(r2 - r[:, j] ** 2) for j in range(3)])
+
+
 def _lateral_coefficients(p: VehicleParams, allocation: np.ndarray, t: float, x: np.ndarray,
                           planes: tuple[str, ...], axis: int) -> ChannelCoefficients:
     """Pitch (axis 2: body z force, moment about y) or yaw (axis 1) channel coefficients."""
@@ -219,7 +242,8 @@ def _lateral_coefficients(p: VehicleParams, allocation: np.ndarray, t: float, x:
     z_theta = p.gravity * op.C[2, 0] if axis == 2 else -p.gravity * op.C[2, 0]
     damping = 0.25 * op.rho * V * p.ref_area * p.ref_length**2 * (
         p.cmq if axis == 2 else p.cnr)
-    m_q = (damping - op.Jdot[rot]) / J
+    jet = jet_damping_coefficients(p, t, op.thrust_total, op.xcg)
+    m_q = (damping - op.Jdot[rot] - jet[rot]) / J
     mode_sel = [k for k, pl in enumerate(planes) if pl == ("z" if axis == 2 else "y")]
     phi_n = op.modal(p.phi_nozzle)[mode_sel] if mode_sel else np.zeros((0, 3))
     sig_n = op.modal(p.sigma_nozzle)[mode_sel] if mode_sel else np.zeros((0, 3))
@@ -306,7 +330,8 @@ def roll_coefficients(p: VehicleParams, allocation: np.ndarray, t: float, x: np.
     G^+: ``T sum r_i / J_xx``)."""
     op = _Point(p, allocation, t, x)
     damping = 0.25 * op.rho * op.speed * p.ref_area * p.roll_ref_length**2 * p.clp
-    return RollCoefficients(t_s=float(t), l_p=float((damping - op.Jdot[0]) / op.J[0]),
+    jet = jet_damping_coefficients(p, t, op.thrust_total, op.xcg)
+    return RollCoefficients(t_s=float(t), l_p=float((damping - op.Jdot[0] - jet[0]) / op.J[0]),
                             l_delta_a=float(op.moment_per_command[0, 0] / op.J[0]))
 
 
