@@ -52,7 +52,8 @@ class ChannelCoefficients:
     m_alpha : float
         M_alpha [1/s^2]: pitch acceleration per rad of incidence (> 0: unstable).
     m_q : float
-        M_q [1/s]: aerodynamic damping minus ``Jdot / J``.
+        M_q [1/s]: aerodynamic damping minus ``Jdot / J`` (and minus the jet damping with
+        the variable-mass rotational equation).
     z_theta : float
         Z_theta [m/s^2/rad]: gravity component along the lateral axis per rad of attitude.
     z_delta, m_delta : float
@@ -105,7 +106,8 @@ class RollCoefficients:
     t_s : float
         Time [s].
     l_p : float
-        L_p [1/s]: aerodynamic roll damping minus ``Jdot_xx / J_xx``.
+        L_p [1/s]: aerodynamic roll damping minus ``Jdot_xx / J_xx`` (and minus the jet
+        damping with the variable-mass rotational equation).
     l_delta_a : float
         L_deltaA [1/s^2] per rad of delta_A.
     """
@@ -205,6 +207,27 @@ class _Point:
         return dforce, dmoment
 
 
+def jet_damping_coefficients(p: VehicleParams, t: float, thrust_total: float,
+                             xcg: float) -> np.ndarray:
+    """Jet-damping coefficients ``D_j = sum_i mdot_i (|r_i|^2 - r_ij^2)`` [N m s/rad] about
+    body x, y, z (the linearisation of :func:`flexlv.core.dynamics.jet_damping_moment`,
+    Thomson 1961 Ch. 9: ``M_jd,j = -D_j omega_j``); zero with the paper's rotational
+    equation or without thrust."""
+    from flexlv.core.dynamics import fuel_fraction, mass_flow_rate
+    from flexlv.core.params import ROTATION_VARIABLE_MASS
+
+    if p.rotational_equation != ROTATION_VARIABLE_MASS or thrust_total <= 0.0:
+        return np.zeros(3)
+    f, fdot = fuel_fraction(t, p.burn_time, p.fuel_start, p.fuel_end)
+    n_eng = p.engine_lambda.shape[0]
+    mdot = mass_flow_rate(f, fdot, p.fuel_nodes, p.mass_nodes) / n_eng
+    r = np.column_stack([np.full(n_eng, -(p.gimbal_station - xcg)),
+                         -p.engine_radius * p.engine_sin_lambda,
+                         p.engine_radius * p.engine_cos_lambda])
+    r2 = np.sum(r * r, axis=1)
+    return mdot * np.array([np.sum(r2 - r[:, j] ** 2) for j in range(3)])
+
+
 def _lateral_coefficients(p: VehicleParams, allocation: np.ndarray, t: float, x: np.ndarray,
                           planes: tuple[str, ...], axis: int) -> ChannelCoefficients:
     """Pitch (axis 2: body z force, moment about y) or yaw (axis 1) channel coefficients."""
@@ -219,7 +242,8 @@ def _lateral_coefficients(p: VehicleParams, allocation: np.ndarray, t: float, x:
     z_theta = p.gravity * op.C[2, 0] if axis == 2 else -p.gravity * op.C[2, 0]
     damping = 0.25 * op.rho * V * p.ref_area * p.ref_length**2 * (
         p.cmq if axis == 2 else p.cnr)
-    m_q = (damping - op.Jdot[rot]) / J
+    jet = jet_damping_coefficients(p, t, op.thrust_total, op.xcg)
+    m_q = (damping - op.Jdot[rot] - jet[rot]) / J
     mode_sel = [k for k, pl in enumerate(planes) if pl == ("z" if axis == 2 else "y")]
     phi_n = op.modal(p.phi_nozzle)[mode_sel] if mode_sel else np.zeros((0, 3))
     sig_n = op.modal(p.sigma_nozzle)[mode_sel] if mode_sel else np.zeros((0, 3))
@@ -306,7 +330,8 @@ def roll_coefficients(p: VehicleParams, allocation: np.ndarray, t: float, x: np.
     G^+: ``T sum r_i / J_xx``)."""
     op = _Point(p, allocation, t, x)
     damping = 0.25 * op.rho * op.speed * p.ref_area * p.roll_ref_length**2 * p.clp
-    return RollCoefficients(t_s=float(t), l_p=float((damping - op.Jdot[0]) / op.J[0]),
+    jet = jet_damping_coefficients(p, t, op.thrust_total, op.xcg)
+    return RollCoefficients(t_s=float(t), l_p=float((damping - op.Jdot[0] - jet[0]) / op.J[0]),
                             l_delta_a=float(op.moment_per_command[0, 0] / op.J[0]))
 
 
@@ -370,3 +395,98 @@ def roll_state_space(c: RollCoefficients) -> tuple[np.ndarray, np.ndarray, np.nd
     B = np.array([[0.0], [c.l_delta_a]])
     C = np.array([[1.0, 0.0]])
     return A, B, C
+
+
+def slosh_channel_state_space(c: ChannelCoefficients, p: VehicleParams, t: float,
+                              axial_specific_force: float
+                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...]]:
+    """Eq. PitchLinearModel with the pitch-plane slosh masses (spring-mass model).
+
+    The linearised pitch-plane form of :func:`flexlv.core.dynamics.slosh_coupled_accelerations`
+    (Bryson 1994, Ch. 11; Abramson SP-106 Ch. 6), with ``w = V alpha``, the sloshing masses
+    ``m_n`` at ``b_n = x_cg - s_n`` ahead of the CG and their displacements ``z_n``::
+
+        m V alpha' + sum m_n z_n''             = m V alpha'_rigid
+        J q' - sum m_n b_n z_n''               = J q'_rigid - sum m_n a z_n
+        m_n (V alpha' - b_n q' + z_n'')        = m_n (u0 q + Z_theta theta)
+                                                 - m_n omega_n^2 z_n - 2 zeta_n m_n omega_n z_n'
+
+    where ``alpha'_rigid``, ``q'_rigid`` are the rows of :func:`channel_state_space` (the
+    paper's coefficients, bending included), ``a`` the axial specific force and
+    ``omega_n^2 = a kappa_n``; the slosh forces do not drive the bending modes (as in the
+    nonlinear model). Solved for the accelerations, it is a state space with the states of
+    :func:`channel_state_space` followed by ``z_n`` and ``z_n'``.
+
+    Parameters
+    ----------
+    c : ChannelCoefficients
+        Pitch coefficients (:func:`pitch_coefficients`) at ``t``.
+    p : VehicleParams
+        Vehicle with its slosh tables (``p.n_slosh`` elements).
+    t : float
+        Time [s].
+    axial_specific_force : float
+        ``a`` [m/s^2] (:func:`flexlv.analysis.slosh.axial_specific_force`).
+
+    Returns
+    -------
+    A, B, C : ndarray
+    states : tuple of str
+    """
+    from flexlv.core.dynamics import fuel_fraction, vehicle_mass_properties
+
+    A0, B0, C0, names = channel_state_space(c)
+    ns = p.n_slosh
+    n0 = A0.shape[0]
+    n = n0 + 2 * ns
+    f, _ = fuel_fraction(t, p.burn_time, p.fuel_start, p.fuel_end)
+    _, xcg, _, _ = vehicle_mass_properties(t, p)
+    nodes = p.slosh_fuel_nodes
+
+    def col(table: np.ndarray, k: int) -> float:
+        return float(np.interp(f, nodes, table[:, k])) if nodes.shape[0] > 1 else \
+            float(table[0, k])
+
+    mn = np.array([col(p.slosh_mass, k) for k in range(ns)])
+    b = np.array([xcg - col(p.slosh_station, k) for k in range(ns)])
+    a = max(float(axial_specific_force), 0.0)
+    om2 = np.array([a * col(p.slosh_kappa, k) for k in range(ns)])
+    V, m, J = c.airspeed_mps, c.mass_kg, c.inertia_kgm2
+    # accelerations u_acc = (alpha', q', z_1'', ..., z_ns''): M u_acc = R x + Rb delta
+    M = np.zeros((2 + ns, 2 + ns))
+    R = np.zeros((2 + ns, n))
+    Rb = np.zeros((2 + ns, 1))
+    M[0, 0] = m * V
+    M[1, 1] = J
+    R[0, :n0] = m * V * A0[0]
+    Rb[0] = m * V * B0[0]
+    R[1, :n0] = J * A0[1]
+    Rb[1] = J * B0[1]
+    for k in range(ns):
+        iz, izd = n0 + k, n0 + ns + k
+        M[0, 2 + k] = mn[k]
+        M[1, 2 + k] = -mn[k] * b[k]
+        M[2 + k, 0] = mn[k] * V
+        M[2 + k, 1] = -mn[k] * b[k]
+        M[2 + k, 2 + k] = mn[k] if mn[k] > 0.0 else 1.0
+        R[1, iz] = -mn[k] * a
+        R[2 + k, 1] = mn[k] * V * c.rate_coupling
+        R[2 + k, 2] = mn[k] * c.z_theta
+        R[2 + k, iz] = -mn[k] * om2[k] if mn[k] > 0.0 else -1.0
+        R[2 + k, izd] = (-2.0 * p.slosh_zeta[k] * mn[k] * np.sqrt(om2[k]) if mn[k] > 0.0
+                         else -1.0)
+    acc = np.linalg.solve(M, np.hstack([R, Rb]))
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    A[:n0, :n0] = A0
+    B[:n0] = B0
+    A[0], B[0] = acc[0, :n], acc[0, n:]
+    A[1], B[1] = acc[1, :n], acc[1, n:]
+    for k in range(ns):
+        A[n0 + k, n0 + ns + k] = 1.0
+        A[n0 + ns + k], B[n0 + ns + k] = acc[2 + k, :n], acc[2 + k, n:]
+    C = np.zeros((C0.shape[0], n))
+    C[:, :n0] = C0
+    names = (*names, *(f"slosh{k + 1}_z_m" for k in range(ns)),
+             *(f"slosh{k + 1}_z_rate_mps" for k in range(ns)))
+    return A, B, C, names

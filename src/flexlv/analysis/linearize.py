@@ -73,6 +73,9 @@ class LinearModel:
     states: tuple[str, ...]
     inputs: tuple[str, ...]
     outputs: tuple[str, ...]
+    #: Tail-wags-dog input matrix of a model without actuator states: ``x' = A x + B u +
+    #: E u''`` (the engines' inertial reaction to the gimbal acceleration); None without.
+    E: np.ndarray | None = field(default=None, repr=False)
 
     def subsystem(self, states: list[str], inputs: list[str], outputs: list[str]
                   ) -> LinearModel:
@@ -81,9 +84,31 @@ class LinearModel:
         si = [self.states.index(s) for s in states]
         ii = [self.inputs.index(s) for s in inputs]
         oi = [self.outputs.index(s) for s in outputs]
+        E = None if self.E is None else self.E[np.ix_(si, ii)]
         return LinearModel(t=self.t, A=self.A[np.ix_(si, si)], B=self.B[np.ix_(si, ii)],
                            C=self.C[np.ix_(oi, si)], D=self.D[np.ix_(oi, ii)],
-                           states=tuple(states), inputs=tuple(inputs), outputs=tuple(outputs))
+                           states=tuple(states), inputs=tuple(inputs), outputs=tuple(outputs),
+                           E=E)
+
+    def transfer_function(self, input_index: int = 0, output_index: int = 0):
+        """SISO ``(num, den)`` from one input to one output, descending powers of s,
+        including the tail-wags-dog term ``C (sI - A)^-1 E s^2`` when the model has one
+        (then the transfer function is biproper)."""
+        import control
+
+        def tf(Bcol):
+            sys = control.ss2tf(control.ss(self.A, Bcol, self.C[output_index:output_index + 1],
+                                           self.D[output_index:output_index + 1,
+                                                  input_index:input_index + 1]))
+            return (np.atleast_1d(np.squeeze(sys.num[0][0])),
+                    np.atleast_1d(np.squeeze(sys.den[0][0])))
+
+        num, den = tf(self.B[:, input_index:input_index + 1])
+        if self.E is not None:
+            num_e, den_e = tf(self.E[:, input_index:input_index + 1])
+            num_e = num_e * (den[0] / den_e[0]) if den_e.shape == den.shape else num_e
+            num = np.polyadd(num, np.polymul(num_e, [1.0, 0.0, 0.0]))
+        return num, den
 
     def poles(self) -> np.ndarray:
         """Eigenvalues of A [1/s]."""
@@ -124,8 +149,9 @@ def _reduce(xdot: np.ndarray) -> np.ndarray:
     return np.concatenate([xdot[:IX_QUAT], np.zeros(3), xdot[IX_QUAT + 4 :]])
 
 
-def state_names(n_engines: int, n_modes: int) -> tuple[str, ...]:
-    """Names of the minimal linear-model states."""
+def state_names(n_engines: int, n_modes: int, n_slosh: int = 0) -> tuple[str, ...]:
+    """Names of the minimal linear-model states (slosh element ``k``: ``slosh{k}_y_m``,
+    ``slosh{k}_z_m``, then their rates)."""
     names = ["north_m", "east_m", "down_m", "u_mps", "v_mps", "w_mps",
              "dtheta_x_rad", "dtheta_y_rad", "dtheta_z_rad", "p_radps", "q_radps", "r_radps"]
     for i in range(n_engines):
@@ -134,6 +160,8 @@ def state_names(n_engines: int, n_modes: int) -> tuple[str, ...]:
         names += [f"mu{i}_rate_radps", f"eta{i}_rate_radps"]
     names += [f"xi{k + 1}" for k in range(n_modes)]
     names += [f"xi{k + 1}_rate" for k in range(n_modes)]
+    names += [f"slosh{k + 1}_{ax}{suffix}" for suffix in ("_m", "_rate_mps")
+              for ax in ("y", "z") for k in range(n_slosh)]
     return tuple(names)
 
 
@@ -166,6 +194,14 @@ def linearize_point(p: VehicleParams, allocation: np.ndarray, t: float, x0: np.n
         rates, true attitude.
     """
     n_eng = p.engine_lambda.shape[0]
+    twd = p.engine_moving_mass > 0.0 or p.engine_inertia > 0.0
+    E = None
+    if twd and not actuator:
+        # gimbals following the command: the reaction to the gimbal acceleration becomes
+        # the E u'' term, measured as the change of the command column it causes through
+        # the servo's acceleration (wn^2 per unit command); the rest without it
+        p_on = p
+        p = p._replace(engine_moving_mass=0.0, engine_inertia=0.0, engine_cg_offset=0.0)
     nf = p.n_modes
     n = x0.shape[0] - 1
     f0 = derivatives(t, x0, u0, p)
@@ -193,7 +229,19 @@ def linearize_point(p: VehicleParams, allocation: np.ndarray, t: float, x0: np.n
         Bu[:, j] = (_reduce(derivatives(t, x0, u0 + du, p))
                     - _reduce(derivatives(t, x0, u0 - du, p))) / (2 * eps)
         Bu[ia : ia + 3, j] = 0.0
-    names = list(state_names(n_eng, nf))
+    if twd and not actuator:
+        Eu = np.zeros((n, 2 * n_eng))
+        for j in range(2 * n_eng):
+            du = np.zeros(2 * n_eng)
+            du[j] = eps
+            on = (_reduce(derivatives(t, x0, u0 + du, p_on))
+                  - _reduce(derivatives(t, x0, u0 - du, p_on))) / (2 * eps)
+            Eu[:, j] = (on - Bu[:, j]) / (p.act_wn ** 2)
+        Eu[ia : ia + 3, :] = 0.0
+        # the servo's own rows are not plant rows
+        Eu[IX_GIMBAL - 1 : IX_GIMBAL - 1 + 4 * n_eng, :] = 0.0
+        E = Eu @ allocation
+    names = list(state_names(n_eng, nf, p.n_slosh))
     ig = IX_GIMBAL - 1  # minimal-state index of the first gimbal angle
     if actuator:
         B = Bu @ allocation
@@ -203,6 +251,8 @@ def linearize_point(p: VehicleParams, allocation: np.ndarray, t: float, x0: np.n
         keep = [k for k in range(n) if not (ig <= k < ig + 4 * n_eng)]
         A = A[np.ix_(keep, keep)]
         B = B[keep]
+        if E is not None:
+            E = E[keep]
         names = [names[k] for k in keep]
     del f0
     ns = len(names)
@@ -230,7 +280,8 @@ def linearize_point(p: VehicleParams, allocation: np.ndarray, t: float, x0: np.n
                "q_meas_radps", "r_meas_radps", "roll_true_rad", "pitch_true_rad",
                "yaw_true_rad")
     return LinearModel(t=t, A=A, B=B, C=C, D=np.zeros((9, 3)), states=tuple(names),
-                       inputs=("delta_a_rad", "delta_e_rad", "delta_r_rad"), outputs=outputs)
+                       inputs=("delta_a_rad", "delta_e_rad", "delta_r_rad"), outputs=outputs,
+                       E=E)
 
 
 def _plane_modes(planes: tuple[str, ...], plane: str) -> list[str]:
@@ -239,19 +290,33 @@ def _plane_modes(planes: tuple[str, ...], plane: str) -> list[str]:
             for name in (f"xi{k + 1}", f"xi{k + 1}_rate")]
 
 
-def pitch_channel(model: LinearModel, planes: tuple[str, ...]) -> LinearModel:
+def _plane_slosh(model: LinearModel, axis: str) -> list[str]:
+    """Slosh states (displacement, then rate) along body ``axis`` ("y" or "z")."""
+    return ([s for s in model.states if s.startswith("slosh") and s.endswith(f"_{axis}_m")]
+            + [s for s in model.states if s.startswith("slosh")
+               and s.endswith(f"_{axis}_rate_mps")])
+
+
+def pitch_channel(model: LinearModel, planes: tuple[str, ...], *, slosh: bool = True
+                  ) -> LinearModel:
     """Pitch channel (the paper's decoupling): body w, q, pitch attitude and the bending
-    modes in the pitch (z) plane; input delta_E, outputs measured and true pitch and the
+    modes in the pitch (z) plane, and the slosh masses moving along body z (if the model
+    has them and ``slosh``); input delta_E, outputs measured and true pitch and the
     measured pitch rate."""
-    return model.subsystem(["w_mps", "q_radps", "dtheta_y_rad", *_plane_modes(planes, "z")],
+    extra = _plane_slosh(model, "z") if slosh else []
+    return model.subsystem(["w_mps", "q_radps", "dtheta_y_rad", *_plane_modes(planes, "z"),
+                            *extra],
                            ["delta_e_rad"], ["pitch_meas_rad", "pitch_true_rad", "q_meas_radps"])
 
 
-def yaw_channel(model: LinearModel, planes: tuple[str, ...]) -> LinearModel:
-    """Yaw channel: body v, r, yaw attitude and the bending modes in the yaw (y) plane;
-    input delta_R, outputs measured and true yaw (body-axis rotations) and the measured
-    yaw rate."""
-    return model.subsystem(["v_mps", "r_radps", "dtheta_z_rad", *_plane_modes(planes, "y")],
+def yaw_channel(model: LinearModel, planes: tuple[str, ...], *, slosh: bool = True
+                ) -> LinearModel:
+    """Yaw channel: body v, r, yaw attitude and the bending modes in the yaw (y) plane and
+    the slosh masses moving along body y; input delta_R, outputs measured and true yaw
+    (body-axis rotations) and the measured yaw rate."""
+    extra = _plane_slosh(model, "y") if slosh else []
+    return model.subsystem(["v_mps", "r_radps", "dtheta_z_rad", *_plane_modes(planes, "y"),
+                            *extra],
                            ["delta_r_rad"], ["yaw_meas_rad", "yaw_true_rad", "r_meas_radps"])
 
 
@@ -266,7 +331,7 @@ def _tf_record(sys_ss, scale: float) -> dict:
     """num/den/poles/zeros/gain of a SISO state-space model scaled by ``scale``."""
     import control
 
-    tf = control.ss2tf(sys_ss) * scale
+    tf = (control.ss2tf(sys_ss) if isinstance(sys_ss, control.StateSpace) else sys_ss) * scale
     tf = control.minreal(tf, tol=1e-9, verbose=False)
     num = np.atleast_1d(np.squeeze(tf.num[0][0]))
     den = np.atleast_1d(np.squeeze(tf.den[0][0]))
@@ -332,6 +397,10 @@ class TrajectoryLinearization:
     rigid: dict = field(repr=False)
     flexible: dict = field(repr=False)
     wall_time_s: float = 0.0
+    #: Each tank mode's slosh frequency at the design point (``[[slosh.tanks]]``).
+    slosh: tuple = ()
+    #: The tail-wags-dog zero at the design point (engine data and formula), or None.
+    tail_wags_dog: dict | None = None
 
     @property
     def design_time(self) -> float:
@@ -346,7 +415,9 @@ class TrajectoryLinearization:
                 "input_unit": "deg (delta_E)", "output_unit": "rad (pitch attitude at the "
                 "sensor)", "rigid": self.rigid, "flexible": self.flexible,
                 "pitch_coefficients": self.pitch_coefficients[d].to_dict(),
-                "roll_coefficients": self.roll_coefficients[d].to_dict()}
+                "roll_coefficients": self.roll_coefficients[d].to_dict(),
+                **({"slosh": list(self.slosh)} if self.slosh else {}),
+                **({"tail_wags_dog": self.tail_wags_dog} if self.tail_wags_dog else {})}
 
     def models(self) -> list[dict]:
         """``linear_models.json`` content: per time, conditions, coefficients and poles."""
@@ -383,6 +454,13 @@ class TrajectoryLinearization:
                          "l_delta_a_per_s2": r.l_delta_a,
                          "max_real_pole_per_s": float(self.max_real_pole[k])})
         return pd.DataFrame(rows)
+
+
+def with_modes_at_rest(x_rigid: np.ndarray, p: VehicleParams) -> np.ndarray:
+    """A state of the rigid plant (no modal states) extended by ``p``'s bending modes at
+    zero deflection; the slosh states, which follow the modal block, are kept."""
+    ix = IX_GIMBAL + 4 * p.engine_lambda.shape[0]
+    return np.concatenate([x_rigid[:ix], np.zeros(2 * p.n_modes), x_rigid[ix:]])
 
 
 def linearize_trajectory(vehicle, times: np.ndarray | None = None) -> TrajectoryLinearization:
@@ -431,7 +509,7 @@ def linearize_trajectory(vehicle, times: np.ndarray | None = None) -> Trajectory
     pitch, yaw, roll, cp, cy, cr, poles, max_re = [], [], [], [], [], [], [], []
     for k, t in zip(idx, times, strict=True):
         # the modes are linearised about zero deflection on the rigid trajectory
-        x = np.concatenate([nominal.states[k], np.zeros(2 * p.n_modes)])
+        x = with_modes_at_rest(nominal.states[k], p)
         lm = linearize_point(p, fcp.allocation, float(t), x, nominal.commands[k],
                              actuator=False)
         pitch.append(pitch_channel(lm, planes))
@@ -440,20 +518,59 @@ def linearize_trajectory(vehicle, times: np.ndarray | None = None) -> Trajectory
         cp.append(pitch_coefficients(p, fcp.allocation, float(t), x, planes))
         cy.append(yaw_coefficients(p, fcp.allocation, float(t), x, planes))
         cr.append(roll_coefficients(p, fcp.allocation, float(t), x))
-        pl = pitch_channel(lm, ()).poles()
+        pl = pitch_channel(lm, (), slosh=False).poles()
         poles.append(pl)
         max_re.append(float(np.max(pl.real)))
     max_re = np.asarray(max_re)
     d = int(np.argmax(max_re))
-    rigid = pitch_channel(pitch[d], ())
+    rigid = pitch_channel(pitch[d], (), slosh=False)
     flex = pitch[d]
     per_deg = DEG  # transfer functions per degree of delta_E, as the paper's
     rec_r = _tf_record(control.ss(rigid.A, rigid.B, rigid.C[0:1], 0), per_deg)
-    rec_f = _tf_record(control.ss(flex.A, flex.B, flex.C[0:1], 0), per_deg)
+    if flex.E is None:
+        rec_f = _tf_record(control.ss(flex.A, flex.B, flex.C[0:1], 0), per_deg)
+    else:
+        rec_f = _tf_record(control.tf(*flex.transfer_function(0, 0)), per_deg)
     wall = _time.perf_counter() - start
+    slosh, twd = _design_point_couplings(v, float(times[d]), nominal, idx[d], rec_f)
     return TrajectoryLinearization(
         times=times, mach=nominal.channel("mach")[idx], qbar=nominal.channel("qbar_pa")[idx],
         pitch=tuple(pitch), yaw=tuple(yaw), roll=tuple(roll), planes=planes,
         pitch_coefficients=tuple(cp), yaw_coefficients=tuple(cy), roll_coefficients=tuple(cr),
         rigid_pitch_poles=poles, max_real_pole=max_re, design_index=d, rigid=rec_r,
-        flexible=rec_f, wall_time_s=wall)
+        flexible=rec_f, wall_time_s=wall, slosh=slosh, tail_wags_dog=twd)
+
+
+def _design_point_couplings(v, t: float, nominal, k: int, flexible: dict
+                            ) -> tuple[tuple, dict | None]:
+    """``design_point.json``'s ``slosh`` (each tank mode's frequency at the design point's
+    fill level and axial field, whether the model couples it) and ``tail_wags_dog`` (the
+    formula's zero per engine, and the flexible model's zero nearest to it when the
+    engines' inertia is coupled)."""
+    from flexlv.analysis.slosh import axial_specific_force, slosh_states_at, tail_wags_dog_zero
+    from flexlv.core.dynamics import fuel_fraction
+
+    vf = v.file
+    p = v.plant(rigid=True)
+    slosh: tuple = ()
+    if vf.slosh is not None and vf.slosh.tanks:
+        a = axial_specific_force(p, t, nominal.states[k], nominal.commands[k])
+        f, _ = fuel_fraction(t, p.burn_time, p.fuel_start, p.fuel_end)
+        slosh = tuple({"tank": s.name, "frequency_hz": s.frequency_hz,
+                       "slosh_mass_kg": s.slosh_mass_kg, "damping": s.damping,
+                       "coupled": bool(vf.slosh.enabled)} for s in slosh_states_at(vf, f, a))
+    prop = vf.propulsion
+    if prop.engine_moving_mass_kg <= 0.0 and prop.engine_inertia_kgm2 <= 0.0:
+        return slosh, None
+    data = p._replace(engine_moving_mass=prop.engine_moving_mass_kg,
+                      engine_cg_offset=prop.engine_cg_offset_m,
+                      engine_inertia=prop.engine_inertia_kgm2)
+    twd = tail_wags_dog_zero(data, t, nominal.states[k])
+    twd["coupled"] = bool(prop.tail_wags_dog)
+    twd["model_zero_rad_s"] = None
+    if prop.tail_wags_dog and twd["zero_rad_s"]:
+        zeros = [complex(*z) for z in flexible["zeros"]]
+        if zeros:
+            near = min(zeros, key=lambda z: abs(abs(z) - twd["zero_rad_s"]))
+            twd["model_zero_rad_s"] = float(abs(near))
+    return slosh, twd
