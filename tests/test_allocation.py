@@ -7,7 +7,7 @@ References
         (F_i = R_e1(lambda_i) R_e3(mu_i) R_e2(eta_i) T e1), Control Allocation section
         (tau ~= T Lambda G delta, Lambda = diag(8 r, -9 (L - x_cg), -9 (L - x_cg)),
         G^+ = G^T (G G^T)^-1), Eq. TFrigid (theta/delta_E gain -0.017725, theta in rad per
-        delta_E in deg: shared/notes/reference-data.md, "Units").
+        delta_E in deg: docs/references.md, "Checks on the paper's numbers").
 [paper] Table "Estimated inertial data" for x_cg and Jyy.
 """
 

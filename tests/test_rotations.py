@@ -7,7 +7,7 @@ References
 [Diebel] J. Diebel, "Representing Attitude: Euler Angles, Unit Quaternions, and Rotation
         Vectors" (2006): Hamilton product, Z-Y-X (yaw-pitch-roll) sequence, its gimbal lock
         at pitch +/-90 deg.
-[note]  shared/notes/reference-data.md: vertical flight is the singular point of the
+[note]  docs/references.md ("Rotations"): vertical flight is the singular point of the
         yaw-pitch-roll angles; attitude errors must come from quaternions.
 Tolerances: all these are a few floating-point operations on numbers of order one, so
 roundoff is ~1e-15; 1e-12 leaves margin while any sign or ordering slip gives O(1) errors.

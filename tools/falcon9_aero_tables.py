@@ -3,7 +3,7 @@
 Provenance of every number (also written into ``falcon9.toml``):
 
 * Zero-alpha axial-force coefficient C_A0(M), normal-force slope C_N_alpha(M) and centre of
-  pressure x_cp/L_ref(M): Atlas SLV-3D tables quoted in ``shared/notes/reference-data.md``.
+  pressure x_cp/L_ref(M): Atlas SLV-3D tables quoted in docs/references.md ("Public figures").
   Falcon 9 and Atlas are slender cylinders with ogive noses; coefficients are used with the
   Falcon 9 reference area (geometric similarity) and the Atlas centre-of-pressure stations
   are scaled by the diameter ratio 3.66/3.05 (the nose generates the linear normal force).

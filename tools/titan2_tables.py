@@ -45,7 +45,7 @@ fuelled second stage as solid cylinders (m r^2/2, liquid spun up with the tank: 
 bound) and the Gemini cone as 0.3 m R^2 (solid cone).
 
 Aerodynamics: the method of ``tools/falcon9_aero_tables.py`` (Atlas SLV-3D C_A0, C_N_alpha,
-x_cp tables from ``shared/notes/reference-data.md`` plus Allen-Perkins cross-flow with
+x_cp tables from docs/references.md ("Public figures") plus Allen-Perkins cross-flow with
 eta = 0.7, C_dc = 1.2). Titan II has Atlas's diameter (3.05 m), so the Atlas tables are used
 as they are (reference area pi 1.525^2, centre-of-pressure stations unscaled); the
 cross-flow part acts at half the length. The Gemini nose is blunter than Atlas's: its
