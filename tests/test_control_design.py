@@ -4,8 +4,9 @@ flights.
 
 References: the paper (arXiv 2309.13032), section Control Design: Eq. TFflex, G_N(s), G_E(s),
 K_P = -114.5916, K_PI(s) = -214.2862 (1 + 0.1/s); "the notch filter provides better gain
-and phase margins as compared to the elliptic filter". The reference note
-(docs/references.md, "Checks on the paper's numbers") closed the loop on the paper's TFs with the architecture
+and phase margins as compared to the elliptic filter". The check in
+docs/references.md ("Checks on the paper's numbers") closed the loop on the paper's TFs
+with the architecture
 delta = F [K_PI (theta_ref - theta_m) - K_P q_m]: no filter -> unstable; notch -> GM about
 8.9 dB, PM about 43 deg; elliptic -> GM about 7.6 dB, PM about 20 deg.
 """
