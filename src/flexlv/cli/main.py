@@ -386,6 +386,7 @@ def linearize(
 @app.command()
 def slosh(
     out: OutOpt,
+    overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
     time: Annotated[float | None, typer.Option(
         "--time", help="Time of the snapshot [s]. Default: maximum dynamic pressure.")] = None,
@@ -406,7 +407,7 @@ def slosh(
     if time is not None and time > v.params.burn_time:
         _fail(f"--time {time}: must lie within the flight (0 .. {v.params.burn_time:g} s)")
     res = slosh_analysis(v, time)
-    out = _out_dir(out)
+    out = _out_dir(out, "slosh", overwrite)
     with _writing(out):
         (out / "slosh.json").write_text(json_text(res.to_dict()))
         save_figure(plot_slosh_along_flight(res), str(out / "slosh_along_flight.png"))
@@ -419,6 +420,7 @@ def slosh(
 @app.command()
 def couplings(
     out: OutOpt,
+    overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
 ) -> None:
     """Slosh, tail-wags-dog and jet damping switched on alone and together: pitch-loop
@@ -437,7 +439,7 @@ def couplings(
               "inertia")
     names = tuple(n for n in ("elliptic", "notch") if n in v.filters)
     res = coupling_study(v, names)
-    out = _out_dir(out)
+    out = _out_dir(out, "couplings", overwrite)
     with _writing(out):
         (out / "couplings.json").write_text(json_text(res.to_dict()))
         imgs = ""

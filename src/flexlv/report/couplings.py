@@ -10,9 +10,6 @@ import numpy as np
 def plot_minimum_slosh_damping(cs):
     """Minimum slosh damping ratio for a stable flight loop along the flight, per filter,
     beside each tank's slosh frequency."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
