@@ -23,9 +23,11 @@ $(TEST_STAMP): $(STAMP)
 run: $(STAMP)
 	$(BIN)/flexlv reproduce --overwrite --out results
 
-# CI=1: the property tests run derandomised (tests/conftest.py), whoever runs the target
+# CI=1: the property tests run derandomised (tests/conftest.py), whoever runs the target.
+# Two pytest workers, one test file each at a time (module fixtures stay in one process):
+# 8 min instead of 13 on 2 cores (measured 2026-12-17).
 test: $(TEST_STAMP)
-	CI=1 $(BIN)/python -m pytest -q
+	CI=1 $(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 lint: $(TEST_STAMP)
 	$(BIN)/ruff check src tests benchmarks
