@@ -31,17 +31,19 @@ from flexlv.core.engine import run_flight  # noqa: E402
 from flexlv.model.prepared import prepare_vehicle  # noqa: E402
 
 
-def time_flexlv(repeats: int, substeps: int = 2, t_final: float = 165.0,
+def time_flexlv(repeats: int, substeps: int | None = 2, t_final: float = 165.0,
                 flexible: bool = False) -> dict:
     """Median wall time of the compiled 165-s flight (compile excluded by a warm-up).
 
     Both fly the default flight computer: the paper's elliptic bending filter in pitch and
     yaw (``simulate``'s default); the flexible run adds the four bending modes.
+    ``substeps=None`` takes the step ``simulate`` chooses for accuracy (omega h <= 0.4).
     """
     v = prepare_vehicle("falcon9")
     p = v.plant(rigid=not flexible)
     fcp = v.flight_computer("elliptic")
-    s = simulation_settings(SimulationOptions(substeps=substeps), t_final, p)
+    s = simulation_settings(SimulationOptions(substeps=substeps), t_final, p, fcp.dt)
+    substeps = s.substeps
     x0, z0 = initial_conditions(p, fcp)
     run_flight(x0, z0, p, fcp, s)  # warm-up: compile or load the cache
     runs = []
@@ -62,6 +64,7 @@ def main() -> None:
 
     flex = time_flexlv(args.repeats)
     bend = time_flexlv(args.repeats, flexible=True)
+    bend_auto = time_flexlv(args.repeats, substeps=None, flexible=True)
     peer = time_jsbsim_j246(165.0, args.repeats)
     ratio = flex["median_s"] / peer["median_s"]
     ratio_bend = bend["median_s"] / peer["median_s"]
@@ -70,6 +73,8 @@ def main() -> None:
         "flexlv_rigid_165s_median_s": flex["median_s"],
         "flexlv_flexible_165s_median_s": bend["median_s"],
         "ratio_flexible_over_jsbsim": ratio_bend,
+        "flexlv_flexible_auto_step_165s_median_s": bend_auto["median_s"],
+        "flexlv_flexible_auto_plant_dt_s": bend_auto["plant_dt_s"],
         "flexlv_plant_dt_s": flex["plant_dt_s"],
         "jsbsim_j246_165s_median_s": peer["median_s"],
         "jsbsim_dt_s": peer["dt_s"],
@@ -82,6 +87,8 @@ def main() -> None:
     print(f"flexlv flexible 165-s     : {bend['median_s'] * 1e3:8.1f} ms (4 bending modes)")
     print(f"JSBSim J246 165-s         : {peer['median_s'] * 1e3:8.1f} ms (median of "
           f"{args.repeats}, step {peer['dt_s'] * 1e3:.3f} ms, JSBSim {peer['jsbsim_version']})")
+    print(f"flexlv flexible, own step : {bend_auto['median_s'] * 1e3:8.1f} ms (plant step "
+          f"{bend_auto['plant_dt_s'] * 1e3:g} ms, chosen for accuracy as simulate does)")
     print(f"ratio rigid / JSBSim      : {ratio:8.2f}  (target <= 1)")
     print(f"ratio flexible / JSBSim   : {ratio_bend:8.2f}  (target <= 1)")
     if args.json:
