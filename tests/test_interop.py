@@ -131,3 +131,16 @@ def test_every_commands_help_renders_without_glitches() -> None:
             assert glitch not in text, (name, glitch)
     res = runner.invoke(app, ["--help"], terminal_width=200)
     assert "--version" in res.output and "130" in res.output
+
+
+def test_analyze_strict_fails_an_unstable_loop_and_linearize_prints_json(tmp_path: Path
+                                                                       ) -> None:
+    # unfiltered, the Falcon 9 flexible loop is unstable at the design point (the paper)
+    code, out, err = run_in_process("analyze", "--filter", "none", "--no-flights", "--strict",
+                                    "--json", "--out", str(tmp_path / "a"))
+    assert code == 1, err
+    assert json.loads(out)["flexible_closed_loop_stable"] is False
+    code, out, err = run_in_process("linearize", "--times", "71", "--json", "--out",
+                                    str(tmp_path / "l"))
+    assert code == 0, err
+    assert json.loads(out)["t_s"] == 71.0

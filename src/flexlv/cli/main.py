@@ -335,6 +335,7 @@ def linearize(
         "--times", metavar="T1,T2,...", help="Comma-separated linearisation times \\[s]. "
         "Default: every second "
         "from 1 s to the end of the burn.")] = None,
+    as_json: JsonOpt = False,
 ) -> None:
     """Linear pitch models along the trajectory and the design point (transfer functions
     theta/delta_E in rad per deg, rigid and flexible): linear_models.json, design_point.json
@@ -376,6 +377,9 @@ def linearize(
         save_figure(plot_coefficients_along_trajectory(res),
                     str(out / "coefficients_along_trajectory.png"))
     dp = res.design_point()
+    if as_json:
+        typer.echo(json_text(dp | {"out": str(out)}))
+        return
     up = max(p[0] for p in dp["rigid"]["poles"])
     console.print(f"design point t = {dp['t_s']:g} s (Mach {dp['mach']:.2f}): unstable rigid pole "
                   f"{up:.4f} 1/s, gain rigid {dp['rigid']['gain']:.6f} / flexible "
@@ -469,6 +473,8 @@ def analyze(
     flights: Annotated[bool, typer.Option(
         "--flights/--no-flights", help="Also fly the nonlinear flight with wind for each "
         "compared filter and plot their errors and commands.")] = True,
+    as_json: JsonOpt = False,
+    strict: StrictOpt = False,
 ) -> None:
     """Pitch-loop analysis at the design point and along the trajectory, of the loop as it
     flies (TVC servo and the flight computer's hold, discrete) and in the paper's convention
@@ -518,6 +524,19 @@ def analyze(
                         str(out / "nominal_flights.png"))
             (out / "nominal_flights.json").write_text(json_text(
                 {n: r.summary() for n, r in flown.items()}))
+    chosen_ok = (record["flexible_closed_loop_stable"]
+                 and all(p["closed_loop_stable"] for p in record["along_trajectory"])
+                 and all(f.status == "ok" for n, f in flown.items() if n == chosen_filter.name))
+    if as_json:
+        typer.echo(json_text(record | {"out": str(out)}))
+    else:
+        _print_loops(names, results, flown, out)
+    if strict and not chosen_ok:
+        raise typer.Exit(1)
+
+
+def _print_loops(names: list[str], results: dict, flown: dict, out: Path) -> None:
+    """The human summary of analyze: each filter's loop verdict, margins and flight."""
     def loop_text(r: dict) -> str:
         gms = ", ".join(f"{g['db']:.2f} dB at {g['rad_s']:.3g} rad/s" for g in r["gain_margins_db"]
                         if g["db"] is not None)
@@ -748,6 +767,7 @@ def robustness(
     dashboard: Annotated[bool, typer.Option(
         "--dashboard", help="Start the local cluster's Dask dashboard (on 127.0.0.1 only) "
         "and print its address; default: no dashboard.")] = False,
+    as_json: JsonOpt = False,
 ) -> None:
     """Largest variation of the modal frequencies and shapes (varied together, the paper's
     Monte Carlo) for which every run stays stable, by bisection: robustness.json."""
@@ -778,6 +798,9 @@ def robustness(
         save_figure(plot_robustness_levels({filt.name: list(res.levels)}),
                     str(out / "robustness_levels.png"))
     _warn_step_check(res.step_check or {})
+    if as_json:
+        typer.echo(json_text(res.to_dict() | {"out": str(out)}))
+        return
     lin = res.linear
     linear = ("" if lin is None else f"; linear flight loop stable up to "
               f"+-{100 * lin.threshold_fraction:.1f} % (set at t = {lin.critical_time_s:g} s, "
