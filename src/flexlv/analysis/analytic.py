@@ -319,6 +319,20 @@ def yaw_coefficients(p: VehicleParams, allocation: np.ndarray, t: float, x: np.n
 
     Signs follow body axes: ``z_alpha`` reads ``Y_beta = V dF_y/dv / m``, ``m_alpha`` reads
     ``N_beta = V dM_z/dv / J_zz`` (< 0 is unstable in yaw), ``rate_coupling = -u0/V``.
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Plant parameter record (SI).
+    allocation : numpy.ndarray
+        Control allocation matrix ``G^+`` (2n x 3) mapping the virtual commands [rad] to engine
+        gimbal angles [rad].
+    t : float
+        Flight time [s].
+    x : numpy.ndarray
+        Plant state vector (SI: m, m/s, rad, rad/s).
+    planes : tuple of str, optional
+        Plane ("y" or "z") of each bending mode; only the "y"-plane modes enter (default: none).
     """
     return _lateral_coefficients(p, allocation, t, x, planes, axis=1)
 
@@ -327,7 +341,20 @@ def roll_coefficients(p: VehicleParams, allocation: np.ndarray, t: float, x: np.
                       ) -> RollCoefficients:
     """Coefficients of Eq. RollLinearModel: ``L_p = (qbar S D (D / 2V) C_lp - Jdot_xx) /
     J_xx`` [1/s] and ``L_deltaA = dM_x/d delta_A / J_xx`` [1/s^2] (Eq. ContForces through
-    G^+: ``T sum r_i / J_xx``)."""
+    G^+: ``T sum r_i / J_xx``).
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Plant parameter record (SI).
+    allocation : numpy.ndarray
+        Control allocation matrix ``G^+`` (2n x 3) mapping the virtual commands [rad] to engine
+        gimbal angles [rad].
+    t : float
+        Flight time [s].
+    x : numpy.ndarray
+        Plant state vector (SI: m, m/s, rad, rad/s).
+    """
     op = _Point(p, allocation, t, x)
     damping = 0.25 * op.rho * op.speed * p.ref_area * p.roll_ref_length**2 * p.clp
     jet = jet_damping_coefficients(p, t, op.thrust_total, op.xcg)
@@ -390,7 +417,13 @@ def channel_state_space(c: ChannelCoefficients, *, gravity: bool = True
 
 
 def roll_state_space(c: RollCoefficients) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Eq. RollLinearModel: states (phi, p), input delta_A [rad], output phi [rad]."""
+    """Eq. RollLinearModel: states (phi, p), input delta_A [rad], output phi [rad].
+
+    Parameters
+    ----------
+    c : RollCoefficients
+        Roll coefficients ``L_p`` [1/s] and ``L_deltaA`` [1/s^2] (:func:`roll_coefficients`).
+    """
     A = np.array([[0.0, 1.0], [0.0, c.l_p]])
     B = np.array([[0.0], [c.l_delta_a]])
     C = np.array([[1.0, 0.0]])

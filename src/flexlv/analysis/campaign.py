@@ -248,7 +248,13 @@ class CampaignSpec:
 
     @classmethod
     def from_dict(cls, d: dict) -> CampaignSpec:
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        d : dict
+            A campaign as written by :meth:`to_dict`.
+        """
         d = dict(d)
         disp = tuple(Dispersion(**(dict(x) | {"values": tuple(x.get("values", ()))}))
                      for x in d.pop("dispersions", ()))
@@ -260,6 +266,11 @@ class CampaignSpec:
     def from_toml(cls, path: str | Path) -> CampaignSpec:
         """Read a campaign file (``[campaign]`` and ``[[dispersion]]`` tables), validated
         and checked against its vehicle: :func:`flexlv.analysis.campaign_file.read_campaign_file`.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            Path of the campaign TOML file.
 
         Raises
         ------
@@ -273,7 +284,13 @@ class CampaignSpec:
 
 def paper_dispersions(spread: float) -> tuple[Dispersion, ...]:
     """The paper's campaign: modal frequencies and mode shapes uniform within +-spread
-    (relative), varied together, with the corners of the box first."""
+    (relative), varied together, with the corners of the box first.
+
+    Parameters
+    ----------
+    spread : float
+        Relative half-width of the uniform dispersion (0.1 for +-10 %) [-].
+    """
     return (Dispersion("mode_frequencies", "uniform", half_width=spread, corners=True),
             Dispersion("mode_shapes", "uniform", half_width=spread, corners=True))
 
@@ -306,7 +323,17 @@ class Factor:
 
 def dispersion_factors(d: Dispersion, n_modes_per_plane: int, n_engines: int
                        ) -> list[Factor]:
-    """The factors a dispersion expands to, in draw order."""
+    """The factors a dispersion expands to, in draw order.
+
+    Parameters
+    ----------
+    d : Dispersion
+        The dispersion to expand.
+    n_modes_per_plane : int
+        Number of bending modes per lateral plane.
+    n_engines : int
+        Number of gimballed engines.
+    """
     if d.name == "mode_frequencies":
         return [Factor(d.name, k + 1, f"mode{k + 1}_frequency_rel")
                 for k in range(n_modes_per_plane)]
@@ -323,14 +350,34 @@ def dispersion_factors(d: Dispersion, n_modes_per_plane: int, n_engines: int
 
 
 def factor_columns(spec: CampaignSpec, n_modes_per_plane: int, n_engines: int) -> list[str]:
-    """All factor columns of a campaign, in draw order."""
+    """All factor columns of a campaign, in draw order.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    n_modes_per_plane : int
+        Number of bending modes per lateral plane.
+    n_engines : int
+        Number of gimballed engines.
+    """
     return [f.column for d in spec.dispersions
             for f in dispersion_factors(d, n_modes_per_plane, n_engines)]
 
 
 def corner_factors(spec: CampaignSpec, n_modes_per_plane: int, n_engines: int
                    ) -> list[Factor]:
-    """The factors whose corners (+-half_width) are the campaign's first ``2^m`` runs."""
+    """The factors whose corners (+-half_width) are the campaign's first ``2^m`` runs.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    n_modes_per_plane : int
+        Number of bending modes per lateral plane.
+    n_engines : int
+        Number of gimballed engines.
+    """
     return [f for d in spec.dispersions if d.distribution == "uniform" and d.corners
             for f in dispersion_factors(d, n_modes_per_plane, n_engines)]
 
@@ -343,6 +390,17 @@ def draw_factors(spec: CampaignSpec, index: int, n_modes_per_plane: int, n_engin
     ``default_rng(SeedSequence([seed, index]))``; the corners of the "uniform, corners"
     factors come first: for ``index < 2^m`` (m such factors) bit j of ``index`` picks the
     sign of factor j.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    index : int
+        Run index within the campaign (0-based).
+    n_modes_per_plane : int
+        Number of bending modes per lateral plane.
+    n_engines : int
+        Number of gimballed engines.
     """
     ss = np.random.SeedSequence([int(spec.seed), int(index)])
     run_seed = int(ss.generate_state(1, dtype=np.uint32)[0])
@@ -367,7 +425,13 @@ def draw_factors(spec: CampaignSpec, index: int, n_modes_per_plane: int, n_engin
 
 def mode_numbers(planes: tuple[str, ...]) -> np.ndarray:
     """Bending mode number of each mode of a canonical :class:`ModeSet` order (from its
-    labels: "y2" is mode 2), so a dispersion of mode k moves mode k in both planes."""
+    labels: "y2" is mode 2), so a dispersion of mode k moves mode k in both planes.
+
+    Parameters
+    ----------
+    planes : tuple of str
+        Plane ("y" or "z") of each bending mode, in the canonical mode order.
+    """
     return np.array(mode_numbers_from_planes(planes), int)
 
 
@@ -505,7 +569,13 @@ def _vehicle(key: str) -> Vehicle:
 
 
 def register_vehicle(vehicle: Vehicle) -> None:
-    """Make a prepared vehicle known to this process's campaigns (no second preparation)."""
+    """Make a prepared vehicle known to this process's campaigns (no second preparation).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The prepared vehicle.
+    """
     if vehicle.key:
         _VEHICLES.setdefault(vehicle.key, vehicle)
 
@@ -620,7 +690,15 @@ def warm_up() -> None:
 
 def error_history(spec: CampaignSpec, index: int) -> tuple[np.ndarray, np.ndarray]:
     """Time [s] and measured attitude errors [deg] (n, 3) of run ``index`` (re-flown: a run
-    is a pure function of ``(spec, index)``), for the error envelope of a campaign."""
+    is a pure function of ``(spec, index)``), for the error envelope of a campaign.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    index : int
+        Run index within the campaign (0-based).
+    """
     setup = _setup_of(spec)
     _, factors = draw_factors(setup.spec, index, setup.n_modes_per_plane, setup.n_engines)
     fl = _fly(setup, factors)
@@ -630,7 +708,15 @@ def error_history(spec: CampaignSpec, index: int) -> tuple[np.ndarray, np.ndarra
 def stable_error_histories(result: CampaignResult, max_runs: int
                            ) -> tuple[np.ndarray, np.ndarray] | None:
     """Time [s] and measured attitude errors [deg] (runs, n, 3) of the first ``max_runs``
-    stable runs of a campaign, re-flown (for the error envelope); None without any."""
+    stable runs of a campaign, re-flown (for the error envelope); None without any.
+
+    Parameters
+    ----------
+    result : CampaignResult
+        A finished campaign.
+    max_runs : int
+        Largest number of stable runs re-flown.
+    """
     stable = [r["index"] for r in result.records if r["status"] == "ok"][:max_runs]
     if not stable:
         return None
@@ -760,7 +846,15 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
 
 def campaign_inputs(spec: CampaignSpec, extra: dict[str, str | Path] | None = None) -> dict:
     """The :func:`~flexlv.analysis.store.input_record` of a campaign: its vehicle's files
-    (vehicle, modes) and ``extra`` (e.g. the campaign file), with the flexlv version."""
+    (vehicle, modes) and ``extra`` (e.g. the campaign file), with the flexlv version.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    extra : dict of str to str or pathlib.Path, optional
+        Further input files recorded by role (e.g. the campaign file); default none.
+    """
     from flexlv.analysis.store import input_record
 
     return input_record(campaign_vehicle(spec).input_files() | dict(extra or {}))
@@ -768,6 +862,11 @@ def campaign_inputs(spec: CampaignSpec, extra: dict[str, str | Path] | None = No
 
 def campaign_vehicle(spec: CampaignSpec) -> Vehicle:
     """The campaign's vehicle, prepared once in this process.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
 
     Raises
     ------
@@ -784,7 +883,13 @@ class StoreInUseError(FlexlvInputError, FileExistsError):
 @contextlib.contextmanager
 def store_lock(path: Path):
     """Hold an exclusive lock on ``path``'s campaign for the whole campaign (a lock file
-    beside it, ``flock``): a second campaign on the same store is refused at once."""
+    beside it, ``flock``): a second campaign on the same store is refused at once.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Path of the campaign store (the lock file is made beside it).
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
     lock = path.with_name(path.name + ".lock")
     fh = open(lock, "a+")  # noqa: SIM115 - held for the campaign, closed below
@@ -832,7 +937,15 @@ def _run_stored(spec: CampaignSpec, spec_dict: dict, path: Path, start: float, w
 def step_check_indices(spec: CampaignSpec, fraction: float = 0.03) -> list[int]:
     """The runs a step check re-flies: every corner of the box (the worst cases of the
     dispersions with ``corners``) plus ``fraction`` of the other runs (at least 2, evenly
-    spread over the indices), deterministic in the spec."""
+    spread over the indices), deterministic in the spec.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    fraction : float, optional
+        Fraction of the non-corner runs re-flown (default 0.03).
+    """
     setup = _setup_of(spec)
     n_corner_factors = len(corner_factors(spec, setup.n_modes_per_plane, setup.n_engines))
     corners = list(range(min(spec.runs, 2 ** n_corner_factors))) if n_corner_factors else []
@@ -845,6 +958,19 @@ def step_check_indices(spec: CampaignSpec, fraction: float = 0.03) -> list[int]:
 def step_check(spec: CampaignSpec, records: tuple, *, workers: int = 1, scheduler=None,
                fraction: float = 0.03) -> dict:
     """Re-fly a sample of a campaign at half each run's step and compare.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    records : tuple of dict
+        The campaign's run records (as flown at the nominal step).
+    workers : int, optional
+        Number of local worker processes (default 1).
+    scheduler : str or distributed.Client, optional
+        Dask scheduler address or client; default none (local).
+    fraction : float, optional
+        Fraction of the non-corner runs re-flown (default 0.03).
 
     Returns
     -------
@@ -960,6 +1086,35 @@ def robustness_threshold(vehicle: Vehicle | str = "falcon9",
     ``on_dashboard`` it gets a dashboard on 127.0.0.1 and the callable its address.
     ``scheduler`` may be an address or a ``distributed.Client`` (TLS: a client made with a
     ``distributed.Security``, docs/campaigns.md "Security").
+
+    Parameters
+    ----------
+    vehicle : Vehicle or str, optional
+        Prepared vehicle, or a bundled vehicle name or file path (default ``"falcon9"``).
+    bending_filter : BendingFilter or str, optional
+        Bending filter, or the name of one of the vehicle's filters (default ``"elliptic"``).
+    runs_per_level : int, optional
+        Random runs flown per level, beside the corners (default 16).
+    seed : int, optional
+        Seed of the random draws (default 0).
+    lower : float, optional
+        Lower bound of the bisection on the relative spread [-] (default 0).
+    upper : float, optional
+        Upper bound of the bisection on the relative spread [-], tried first (default 0.6).
+    tolerance : float, optional
+        Width of the final bisection bracket on the relative spread [-] (default 0.01).
+    workers : int, optional
+        Number of local worker processes (default 1).
+    scheduler : str or distributed.Client, optional
+        Dask scheduler address or client; default none (local).
+    on_level : callable, optional
+        Called with each level's record (spread, runs, stable, ...) once flown.
+    linear : bool, optional
+        Also search the threshold of the linear flight loop (default True).
+    linearization : TrajectoryLinearization, optional
+        Linear models along the trajectory for the linear search; default: linearised here.
+    on_dashboard : callable, optional
+        Called with the Dask dashboard address; with it the local cluster gets a dashboard.
     """
     start = time.perf_counter()
     levels: list[dict] = []

@@ -75,7 +75,13 @@ class ChannelController:
 def paper_pitch_controller(bending_filter: BendingFilter | str = "elliptic"
                            ) -> ChannelController:
     """The paper's pitch/yaw controller (section Control Design): K_P = -114.5916 and
-    K_PI(s) = -214.2862 (1 + 0.1/s) in deg per rad, with the given bending filter."""
+    K_PI(s) = -214.2862 (1 + 0.1/s) in deg per rad, with the given bending filter.
+
+    Parameters
+    ----------
+    bending_filter : BendingFilter or str, optional
+        Bending filter, or the name of one of the vehicle's filters (default ``"elliptic"``).
+    """
     bf = filter_by_name(bending_filter) if isinstance(bending_filter, str) else bending_filter
     return ChannelController(k_att=-214.2862 * DEG, k_int=0.1, k_rate=-114.5916 * DEG,
                              bending_filter=bf)
@@ -84,7 +90,17 @@ def paper_pitch_controller(bending_filter: BendingFilter | str = "elliptic"
 def vehicle_pitch_controller(vf, bending_filter: BendingFilter | str = "elliptic",
                              t_s: float = 0.0) -> ChannelController:
     """The pitch/yaw controller of a vehicle file (``[control.pitch_yaw]``, deg per rad) at
-    flight time ``t_s`` [s] (scheduled gains interpolated as the flight computer does)."""
+    flight time ``t_s`` [s] (scheduled gains interpolated as the flight computer does).
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    bending_filter : BendingFilter or str, optional
+        Bending filter, or the name of one of the vehicle's filters (default ``"elliptic"``).
+    t_s : float, optional
+        Flight time at which scheduled gains are interpolated [s] (default 0).
+    """
     bf = filter_by_name(bending_filter) if isinstance(bending_filter, str) else bending_filter
     c = vf.control.pitch_yaw
     ts = c.times()
@@ -173,7 +189,15 @@ class LoopElements:
 def pade_loop_elements(vf, computation_delay_s: float = 0.0) -> LoopElements:
     """The vehicle's actuator and its flight computer's hold as a continuous delay of half
     a period plus ``computation_delay_s`` [s] (first-order Pade): the check of the
-    discrete flight loop."""
+    discrete flight loop.
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    computation_delay_s : float, optional
+        Flight-computer computation delay [s] (default 0).
+    """
     a = vf.actuator
     return LoopElements(actuator_wn_rad_s=a.natural_frequency_rad_s, actuator_zeta=a.damping_ratio,
                         delay_s=0.5 / vf.control.flight_computer_rate_hz + computation_delay_s)
@@ -185,7 +209,15 @@ vehicle_loop_elements = pade_loop_elements
 
 def flight_loop_elements(vf, computation_delay_s: float = 0.0) -> LoopElements:
     """The loop as it flies: the vehicle's TVC servo and the flight computer's sampling,
-    zero-order hold and computation delay [s] (flexlv's flight computer: 0)."""
+    zero-order hold and computation delay [s] (flexlv's flight computer: 0).
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    computation_delay_s : float, optional
+        Flight-computer computation delay [s] (default 0).
+    """
     a = vf.actuator
     return LoopElements(actuator_wn_rad_s=a.natural_frequency_rad_s, actuator_zeta=a.damping_ratio,
                         sample_time_s=1.0 / vf.control.flight_computer_rate_hz,
@@ -227,6 +259,13 @@ def expm_batched(M: np.ndarray, order: int = 16) -> np.ndarray:
     The stack is scaled by ``2^-s`` so that every scaled matrix has an infinity norm
     below 1/4; the truncation error of the order-16 series is then below ``1e-25``
     relative, far under the round-off of the ``s`` squarings.
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        Stack of square matrices, shape ``(..., n, n)``.
+    order : int, optional
+        Order of the Taylor series (default 16).
     """
     M = np.asarray(M, float)
     n = M.shape[-1]
@@ -307,7 +346,15 @@ def _discrete_plant(model: LinearModel, elements: LoopElements) -> control.State
 def digital_filter(bending_filter: BendingFilter, dt_s: float) -> control.StateSpace:
     """The flight computer's bending filter: its Tustin second-order sections
     (:meth:`BendingFilter.discrete_sos`) at period ``dt_s`` [s], as one discrete state
-    space (sections in series)."""
+    space (sections in series).
+
+    Parameters
+    ----------
+    bending_filter : BendingFilter
+        The continuous bending filter.
+    dt_s : float
+        Flight-computer sample period [s].
+    """
     sys = control.ss([], [], [], [[1.0]], dt_s)
     for sec in np.asarray(bending_filter.discrete_sos(dt_s), float):
         b, a = sec[:3] / sec[3], sec[3:] / sec[3]
@@ -352,6 +399,15 @@ def open_loop(model: LinearModel, ctrl: ChannelController,
     ``L(z) = [K_PI(z) P_theta(z) + K_rate P_q(z)] F(z)`` with the flight computer's Tustin
     integral and filter sections and ``P`` the servo and plant under the hold; closed-loop
     stability is then ``|z| < 1``.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Linear model of the plant.
+    ctrl : ChannelController
+        Channel controller (gains and bending filter).
+    elements : LoopElements, optional
+        Actuator, delay and sampling elements of the loop (default: none).
     """
     if elements.discrete:
         dt = float(elements.sample_time_s)
@@ -372,6 +428,15 @@ def closed_loop(model: LinearModel, ctrl: ChannelController,
     ``z' = r - theta_m``, closed around the plant by :func:`control.interconnect`. A
     discrete ``elements`` gives the sampled loop (the flight computer's law and filter,
     servo and plant under the hold; outputs at the samples).
+
+    Parameters
+    ----------
+    model : LinearModel
+        Linear model of the plant.
+    ctrl : ChannelController
+        Channel controller (gains and bending filter).
+    elements : LoopElements, optional
+        Actuator, delay and sampling elements of the loop (default: none).
     """
     if elements.discrete:
         dt = float(elements.sample_time_s)

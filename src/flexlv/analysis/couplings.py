@@ -108,6 +108,10 @@ def minimum_slosh_damping(vehicle, bending_filter, times: np.ndarray, *,
         The loop's filter.
     times : ndarray
         Times [s].
+    max_damping : float, optional
+        Largest damping ratio searched [-] (default 0.2).
+    tolerance : float, optional
+        Bisection tolerance on the damping ratio [-] (default 1e-4).
 
     Returns
     -------

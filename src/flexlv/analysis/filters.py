@@ -271,7 +271,13 @@ class BendingFilter:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> BendingFilter:
-        """Inverse of :meth:`to_dict` (``prewarp_each_section`` optional, default False)."""
+        """Inverse of :meth:`to_dict` (``prewarp_each_section`` optional, default False).
+
+        Parameters
+        ----------
+        d : dict
+            A filter as written by :meth:`to_dict`.
+        """
         return cls(
             name=str(d["name"]),
             num=tuple(d["num"]),

@@ -80,7 +80,17 @@ class LinearModel:
     def subsystem(self, states: list[str], inputs: list[str], outputs: list[str]
                   ) -> LinearModel:
         """The model restricted to some states, inputs and outputs (channel extraction:
-        the couplings to the dropped states are neglected, as the paper decouples)."""
+        the couplings to the dropped states are neglected, as the paper decouples).
+
+        Parameters
+        ----------
+        states : list of str
+            Names of the states kept.
+        inputs : list of str
+            Names of the inputs kept.
+        outputs : list of str
+            Names of the outputs kept.
+        """
         si = [self.states.index(s) for s in states]
         ii = [self.inputs.index(s) for s in inputs]
         oi = [self.outputs.index(s) for s in outputs]
@@ -93,7 +103,15 @@ class LinearModel:
     def transfer_function(self, input_index: int = 0, output_index: int = 0):
         """SISO ``(num, den)`` from one input to one output, descending powers of s,
         including the tail-wags-dog term ``C (sI - A)^-1 E s^2`` when the model has one
-        (then the transfer function is biproper)."""
+        (then the transfer function is biproper).
+
+        Parameters
+        ----------
+        input_index : int, optional
+            Index of the input (default 0).
+        output_index : int, optional
+            Index of the output (default 0).
+        """
         import control
 
         def tf(Bcol):
@@ -151,7 +169,17 @@ def _reduce(xdot: np.ndarray) -> np.ndarray:
 
 def state_names(n_engines: int, n_modes: int, n_slosh: int = 0) -> tuple[str, ...]:
     """Names of the minimal linear-model states (slosh element ``k``: ``slosh{k}_y_m``,
-    ``slosh{k}_z_m``, then their rates)."""
+    ``slosh{k}_z_m``, then their rates).
+
+    Parameters
+    ----------
+    n_engines : int
+        Number of gimballed engines.
+    n_modes : int
+        Number of bending modes.
+    n_slosh : int, optional
+        Number of slosh elements (default 0).
+    """
     names = ["north_m", "east_m", "down_m", "u_mps", "v_mps", "w_mps",
              "dtheta_x_rad", "dtheta_y_rad", "dtheta_z_rad", "p_radps", "q_radps", "r_radps"]
     for i in range(n_engines):
@@ -302,7 +330,17 @@ def pitch_channel(model: LinearModel, planes: tuple[str, ...], *, slosh: bool = 
     """Pitch channel (the paper's decoupling): body w, q, pitch attitude and the bending
     modes in the pitch (z) plane, and the slosh masses moving along body z (if the model
     has them and ``slosh``); input delta_E, outputs measured and true pitch and the
-    measured pitch rate."""
+    measured pitch rate.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Full linear model (:func:`linearize`).
+    planes : tuple of str
+        Plane ("y" or "z") of each bending mode, in the canonical mode order.
+    slosh : bool, optional
+        Keep the slosh states moving along body z (default True).
+    """
     extra = _plane_slosh(model, "z") if slosh else []
     return model.subsystem(["w_mps", "q_radps", "dtheta_y_rad", *_plane_modes(planes, "z"),
                             *extra],
@@ -313,7 +351,17 @@ def yaw_channel(model: LinearModel, planes: tuple[str, ...], *, slosh: bool = Tr
                 ) -> LinearModel:
     """Yaw channel: body v, r, yaw attitude and the bending modes in the yaw (y) plane and
     the slosh masses moving along body y; input delta_R, outputs measured and true yaw
-    (body-axis rotations) and the measured yaw rate."""
+    (body-axis rotations) and the measured yaw rate.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Full linear model (:func:`linearize`).
+    planes : tuple of str
+        Plane ("y" or "z") of each bending mode, in the canonical mode order.
+    slosh : bool, optional
+        Keep the slosh states moving along body y (default True).
+    """
     extra = _plane_slosh(model, "y") if slosh else []
     return model.subsystem(["v_mps", "r_radps", "dtheta_z_rad", *_plane_modes(planes, "y"),
                             *extra],
@@ -322,7 +370,13 @@ def yaw_channel(model: LinearModel, planes: tuple[str, ...], *, slosh: bool = Tr
 
 def roll_channel(model: LinearModel) -> LinearModel:
     """Roll channel (Eq. RollLinearModel's states): roll rate p and roll attitude; input
-    delta_A, outputs measured and true roll."""
+    delta_A, outputs measured and true roll.
+
+    Parameters
+    ----------
+    model : LinearModel
+        Full linear model (:func:`linearize`).
+    """
     return model.subsystem(["dtheta_x_rad", "p_radps"], ["delta_a_rad"],
                            ["roll_meas_rad", "roll_true_rad", "p_meas_radps"])
 
@@ -458,7 +512,15 @@ class TrajectoryLinearization:
 
 def with_modes_at_rest(x_rigid: np.ndarray, p: VehicleParams) -> np.ndarray:
     """A state of the rigid plant (no modal states) extended by ``p``'s bending modes at
-    zero deflection; the slosh states, which follow the modal block, are kept."""
+    zero deflection; the slosh states, which follow the modal block, are kept.
+
+    Parameters
+    ----------
+    x_rigid : numpy.ndarray
+        State of the rigid plant (SI), without modal states.
+    p : VehicleParams
+        Flexible plant parameter record whose modes are added.
+    """
     ix = IX_GIMBAL + 4 * p.engine_lambda.shape[0]
     return np.concatenate([x_rigid[:ix], np.zeros(2 * p.n_modes), x_rigid[ix:]])
 

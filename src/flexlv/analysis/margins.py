@@ -389,7 +389,15 @@ def _modal_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: complex
 
 def loop_response(L: control.LTI, omega_rad_s: np.ndarray) -> np.ndarray:
     """``L(j omega)`` of a SISO continuous system on a frequency vector [rad/s] (exact,
-    batched; see :func:`_response`)."""
+    batched; see :func:`_response`).
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO continuous-time loop transfer.
+    omega_rad_s : numpy.ndarray
+        Frequencies [rad/s].
+    """
     return np.asarray(_response(L)(1j * np.asarray(omega_rad_s, dtype=float)))
 
 
@@ -729,6 +737,15 @@ def peak_gain_db(L: control.LTI, center_rad_s: float, half_width_ratio: float = 
     The "bending peak attenuation" check: a gain-stabilised bending mode peaks below
     0 dB in the open loop (acceptance typically ``<= -6 dB``).  See :func:`peak_gain` for
     the parameters and for the peak frequency.
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO continuous-time loop transfer.
+    center_rad_s : float
+        Centre frequency of the band [rad/s].
+    half_width_ratio : float, optional
+        Relative half-width of the band [-] (default 0.2).
     """
     return peak_gain(L, center_rad_s, half_width_ratio).db
 

@@ -151,7 +151,13 @@ class SimulationResult:
     plant_step_s: float = float("nan")
 
     def channel(self, name: str) -> np.ndarray:
-        """One derived output channel by its name in ``OUTPUT_NAMES``."""
+        """One derived output channel by its name in ``OUTPUT_NAMES``.
+
+        Parameters
+        ----------
+        name : str
+            Channel name, one of ``OUTPUT_NAMES``.
+        """
         return self.outputs[:, OUTPUT_NAMES.index(name)]
 
     def to_pandas(self) -> pd.DataFrame:
@@ -187,7 +193,13 @@ class SimulationResult:
         return pd.DataFrame(cols)
 
     def summary(self, check_after_s: float = 10.0) -> dict:
-        """Key figures of the flight (JSON-ready); errors counted after ``check_after_s``."""
+        """Key figures of the flight (JSON-ready); errors counted after ``check_after_s``.
+
+        Parameters
+        ----------
+        check_after_s : float, optional
+            Flight time after which attitude errors are counted [s] (default 10).
+        """
         after = self.times >= check_after_s
         if not np.any(after):
             after = np.ones_like(self.times, dtype=bool)
@@ -238,7 +250,19 @@ def simulation_settings(opts: SimulationOptions, t_final: float, p: VehicleParam
     """The core's settings record of a run: options in SI, the modal-coordinate limit that
     gives ``max_deflection_m`` at the nozzle or sensor of ``p``, and the plant substeps
     (``opts.substeps``, or chosen for accuracy on ``p`` at the flight-computer period
-    ``dt_fc`` [s])."""
+    ``dt_fc`` [s]).
+
+    Parameters
+    ----------
+    opts : SimulationOptions
+        Simulation options.
+    t_final : float
+        Final flight time [s].
+    p : VehicleParams
+        Plant parameter record (SI).
+    dt_fc : float
+        Flight-computer sample period [s].
+    """
     # the modal-coordinate limit that gives max_deflection_m at the nozzle or sensor
     peak = 0.0
     if p.n_modes > 0:
@@ -259,7 +283,15 @@ def simulation_settings(opts: SimulationOptions, t_final: float, p: VehicleParam
 def initial_conditions(p: VehicleParams, fcp: FlightComputerParams) -> tuple[np.ndarray,
                                                                                 np.ndarray]:
     """Plant state and flight-computer state at lift-off: at rest on the pad, on the
-    reference attitude, engines centred."""
+    reference attitude, engines centred.
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Plant parameter record (SI).
+    fcp : FlightComputerParams
+        Flight-computer parameter record.
+    """
     n_eng = p.engine_lambda.shape[0]
     x0 = np.zeros(state_size(n_eng, p.n_modes, p.n_slosh))
     x0[IX_QUAT : IX_QUAT + 4] = guidance_quaternion(0.0, fcp)
@@ -269,7 +301,21 @@ def initial_conditions(p: VehicleParams, fcp: FlightComputerParams) -> tuple[np.
 
 def fly(p: VehicleParams, fcp: FlightComputerParams, opts: SimulationOptions,
         name: str = "", mode_labels: tuple[str, ...] = ()) -> SimulationResult:
-    """Fly prepared parameter records (the form Monte-Carlo workers use)."""
+    """Fly prepared parameter records (the form Monte-Carlo workers use).
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Plant parameter record (SI).
+    fcp : FlightComputerParams
+        Flight-computer parameter record.
+    opts : SimulationOptions
+        Simulation options.
+    name : str, optional
+        Name of the run, kept in the result (default empty).
+    mode_labels : tuple of str, optional
+        Labels of the bending modes ("y1", "z1", ...), kept in the result.
+    """
     t_final = p.burn_time if opts.t_final is None else float(opts.t_final)
     if t_final / fcp.dt > MAX_FLIGHT_SAMPLES:
         raise ValueError(f"SimulationOptions.t_final = {t_final:g} s at {1.0 / fcp.dt:g} Hz "

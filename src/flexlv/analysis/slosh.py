@@ -23,6 +23,17 @@ def axial_specific_force(p: VehicleParams, t: float, x: np.ndarray, u: np.ndarra
 
     It is read from Eq. RigidDyn itself: ``u' + (q w - r v) - g (R_I^B e3)_x`` of the
     plant without slosh (``p``'s slosh elements are dropped for the evaluation).
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Plant parameter record (SI).
+    t : float
+        Flight time [s].
+    x : numpy.ndarray
+        Plant state vector (SI: m, m/s, rad, rad/s).
+    u : numpy.ndarray
+        Engine gimbal angles [rad].
     """
     p0 = p._replace(n_slosh=0) if p.n_slosh else p
     n_x = x.shape[0] - 4 * p.n_slosh
@@ -37,6 +48,15 @@ def tail_wags_dog_zero(p: VehicleParams, t: float, x: np.ndarray) -> dict:
     """The tail-wags-dog zero ``omega_twd^2 = T l_c / (m_R l_R l_c + I_R)`` [rad/s]
     (Greensite 1970, Ch. 5) of one engine at ``(t, x)``: every gimballed engine has the
     same ratio, so the cluster's zero is the engine's. ``thrust_n`` is per engine.
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Plant parameter record (SI).
+    t : float
+        Flight time [s].
+    x : numpy.ndarray
+        Plant state vector (SI: m, m/s, rad, rad/s).
 
     Returns
     -------
@@ -109,7 +129,17 @@ class SloshAnalysis:
 
 
 def slosh_states_at(vf, fuel: float, axial: float) -> list:
-    """Every tank mode of a vehicle file at a fuel fraction and axial field."""
+    """Every tank mode of a vehicle file at a fuel fraction and axial field.
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    fuel : float
+        Fuel fraction [-] (1 full, 0 empty).
+    axial : float
+        Axial specific force [m/s^2].
+    """
     from flexlv.model.slosh import tank_state
 
     if vf.slosh is None:

@@ -60,6 +60,11 @@ def verify_store(path: Path) -> tuple[str, dict | None] | None:
     """Check, read-only, that an existing file is a flexlv campaign store: SQLite, the
     ``meta`` and ``runs`` tables, a JSON spec and JSON records.
 
+    Parameters
+    ----------
+    path : pathlib.Path
+        Path of the existing file.
+
     Returns
     -------
     tuple or None
@@ -302,7 +307,15 @@ def write_runs_csv(records: Sequence[dict], path: str | os.PathLike) -> Path:
     """The one ``runs.csv`` writer (``montecarlo`` and ``reproduce``): a header line, then
     one line per record in the given order, floats by ``repr`` (``-0.34``, not
     ``-0.34000000000000002``; ``nan``, ``inf`` for non-finite values), a missing value empty;
-    the file is replaced atomically. Returns its path."""
+    the file is replaced atomically. Returns its path.
+
+    Parameters
+    ----------
+    records : sequence of dict
+        Run records, in the order written.
+    path : str or os.PathLike
+        Path of the CSV file written.
+    """
     cols = record_columns(records)
 
     def write(fh: Any) -> None:
@@ -481,7 +494,13 @@ class CampaignStore:
 
     def replace_error(self, record: dict) -> bool:
         """Store a re-flown run in place of its stored ``error`` record (committed); a
-        stored record that is not an error is kept. Returns True if replaced."""
+        stored record that is not an error is kept. Returns True if replaced.
+
+        Parameters
+        ----------
+        record : dict
+            The re-flown run record (its ``index`` names the stored run).
+        """
         conn = self.conn
         idx = int(record["index"])
         conn.execute("BEGIN IMMEDIATE")

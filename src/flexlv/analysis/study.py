@@ -69,7 +69,13 @@ class StudySettings:
     @classmethod
     def quick(cls, workers: int = 1) -> StudySettings:
         """A study in under a minute: corners only, 4 % bisection width, 32 runs, no
-        coupling study."""
+        coupling study.
+
+        Parameters
+        ----------
+        workers : int, optional
+            Number of local worker processes (default 1).
+        """
         return cls(runs_per_level=0, tolerance=0.04, campaign_runs=32, envelope_runs=8,
                    workers=workers, couplings=False)
 
@@ -146,14 +152,26 @@ def _declares_paper(vehicle_file: object) -> bool:
 
 def study_filters(vehicle: Vehicle) -> tuple[str, ...]:
     """The filters a study compares: the built-in or declared ``notch`` and ``elliptic``,
-    then every other filter the vehicle file declares (``none`` is always flown beside)."""
+    then every other filter the vehicle file declares (``none`` is always flown beside).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The prepared vehicle.
+    """
     names = ["notch", "elliptic"] if vehicle.modes is not None else ["elliptic"]
     names += [n for n in vehicle.declared_filters if n not in names and n != "butterworth"]
     return tuple(names)
 
 
 def study_steps(vehicle: Vehicle) -> tuple[str, ...]:
-    """The study's steps on a vehicle, in order (one robustness step per filter)."""
+    """The study's steps on a vehicle, in order (one robustness step per filter).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The prepared vehicle.
+    """
     return (*STEPS[:6], *(f"robustness: {n}" for n in _robustness_order(vehicle)))
 
 
