@@ -5,7 +5,13 @@ from __future__ import annotations
 
 def one_line(text: str) -> str:
     """``text`` with every non-printable character (a newline in a field name a file
-    smuggled in, a NUL) escaped, so that an error message stays one line."""
+    smuggled in, a NUL) escaped, so that an error message stays one line.
+
+    Parameters
+    ----------
+    text : str
+        Text to escape.
+    """
     return "".join(c if c.isprintable() else repr(c)[1:-1] for c in str(text))
 
 

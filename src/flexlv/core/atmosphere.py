@@ -113,6 +113,12 @@ def us1976(altitude_m: float) -> tuple[float, float, float, float]:
 
 
 def atmosphere_table(altitudes_m: np.ndarray) -> np.ndarray:
-    """Vectorised :func:`us1976`: rows of (T [K], p [Pa], rho [kg/m^3], a [m/s])."""
+    """Vectorised :func:`us1976`: rows of (T [K], p [Pa], rho [kg/m^3], a [m/s]).
+
+    Parameters
+    ----------
+    altitudes_m : numpy.ndarray
+        Geometric altitudes [m].
+    """
     z = np.atleast_1d(np.asarray(altitudes_m, dtype=float))
     return np.array([us1976(float(zi)) for zi in z])

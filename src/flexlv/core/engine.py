@@ -164,7 +164,21 @@ class FlightLog(NamedTuple):
 def run_flight(x0: np.ndarray, z0: np.ndarray, p: VehicleParams, fcp: FlightComputerParams,
                s: SimulationSettings) -> FlightLog:
     """Fly from ``t = 0`` to ``s.t_final`` (or a hard failure): the compiled loop
-    :func:`fly_compiled`, its arrays returned as a :class:`FlightLog`."""
+    :func:`fly_compiled`, its arrays returned as a :class:`FlightLog`.
+
+    Parameters
+    ----------
+    x0 : numpy.ndarray
+        Initial plant state (SI).
+    z0 : numpy.ndarray
+        Initial flight-computer state.
+    p : VehicleParams
+        Plant parameter record (SI).
+    fcp : FlightComputerParams
+        Flight-computer parameter record.
+    s : SimulationSettings
+        Settings of the run (SI: final time [s], steps [s], limits).
+    """
     times, states, commands, virtual, errors, meas, status, _ = fly_compiled(x0, z0, p, fcp, s)
     return FlightLog(times, states, commands, virtual, errors, meas, int(status))
 

@@ -18,7 +18,13 @@ N_FC_FIXED = 6  # integral (3) + previous error (3)
 
 
 def flight_computer_state_size(fcp: FlightComputerParams) -> int:
-    """Length of the flight-computer state for the filters in ``fcp``."""
+    """Length of the flight-computer state for the filters in ``fcp``.
+
+    Parameters
+    ----------
+    fcp : FlightComputerParams
+        Flight-computer parameter record.
+    """
     return N_FC_FIXED + 3 * fcp.filter_sos.shape[1] * 2
 
 

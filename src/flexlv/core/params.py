@@ -25,12 +25,30 @@ IX_GIMBAL = 13  # gimbal angles (mu_0, eta_0, mu_1, eta_1, ...) [rad]
 
 def state_size(n_engines: int, n_modes: int, n_slosh: int = 0) -> int:
     """Length of the state vector for ``n_engines`` engines, ``n_modes`` bending modes and
-    ``n_slosh`` slosh elements (each moves in both lateral planes: 4 states)."""
+    ``n_slosh`` slosh elements (each moves in both lateral planes: 4 states).
+
+    Parameters
+    ----------
+    n_engines : int
+        Number of gimballed engines.
+    n_modes : int
+        Number of bending modes.
+    n_slosh : int, optional
+        Number of slosh elements (default 0).
+    """
     return IX_GIMBAL + 4 * n_engines + 2 * n_modes + 4 * n_slosh
 
 
 def slosh_index(n_engines: int, n_modes: int) -> int:
-    """Index of the first slosh state (lateral displacement y of slosh element 0) [m]."""
+    """Index of the first slosh state (lateral displacement y of slosh element 0) [m].
+
+    Parameters
+    ----------
+    n_engines : int
+        Number of gimballed engines.
+    n_modes : int
+        Number of bending modes.
+    """
     return IX_GIMBAL + 4 * n_engines + 2 * n_modes
 
 

@@ -72,7 +72,15 @@ def linear_models_mat_dict(lin) -> dict:
 
 
 def write_linear_models_mat(lin, path: str | os.PathLike) -> Path:
-    """Write ``linear_models.mat`` (MATLAB 5 format, compressed); returns its path."""
+    """Write ``linear_models.mat`` (MATLAB 5 format, compressed); returns its path.
+
+    Parameters
+    ----------
+    lin : TrajectoryLinearization
+        Result of :func:`flexlv.analysis.linearize.linearize_trajectory`.
+    path : str or os.PathLike
+        Path of the ``.mat`` file written.
+    """
     from scipy.io import savemat
 
     out = Path(path)

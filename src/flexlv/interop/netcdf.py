@@ -32,6 +32,11 @@ def units_of(name: str) -> str:
     Modal coordinates of mass-normalised modes (``xi_<mode>``) are in m kg^0.5, their rates
     in m kg^0.5 s^-1.
 
+    Parameters
+    ----------
+    name : str
+        Column name, unit suffix included (e.g. ``altitude_m``).
+
     Raises
     ------
     KeyError
@@ -108,7 +113,15 @@ def campaign_dataset(result):
 
 
 def write_netcdf(ds, path: str | os.PathLike) -> Path:
-    """Write a Dataset as netCDF (version 3, scipy's writer: no HDF5 library needed)."""
+    """Write a Dataset as netCDF (version 3, scipy's writer: no HDF5 library needed).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        The dataset to write.
+    path : str or os.PathLike
+        Path of the netCDF file written.
+    """
     out = Path(path)
     ds.to_netcdf(out, engine="scipy")
     return out

@@ -85,6 +85,11 @@ def mode_numbers_from_planes(planes: Sequence[str]) -> tuple[int, ...]:
 def corner_signs(n_mode_numbers: int) -> np.ndarray:
     """Signs of the ``2^(2 n)`` corners of the paper's dispersion box.
 
+    Parameters
+    ----------
+    n_mode_numbers : int
+        Number n of bending mode numbers dispersed (modes per plane).
+
     Returns
     -------
     ndarray (2^(2 n), 2 n)

@@ -39,6 +39,17 @@ def control_effectiveness(lam: np.ndarray, radius: np.ndarray, gimbal_station: f
     ``tau ~= T Lambda G delta``. The derivative is taken by central differences of the
     same engine-force functions the simulation uses; the result does not depend on
     ``x_cg`` or on ``T``.
+
+    Parameters
+    ----------
+    lam : numpy.ndarray
+        Engine angular positions [rad].
+    radius : numpy.ndarray
+        Engine radial positions [m].
+    gimbal_station : float
+        Gimbal station from the nose [m].
+    xcg : float
+        CG station from the nose [m].
     """
     n = lam.shape[0]
     arm = gimbal_station - xcg
@@ -56,5 +67,11 @@ def control_effectiveness(lam: np.ndarray, radius: np.ndarray, gimbal_station: f
 
 
 def allocation_matrix(G: np.ndarray) -> np.ndarray:
-    """Pseudo-inverse ``G^+ = G^T (G G^T)^-1`` (2n x 3) of Eq. G-dagger."""
+    """Pseudo-inverse ``G^+ = G^T (G G^T)^-1`` (2n x 3) of Eq. G-dagger.
+
+    Parameters
+    ----------
+    G : numpy.ndarray
+        Normalised control effectiveness (3 x 2n), :func:`control_effectiveness`.
+    """
     return G.T @ np.linalg.inv(G @ G.T)

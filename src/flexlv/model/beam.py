@@ -122,6 +122,21 @@ def free_free_modes(stations: np.ndarray, ei: np.ndarray, mu: np.ndarray,
     """Lowest ``n_modes`` modes (rigid-body modes included) of a free-free beam.
 
     Each elastic shape is signed so that its displacement at the nose is positive.
+
+    Parameters
+    ----------
+    stations : numpy.ndarray
+        Strictly increasing node stations [m], shape (n_nodes,).
+    ei : numpy.ndarray
+        Bending stiffness of each element [N m^2], shape (n_nodes - 1,).
+    mu : numpy.ndarray
+        Line density of each element [kg/m], shape (n_nodes - 1,).
+    point_mass : numpy.ndarray, optional
+        Lumped mass at each node [kg].
+    point_inertia : numpy.ndarray, optional
+        Lumped rotary inertia at each node [kg m^2].
+    n_modes : int, optional
+        Number of modes, rigid-body modes included (default 6).
     """
     K, M = assemble(stations, ei, mu, point_mass, point_inertia)
     n_dof = K.shape[0]
@@ -143,7 +158,19 @@ def free_free_modes(stations: np.ndarray, ei: np.ndarray, mu: np.ndarray,
 def sample(stations: np.ndarray, shapes: np.ndarray, slopes: np.ndarray, s: float
            ) -> tuple[np.ndarray, np.ndarray]:
     """Displacement and slope of each mode at station ``s`` [m], by the element's own
-    Hermite interpolation (exact for the finite-element solution)."""
+    Hermite interpolation (exact for the finite-element solution).
+
+    Parameters
+    ----------
+    stations : numpy.ndarray
+        Node stations [m], shape (n_nodes,).
+    shapes : numpy.ndarray
+        Nodal displacements of each mass-normalised mode, shape (n_modes, n_nodes) [kg^-0.5].
+    slopes : numpy.ndarray
+        Nodal slopes of each mode, shape (n_modes, n_nodes) [m^-1 kg^-0.5].
+    s : float
+        Station from the nose [m].
+    """
     i = int(np.clip(np.searchsorted(stations, s) - 1, 0, stations.shape[0] - 2))
     l = stations[i + 1] - stations[i]
     xi = (s - stations[i]) / l

@@ -126,7 +126,15 @@ def coupling_fields(vf: VehicleFile, *, slosh: bool | None = None,
 
 def with_couplings(p: VehicleParams, vf: VehicleFile, **switches) -> VehicleParams:
     """``p`` with the couplings switched as :func:`coupling_fields` says (a plant record
-    with slosh, tail-wags-dog or jet damping on or off, everything else unchanged)."""
+    with slosh, tail-wags-dog or jet damping on or off, everything else unchanged).
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Plant parameter record (SI).
+    vf : VehicleFile
+        Validated vehicle file.
+    """
     base = VehicleParams._field_defaults
     reset = {k: base[k] for k in ("n_slosh", "slosh_fuel_nodes", "slosh_mass",
                                   "slosh_station", "slosh_kappa", "slosh_zeta",
@@ -170,7 +178,15 @@ def vehicle_modes(vf: VehicleFile, source: str = "") -> ModeSet | None:
 
 def modes_file_path(vf: VehicleFile, source: str = "") -> Path | None:
     """The modes file a vehicle file names (``modes.file``, a relative path against the
-    vehicle file's folder), or None if its modes are not read from a file."""
+    vehicle file's folder), or None if its modes are not read from a file.
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    source : str, optional
+        Name of the file in error messages (default empty).
+    """
     if vf.modes is None or vf.modes.source != "file":
         return None
     base = Path(source).parent if source else Path.cwd()

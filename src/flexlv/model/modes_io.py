@@ -104,6 +104,13 @@ def _gradient(phi: np.ndarray, stations: np.ndarray) -> np.ndarray:
 def parse_mode_file(data: dict, source: str) -> ModeFile:
     """Validate a modes file already read into a dict (no vehicle checks).
 
+    Parameters
+    ----------
+    data : dict
+        Content of the modes file.
+    source : str
+        Name of the file in error messages.
+
     Raises
     ------
     VehicleFileError

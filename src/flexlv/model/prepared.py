@@ -113,6 +113,11 @@ class Vehicle:
     def filter(self, bending_filter: BendingFilter | str) -> BendingFilter:
         """The filter of a name (case-insensitive) or the filter itself.
 
+        Parameters
+        ----------
+        bending_filter : BendingFilter or str
+            A filter, or the name of one of the vehicle's filters.
+
         Raises
         ------
         VehicleFileError
@@ -129,14 +134,28 @@ class Vehicle:
 
     def plant(self, *, rigid: bool = False, wind_knots: float | None = None) -> VehicleParams:
         """The plant record, rigid or flexible, with the file's wind or a constant one
-        (``wind_knots`` [knots] along north and along east)."""
+        (``wind_knots`` [knots] along north and along east).
+
+        Parameters
+        ----------
+        rigid : bool, optional
+            Rigid plant, without bending modes (default False).
+        wind_knots : float, optional
+            Constant wind along north and along east [knots]; default the file's wind.
+        """
         if not rigid and wind_knots is None:
             return self.params
         return vehicle_params(self.file, wind_knots=wind_knots,
                               modes=None if rigid else self.modes)
 
     def flight_computer(self, bending_filter: BendingFilter | str) -> FlightComputerParams:
-        """Flight-computer record flying ``bending_filter`` (a value or a name)."""
+        """Flight-computer record flying ``bending_filter`` (a value or a name).
+
+        Parameters
+        ----------
+        bending_filter : BendingFilter or str
+            A filter, or the name of one of the vehicle's filters.
+        """
         f = self.filter(bending_filter)
         return flight_computer_params(self.file, flight_computer_sos(f, self.flight_computer_dt))
 
@@ -147,7 +166,17 @@ class Vehicle:
         (``[propulsion] tail_wags_dog``), ``rotational_equation`` ("paper" or
         "variable_mass"). The file carried by the result says so too, so every job
         (rigid plants included) flies the same switches. A campaign prepares its workers'
-        vehicle from :attr:`key`, i.e. from the file as written."""
+        vehicle from :attr:`key`, i.e. from the file as written.
+
+        Parameters
+        ----------
+        slosh : bool, optional
+            Slosh coupling on or off (default None: as the file says).
+        tail_wags_dog : bool, optional
+            Tail-wags-dog coupling on or off (default None: as the file says).
+        rotational_equation : str, optional
+            ``"paper"`` or ``"variable_mass"`` (default None: as the file says).
+        """
         import dataclasses
 
         from flexlv.model.build import with_couplings
@@ -184,7 +213,15 @@ class Vehicle:
 
 def reference_bending_frequencies(vf: VehicleFile, modes: ModeSet | None) -> np.ndarray:
     """Bending frequencies [rad/s] of ``modes`` at ``vf.modes.reference_fuel_fraction``
-    (1.0 without a ``[modes]`` section); empty for a rigid vehicle."""
+    (1.0 without a ``[modes]`` section); empty for a rigid vehicle.
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    modes : ModeSet or None
+        The vehicle's modes; None for a rigid vehicle.
+    """
     if modes is None:
         return np.zeros(0)
     ref = vf.modes.reference_fuel_fraction if vf.modes else 1.0
@@ -194,7 +231,13 @@ def reference_bending_frequencies(vf: VehicleFile, modes: ModeSet | None) -> np.
 
 def canonical_modes(modes: ModeSet) -> ModeSet:
     """The modes in canonical order: by mode number (rank of the frequency within its plane
-    at the first fuel node), then plane y before z; a file in any order flies the same."""
+    at the first fuel node), then plane y before z; a file in any order flies the same.
+
+    Parameters
+    ----------
+    modes : ModeSet
+        Modes in any order.
+    """
     om = modes.omega[0]
     number = np.zeros(modes.n_modes, int)
     for plane in set(modes.planes):
@@ -233,6 +276,11 @@ def builtin_filters(bending_rad_s: np.ndarray) -> dict[str, BendingFilter]:
     the passband edge at ``ELLIPTIC_EDGE_TO_FIRST_MODE`` times the first bending frequency
     (the paper: 10 rad/s for 26.97 rad/s); ``butterworth``: order 2 at that edge. A rigid
     vehicle has no notch and the paper's 10-rad/s edge.
+
+    Parameters
+    ----------
+    bending_rad_s : numpy.ndarray
+        Bending frequencies of the vehicle [rad/s].
     """
     out = {"none": no_filter()}
     if bending_rad_s.size:
@@ -324,5 +372,11 @@ def prepare_vehicle(vehicle: VehicleFile | str | Path, *, source: str = "") -> V
 
 
 def as_vehicle(vehicle: Vehicle | VehicleFile | str | Path) -> Vehicle:
-    """``vehicle`` itself if already prepared, else :func:`prepare_vehicle` of it."""
+    """``vehicle`` itself if already prepared, else :func:`prepare_vehicle` of it.
+
+    Parameters
+    ----------
+    vehicle : Vehicle, VehicleFile, str or pathlib.Path
+        A prepared vehicle, a vehicle file, or a bundled vehicle name or file path.
+    """
     return vehicle if isinstance(vehicle, Vehicle) else prepare_vehicle(vehicle)

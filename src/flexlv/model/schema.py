@@ -302,7 +302,13 @@ class ChannelGains(_Section):
         return self
 
     def table(self, name: str) -> np.ndarray:
-        """The gain ``name`` on the schedule times (a constant repeated)."""
+        """The gain ``name`` on the schedule times (a constant repeated).
+
+        Parameters
+        ----------
+        name : str
+            Name of the gain field.
+        """
         v = getattr(self, name)
         n = 1 if self.schedule_time_s is None else len(self.schedule_time_s)
         return np.asarray(v, float) if isinstance(v, list) else np.full(n, float(v))

@@ -169,7 +169,15 @@ class SloshState:
 
 def tank_liquid_mass(tank, fuel_fraction: float | np.ndarray) -> np.ndarray:
     """Liquid mass of a ``[[slosh.tanks]]`` entry at a fuel fraction [kg] (linear in its
-    ``fuel_fraction`` / ``liquid_mass_kg`` table, held beyond its ends)."""
+    ``fuel_fraction`` / ``liquid_mass_kg`` table, held beyond its ends).
+
+    Parameters
+    ----------
+    tank : SloshTank
+        Validated ``[[slosh.tanks]]`` entry.
+    fuel_fraction : float or numpy.ndarray
+        Fuel fraction [-] (1 full, 0 empty).
+    """
     ff = np.asarray(tank.fuel_fraction, float)
     mass = np.asarray(tank.liquid_mass_kg, float)
     order = np.argsort(ff)

@@ -60,7 +60,15 @@ class MassDistribution:
 
 
 def table_properties(vf: VehicleFile, fuel_fraction: float) -> tuple[float, float, float, float]:
-    """Mass [kg], CG [m], Jxx and Jyy [kg m^2] of the mass table at a fuel fraction."""
+    """Mass [kg], CG [m], Jxx and Jyy [kg m^2] of the mass table at a fuel fraction.
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    fuel_fraction : float
+        Fuel fraction [-] (1 full, 0 empty).
+    """
     mp = vf.mass_properties
     order = np.argsort(mp.fuel_fraction)
     ff = np.asarray(mp.fuel_fraction)[order]
@@ -73,6 +81,15 @@ def table_properties(vf: VehicleFile, fuel_fraction: float) -> tuple[float, floa
 
 def mass_distribution(vf: VehicleFile, fuel_fraction: float, source: str = "") -> MassDistribution:
     """Calibrated beam mass model of the vehicle at ``fuel_fraction``.
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    fuel_fraction : float
+        Fuel fraction [-] (1 full, 0 empty).
+    source : str, optional
+        Name of the file in error messages (default empty).
 
     Raises
     ------
@@ -158,7 +175,15 @@ def mass_distribution(vf: VehicleFile, fuel_fraction: float, source: str = "") -
 
 
 def bending_stiffness(vf: VehicleFile, stations: np.ndarray) -> np.ndarray:
-    """Element bending stiffness EI [N m^2] (file table, linear in station, at midpoints)."""
+    """Element bending stiffness EI [N m^2] (file table, linear in station, at midpoints).
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    stations : numpy.ndarray
+        Node stations from the nose [m].
+    """
     st = vf.structure
     mid = 0.5 * (stations[:-1] + stations[1:])
     return np.interp(mid, st.stiffness_station_m, st.bending_stiffness_Nm2)
@@ -167,7 +192,19 @@ def bending_stiffness(vf: VehicleFile, stations: np.ndarray) -> np.ndarray:
 def beam_modes(vf: VehicleFile, fuel_fraction: float, n_elastic: int = 4, source: str = ""
                ) -> tuple[BeamModes, MassDistribution]:
     """Free-free bending modes of one lateral plane at ``fuel_fraction`` (the vehicle is
-    axisymmetric: the other plane has the same modes). Returns the rigid-body modes too."""
+    axisymmetric: the other plane has the same modes). Returns the rigid-body modes too.
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    fuel_fraction : float
+        Fuel fraction [-] (1 full, 0 empty).
+    n_elastic : int, optional
+        Number of elastic modes (default 4).
+    source : str, optional
+        Name of the file in error messages (default empty).
+    """
     md = mass_distribution(vf, fuel_fraction, source)
     ei = bending_stiffness(vf, md.stations)
     try:
@@ -223,7 +260,13 @@ class ModeSet:
 
 def mode_labels(planes: tuple[str, ...]) -> tuple[str, ...]:
     """Labels "y1", "z1", "y2", ... of modes in the given plane order (the k-th mode of a
-    plane is numbered k)."""
+    plane is numbered k).
+
+    Parameters
+    ----------
+    planes : tuple of str
+        Plane ("y" or "z") of each mode, in order.
+    """
     count: dict[str, int] = {}
     out = []
     for plane in planes:
@@ -239,6 +282,15 @@ def plane_vectors(plane: str, w: float, slope: float) -> tuple[np.ndarray, np.nd
     along body y turns the section about z by ``-dw/ds``; along body z, about y by
     ``+dw/ds`` (right-hand rule). These are the paper's ``phi = [0, phi_Y, phi_Z]`` and
     ``sigma = [0, sigma_Z, sigma_Y]`` with the signs made explicit.
+
+    Parameters
+    ----------
+    plane : str
+        ``"y"`` or ``"z"``.
+    w : float
+        Mode displacement at the station (mass-normalised) [kg^-0.5].
+    slope : float
+        Mode slope ``dw/ds`` at the station [m^-1 kg^-0.5].
     """
     if plane == "y":
         return np.array([0.0, w, 0.0]), np.array([0.0, 0.0, -slope])
@@ -276,6 +328,13 @@ def beam_mode_set(vf: VehicleFile, source: str = "") -> ModeSet:
     interpolated along the flight; each mode keeps the sign of the previous node's shape.
     ``shape_scale`` multiplies each mode's shape and slopes (a calibration of its modal
     gain; equivalent to a generalised mass of ``1 / scale^2`` in the beam's normalisation).
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    source : str, optional
+        Name of the file in error messages (default empty).
     """
     cfg = vf.modes
     n_pp = cfg.modes_per_plane

@@ -23,6 +23,11 @@ def bundled_vehicles() -> list[str]:
 def resolve_vehicle_path(name_or_path: str | Path) -> Path:
     """Path of a bundled vehicle (by name) or of a user file.
 
+    Parameters
+    ----------
+    name_or_path : str or pathlib.Path
+        Bundled vehicle name (e.g. ``falcon9``) or path of a vehicle file.
+
     Raises
     ------
     VehicleFileError
@@ -52,7 +57,17 @@ def _field_path(loc: tuple) -> str:
 
 def validation_error(exc: ValidationError, source: str, reference: str = "") -> VehicleFileError:
     """The first error of a pydantic validation as a :class:`VehicleFileError` naming the
-    file and the dotted field (``reference``: where the fields are documented)."""
+    file and the dotted field (``reference``: where the fields are documented).
+
+    Parameters
+    ----------
+    exc : pydantic.ValidationError
+        The validation error.
+    source : str
+        Name of the file in error messages.
+    reference : str, optional
+        Where the fields are documented, appended to the message (default empty).
+    """
     errors = exc.errors(include_url=False)
     # A renamed field (other unit suffix) is both unknown and missing: name the unknown one.
     err = next((e for e in errors if e["type"] == "extra_forbidden"), errors[0])
@@ -75,6 +90,13 @@ def validation_error(exc: ValidationError, source: str, reference: str = "") -> 
 
 def parse_vehicle(data: dict, source: str) -> VehicleFile:
     """Validate a vehicle description already read into a dict.
+
+    Parameters
+    ----------
+    data : dict
+        Content of the vehicle file.
+    source : str
+        Name of the file in error messages.
 
     Raises
     ------
@@ -111,6 +133,11 @@ def load_vehicle(name_or_path: str | Path) -> VehicleFile:
 
 def read_vehicle_file(path: Path) -> VehicleFile:
     """Read and validate the vehicle file at ``path`` (already resolved: no name look-up).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Path of the vehicle TOML file.
 
     Raises
     ------

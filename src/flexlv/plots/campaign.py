@@ -20,13 +20,29 @@ NON_FACTORS = {"index", "seed", "status", "cause", "t_end_s", "substeps", *METRI
 
 
 def factor_names(df: pd.DataFrame) -> list[str]:
-    """The dispersed-factor columns of a runs table."""
+    """The dispersed-factor columns of a runs table.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Campaign runs table (``runs.csv``).
+    """
     return [c for c in df.columns if c not in NON_FACTORS]
 
 
 def plot_outcome_scatter(df: pd.DataFrame, title: str = "", max_pairs: int = 6) -> Figure:
     """Factor pairs of every run, stable runs in blue, diverged ones in red (the outcome
-    as a function of the variation)."""
+    as a function of the variation).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Campaign runs table (``runs.csv``).
+    title : str, optional
+        Figure title (default empty: no title).
+    max_pairs : int, optional
+        Largest number of factor pairs plotted (default 6).
+    """
     factors = factor_names(df)
     if not factors:  # nothing was dispersed: the outcome against the run index
         df = df.assign(run=df["index"]) if "index" in df else df.assign(run=range(len(df)))
@@ -52,7 +68,15 @@ def plot_outcome_scatter(df: pd.DataFrame, title: str = "", max_pairs: int = 6) 
 
 
 def plot_metric_histograms(df: pd.DataFrame, title: str = "") -> Figure:
-    """Histograms of the per-run metrics (stable runs)."""
+    """Histograms of the per-run metrics (stable runs).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Campaign runs table (``runs.csv``).
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     ok = df[df["status"] == "ok"]
     fig, axes = plt.subplots(2, 4, figsize=(14, 6))
     for ax, name in zip(axes.ravel(), METRIC_NAMES, strict=True):
@@ -80,6 +104,8 @@ def plot_error_envelope(times: np.ndarray, errors: np.ndarray, title: str = "") 
         [s]
     errors : ndarray (runs, n, 3)
         Measured attitude errors [deg] of each run (roll, pitch, yaw).
+    title : str, optional
+        Figure title (default empty: no title).
     """
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     mag = np.abs(errors)
@@ -98,7 +124,15 @@ def plot_error_envelope(times: np.ndarray, errors: np.ndarray, title: str = "") 
 
 
 def plot_robustness_levels(levels_by_filter: dict[str, list[dict]], title: str = "") -> Figure:
-    """Stable fraction of each level tried by the robustness search, per filter."""
+    """Stable fraction of each level tried by the robustness search, per filter.
+
+    Parameters
+    ----------
+    levels_by_filter : dict of str to list of dict
+        The level records of each robustness search, by filter name.
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for i, (name, levels) in enumerate(levels_by_filter.items()):
         x = np.array([lv["spread"] for lv in levels]) * 100.0

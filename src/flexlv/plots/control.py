@@ -24,7 +24,15 @@ def _loop_response(a: LoopAnalysis, w: np.ndarray) -> np.ndarray:
 
 
 def plot_step_comparison(analyses: Sequence[LoopAnalysis], title: str = "") -> Figure:
-    """Unit attitude-step responses of the closed flexible loop, one line per filter."""
+    """Unit attitude-step responses of the closed flexible loop, one line per filter.
+
+    Parameters
+    ----------
+    analyses : sequence of LoopAnalysis
+        Loop analyses to compare, one per filter.
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for a in analyses:
         stable = "" if a.flexible.closed_loop_stable else " (unstable)"
@@ -44,7 +52,15 @@ def plot_step_comparison(analyses: Sequence[LoopAnalysis], title: str = "") -> F
 def plot_loop_bode_comparison(analyses: Sequence[LoopAnalysis], title: str = "") -> Figure:
     """Bode diagram of the flexible loop L(j w) broken at the actuator, one line per
     filter; the phase is shown wrapped to (-360, 0] so that the -180 deg crossings read
-    directly."""
+    directly.
+
+    Parameters
+    ----------
+    analyses : sequence of LoopAnalysis
+        Loop analyses to compare, one per filter.
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     for a in analyses:
         w = frequency_grid(a.loop_flexible, 1e-2, 1e3, n=6000)
@@ -67,7 +83,15 @@ def plot_loop_bode_comparison(analyses: Sequence[LoopAnalysis], title: str = "")
 
 def plot_nichols(analyses: Sequence[LoopAnalysis], title: str = "") -> Figure:
     """Nichols chart (gain vs phase of L) of the flexible loop, one line per filter, with
-    the critical point (-180 deg, 0 dB)."""
+    the critical point (-180 deg, 0 dB).
+
+    Parameters
+    ----------
+    analyses : sequence of LoopAnalysis
+        Loop analyses to compare, one per filter.
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     fig, ax = plt.subplots(figsize=(7, 6))
     for a in analyses:
         w = frequency_grid(a.loop_flexible, 1e-2, 1e3, n=6000)
@@ -90,7 +114,15 @@ def plot_nichols(analyses: Sequence[LoopAnalysis], title: str = "") -> Figure:
 
 def plot_margins_along_trajectory(analyses: Sequence[LoopAnalysis], title: str = ""
                                   ) -> Figure:
-    """Worst gain margin, phase margin and closed-loop stability versus flight time."""
+    """Worst gain margin, phase margin and closed-loop stability versus flight time.
+
+    Parameters
+    ----------
+    analyses : sequence of LoopAnalysis
+        Loop analyses to compare, one per filter.
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
     for a in analyses:
         df = a.to_pandas()
@@ -112,7 +144,15 @@ def plot_margins_along_trajectory(analyses: Sequence[LoopAnalysis], title: str =
 
 def plot_nominal_flights(flights: dict[str, pd.DataFrame], title: str = "") -> Figure:
     """Pitch/yaw attitude errors and virtual commands of several nonlinear flights (the
-    paper's nominal-performance comparison of the two filters)."""
+    paper's nominal-performance comparison of the two filters).
+
+    Parameters
+    ----------
+    flights : dict of str to pandas.DataFrame
+        Flight time histories by filter name.
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
     for name, df in flights.items():
         t = df["time_s"]

@@ -17,6 +17,8 @@ def plot_euler_angles(df: pd.DataFrame, title: str = "") -> Figure:
     ----------
     df : DataFrame
         :meth:`SimulationResult.to_pandas` output.
+    title : str, optional
+        Figure title (default empty: no title).
     """
     fig, axes = plt.subplots(3, 2, figsize=(10, 7.5), sharex=True)
     t = df["time_s"]
@@ -40,7 +42,15 @@ def plot_euler_angles(df: pd.DataFrame, title: str = "") -> Figure:
 
 def plot_controller_commands(df: pd.DataFrame, title: str = "") -> Figure:
     """Virtual controller commands delta_A, delta_E, delta_R and the largest gimbal angle
-    (paper: "Nominal performance: Controller commands")."""
+    (paper: "Nominal performance: Controller commands").
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        :meth:`SimulationResult.to_pandas` output.
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
     t = df["time_s"]
     for ax, name, label in zip(axes[:3], ("delta_a", "delta_e", "delta_r"),
@@ -61,7 +71,15 @@ def plot_controller_commands(df: pd.DataFrame, title: str = "") -> Figure:
 
 
 def plot_trajectory(df: pd.DataFrame, title: str = "") -> Figure:
-    """Altitude, speed, Mach, dynamic pressure and angle of attack versus time."""
+    """Altitude, speed, Mach, dynamic pressure and angle of attack versus time.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        :meth:`SimulationResult.to_pandas` output.
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
     t = df["time_s"]
     axes[0, 0].plot(t, df["altitude_m"] / 1000.0)
@@ -85,6 +103,14 @@ def plot_trajectory(df: pd.DataFrame, title: str = "") -> Figure:
 
 
 def save_figure(fig: Figure, path: str) -> None:
-    """Write a figure as PNG and release it."""
+    """Write a figure as PNG and release it.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str
+        Path of the PNG file written.
+    """
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -16,7 +16,15 @@ def _freqresp(rec: dict, w: np.ndarray) -> np.ndarray:
 
 def plot_rigid_vs_flexible_bode(res: TrajectoryLinearization, title: str = "") -> Figure:
     """Bode diagram of theta/delta_E, rigid and flexible, at the design point (paper:
-    "Comparison of rigid and flexible dynamics")."""
+    "Comparison of rigid and flexible dynamics").
+
+    Parameters
+    ----------
+    res : TrajectoryLinearization
+        Linear models along the trajectory (:func:`flexlv.analysis.linearize.linearize_trajectory`).
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     w = np.logspace(-2, 3, 2000)
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for rec, label, style in ((res.rigid, "rigid", "C0"), (res.flexible, "flexible", "C3")):
@@ -35,7 +43,15 @@ def plot_rigid_vs_flexible_bode(res: TrajectoryLinearization, title: str = "") -
 
 
 def plot_poles_along_trajectory(res: TrajectoryLinearization, title: str = "") -> Figure:
-    """Largest real rigid pitch pole, Mach and dynamic pressure versus flight time."""
+    """Largest real rigid pitch pole, Mach and dynamic pressure versus flight time.
+
+    Parameters
+    ----------
+    res : TrajectoryLinearization
+        Linear models along the trajectory (:func:`flexlv.analysis.linearize.linearize_trajectory`).
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     axes[0].plot(res.times, res.max_real_pole)
     axes[0].axvline(res.design_time, color="C3", ls="--", label="design point")
@@ -54,7 +70,15 @@ def plot_poles_along_trajectory(res: TrajectoryLinearization, title: str = "") -
 
 
 def plot_coefficients_along_trajectory(res: TrajectoryLinearization, title: str = "") -> Figure:
-    """Coefficients of Eqs. PitchLinearModel and RollLinearModel versus flight time."""
+    """Coefficients of Eqs. PitchLinearModel and RollLinearModel versus flight time.
+
+    Parameters
+    ----------
+    res : TrajectoryLinearization
+        Linear models along the trajectory (:func:`flexlv.analysis.linearize.linearize_trajectory`).
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     df = res.to_pandas()
     panels = (("m_alpha_per_s2", "M_alpha [1/s^2]"), ("z_alpha_over_v_per_s", "Z_alpha/V [1/s]"),
               ("m_delta_per_s2", "M_delta [1/s^2 per rad]"), ("m_q_per_s", "M_q [1/s]"),
@@ -74,7 +98,13 @@ def plot_coefficients_along_trajectory(res: TrajectoryLinearization, title: str 
 
 def plot_slosh_along_flight(res) -> Figure:
     """Slosh frequency and sloshing mass of each tank mode along the nominal flight
-    (:class:`flexlv.analysis.slosh.SloshAnalysis`)."""
+    (:class:`flexlv.analysis.slosh.SloshAnalysis`).
+
+    Parameters
+    ----------
+    res : SloshAnalysis
+        Slosh model along the flight (:func:`flexlv.analysis.slosh.slosh_analysis`).
+    """
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for k, name in enumerate(res.names):
         a1.plot(res.times, res.frequency_hz[:, k], label=name)

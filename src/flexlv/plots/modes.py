@@ -10,7 +10,15 @@ from flexlv.analysis.modal import ModalAnalysisResult
 
 def plot_bending_shapes(res: ModalAnalysisResult, title: str = "") -> Figure:
     """Exaggerated deformed shapes of the first two bending modes (paper: "First two
-    flexible modes")."""
+    flexible modes").
+
+    Parameters
+    ----------
+    res : ModalAnalysisResult
+        Result of the modal analysis.
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     n_el = res.omega.shape[0] - res.n_rigid
     fig, axes = plt.subplots(1, min(n_el, 2), figsize=(10, 3.2), squeeze=False)
     L = res.stations[-1]
@@ -34,7 +42,15 @@ def plot_bending_shapes(res: ModalAnalysisResult, title: str = "") -> Figure:
 
 def plot_displacement_and_slope(res: ModalAnalysisResult, title: str = "") -> Figure:
     """Mass-normalised displacement and slope along the length, both planes (paper:
-    "Variation of displacement and slope along the length of SLV")."""
+    "Variation of displacement and slope along the length of SLV").
+
+    Parameters
+    ----------
+    res : ModalAnalysisResult
+        Result of the modal analysis.
+    title : str, optional
+        Figure title (default empty: no title).
+    """
     fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
     n_el = res.omega.shape[0] - res.n_rigid
     for col, plane in enumerate(("y", "z")):

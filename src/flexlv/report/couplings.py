@@ -9,7 +9,13 @@ import numpy as np
 
 def plot_minimum_slosh_damping(cs):
     """Minimum slosh damping ratio for a stable flight loop along the flight, per filter,
-    beside each tank's slosh frequency."""
+    beside each tank's slosh frequency.
+
+    Parameters
+    ----------
+    cs : CouplingStudy
+        Result of :func:`flexlv.analysis.couplings.coupling_study`.
+    """
     import matplotlib.pyplot as plt
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
@@ -36,7 +42,13 @@ def plot_minimum_slosh_damping(cs):
 
 
 def write_coupling_figures(cs) -> list[tuple[str, object, str]]:
-    """``(file name, figure, caption)`` of the section's figures."""
+    """``(file name, figure, caption)`` of the section's figures.
+
+    Parameters
+    ----------
+    cs : CouplingStudy
+        Result of :func:`flexlv.analysis.couplings.coupling_study`.
+    """
     return [("minimum_slosh_damping.png", plot_minimum_slosh_damping(cs),
              "Minimum slosh damping ratio for a stable pitch flight loop along the flight, "
              "and the tanks' first slosh frequency")]
@@ -49,7 +61,15 @@ def _num(x, fmt: str = "{:.2f}") -> str:
 
 def couplings_html(cs, figures: str) -> list[str]:
     """HTML parts of the section: margins with and without each coupling, the flights,
-    the minimum damping curve."""
+    the minimum damping curve.
+
+    Parameters
+    ----------
+    cs : CouplingStudy
+        Result of :func:`flexlv.analysis.couplings.coupling_study`.
+    figures : str
+        HTML of the section's figures, appended after the tables.
+    """
     from flexlv.report.study import _table
 
     rows = [[m["case"], m["filter"], "yes" if m["stable"] else "NO",

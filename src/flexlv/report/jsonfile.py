@@ -30,5 +30,13 @@ def _plain(obj: Any) -> Any:
 
 
 def json_text(obj: Any, indent: int | None = 2) -> str:
-    """``obj`` as strict JSON text with a final newline (non-finite floats -> null)."""
+    """``obj`` as strict JSON text with a final newline (non-finite floats -> null).
+
+    Parameters
+    ----------
+    obj : object
+        JSON-ready value (dicts, lists, numbers, strings, None).
+    indent : int or None, optional
+        Indentation (default 2; None: one line).
+    """
     return json.dumps(_plain(obj), indent=indent, allow_nan=False) + "\n"

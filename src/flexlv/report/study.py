@@ -28,7 +28,17 @@ from flexlv.report.jsonfile import json_text
 
 def factored(gain: float, zeros, poles) -> str:
     """A transfer function ``gain prod(s - z) / prod(s - p)`` in factored text form, real
-    roots as ``(s + a)``, complex pairs as ``(s^2 + b s + c)``."""
+    roots as ``(s + a)``, complex pairs as ``(s^2 + b s + c)``.
+
+    Parameters
+    ----------
+    gain : float
+        Gain of the transfer function.
+    zeros : array_like
+        Zeros [rad/s] (complex).
+    poles : array_like
+        Poles [rad/s] (complex).
+    """
     def factors(roots) -> str:
         roots = [complex(*r) if isinstance(r, list | tuple) else complex(r) for r in roots]
         parts = []
@@ -90,7 +100,13 @@ def _roots(rec: dict, key: str) -> list[complex]:
 
 
 def comparison_rows(res: StudyResult) -> list[list]:
-    """Rows (quantity, paper, flexlv, difference) of the paper-vs-flexlv table."""
+    """Rows (quantity, paper, flexlv, difference) of the paper-vs-flexlv table.
+
+    Parameters
+    ----------
+    res : StudyResult
+        Result of the study.
+    """
     from flexlv.analysis.filters import elliptic_lowpass, paper_double_notch
     from flexlv.analysis.linearize import PAPER_TFFLEX_DEN, PAPER_TFFLEX_NUM, bending_modal_gains
 
@@ -230,7 +246,15 @@ def _notch_better(res: StudyResult) -> bool:
 
 def write_study(res: StudyResult, out: Path) -> Path:
     """Write every table, figure and ``report.html`` of a study into ``out``; returns the
-    report's path."""
+    report's path.
+
+    Parameters
+    ----------
+    res : StudyResult
+        Result of the study.
+    out : pathlib.Path
+        Output folder.
+    """
     from flexlv.plots.campaign import (
         plot_error_envelope,
         plot_metric_histograms,
