@@ -144,3 +144,14 @@ def test_analyze_strict_fails_an_unstable_loop_and_linearize_prints_json(tmp_pat
                                     str(tmp_path / "l"))
     assert code == 0, err
     assert json.loads(out)["t_s"] == 71.0
+
+
+def test_results_display_as_html_tables(lin) -> None:
+    # issue 16: results have a notebook display (a summary table), every text escaped
+    from flexlv.display import summary_html
+
+    flight = simulate("falcon9", SimulationOptions(t_final=1.0))
+    page = flight._repr_html_()
+    assert page.startswith("<table>") and "status" in page and "ok" in page
+    assert "design point t [s]" in lin._repr_html_()
+    assert "&lt;b&gt;" in summary_html("<b>", {"<b>": "<b>"})

@@ -757,6 +757,11 @@ class CampaignResult:
 
         return pd.DataFrame(list(self.records))
 
+    def _repr_html_(self) -> str:
+        from flexlv.display import summary_html
+
+        return summary_html(f"flexlv campaign: {self.spec.runs} runs", self.summary())
+
     def summary(self) -> dict:
         """``summary.json`` content."""
         n = len(self.records)

@@ -492,6 +492,16 @@ class TrajectoryLinearization:
                 "max_real_pole_per_s": float(self.max_real_pole[k])})
         return out
 
+    def _repr_html_(self) -> str:
+        from flexlv.display import summary_html
+
+        dp = self.design_point()
+        return summary_html(f"flexlv linear models: {len(self.times)} times", {
+            "design point t [s]": dp["t_s"], "Mach": dp["mach"], "qbar [Pa]": dp["qbar_pa"],
+            "rigid gain [rad/deg]": dp["rigid"]["gain"],
+            "flexible gain [rad/deg]": dp["flexible"]["gain"],
+            "largest real rigid pole [1/s]": float(self.max_real_pole[self.design_index])})
+
     def to_pandas(self):
         """One row per time: conditions, the main coefficients and the unstable pole."""
         import pandas as pd

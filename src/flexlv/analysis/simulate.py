@@ -192,6 +192,16 @@ class SimulationResult:
             cols[f"slosh{k + 1}_z_m"] = self.states[:, ix_s + ns + k]
         return pd.DataFrame(cols)
 
+    def _repr_html_(self) -> str:
+        from flexlv.display import summary_html
+
+        s = self.summary()
+        keep = ("vehicle", "model", "status", "cause", "onset_s", "t_end_s",
+                "final_altitude_m", "final_speed_mps", "max_qbar_pa",
+                "max_abs_attitude_error_deg", "max_gimbal_deg", "wall_time_s")
+        return summary_html(f"flexlv flight: {self.vehicle}, {self.status}",
+                            {k: s[k] for k in keep if k in s})
+
     def summary(self, check_after_s: float = 10.0) -> dict:
         """Key figures of the flight (JSON-ready); errors counted after ``check_after_s``.
 
