@@ -27,7 +27,6 @@ finiteness; an unknown key is refused; the first error is reported as
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 from typing import Annotated
 
@@ -44,6 +43,7 @@ from pydantic import (
 )
 
 from flexlv.errors import CampaignFileError, FlexlvInputError
+from flexlv.tomlfile import load_toml
 
 __all__ = ["MAX_CAMPAIGN_FILE_BYTES", "read_campaign_file"]
 
@@ -103,16 +103,13 @@ def _read_toml(path: Path) -> dict:
         raise CampaignFileError(str(path), "", "not a campaign file (no such file, or not a "
                                 "regular file)")
     try:
-        if path.stat().st_size > MAX_CAMPAIGN_FILE_BYTES:
-            raise CampaignFileError(str(path), "", f"larger than {MAX_CAMPAIGN_FILE_BYTES:,} "
-                                    "bytes: not a campaign file")
-        return tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise CampaignFileError(str(path), "", f"not valid TOML: {exc}") from None
-    except RecursionError:
-        raise CampaignFileError(str(path), "", "not valid TOML: nested too deeply") from None
-    except (OSError, UnicodeDecodeError) as exc:
+        too_big = path.stat().st_size > MAX_CAMPAIGN_FILE_BYTES
+    except OSError as exc:
         raise CampaignFileError(str(path), "", f"cannot be read: {exc}") from None
+    if too_big:
+        raise CampaignFileError(str(path), "", f"larger than {MAX_CAMPAIGN_FILE_BYTES:,} "
+                                "bytes: not a campaign file")
+    return load_toml(path, CampaignFileError)
 
 
 def _vehicle_reference(text: str, base: Path) -> str:

@@ -20,7 +20,6 @@ modes are fixed along the flight (one fuel node). :func:`mode_file_text` writes 
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +32,7 @@ from flexlv.errors import FlexlvInputError, VehicleFileError
 from flexlv.model.schema import FieldError, VehicleFile
 from flexlv.model.structure import ModeSet, plane_vectors
 from flexlv.model.vehicle import validation_error
+from flexlv.tomlfile import parse_toml
 
 #: Largest bending frequency a modes file may give [Hz] (see ModeEntry.frequency_hz).
 MAX_MODE_FREQUENCY_HZ = 1.0e5
@@ -165,13 +165,7 @@ def load_mode_file(path: str | Path, vf: VehicleFile) -> ModeSet:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise VehicleFileError(source, "", f"cannot read the modes file: {exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise VehicleFileError(source, "", f"not valid TOML: {exc}") from None
-    except RecursionError:
-        raise VehicleFileError(source, "", "not valid TOML: nested too deeply") from None
-    mf = parse_mode_file(data, source)
+    mf = parse_mode_file(parse_toml(text, source, VehicleFileError), source)
 
     g = vf.geometry
     length = g.length_m

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import tomllib
 from importlib import resources
 from pathlib import Path
 
@@ -10,6 +9,7 @@ from pydantic import ValidationError
 
 from flexlv.errors import VehicleFileError
 from flexlv.model.schema import FieldError, VehicleFile
+from flexlv.tomlfile import load_toml
 
 _BUNDLED = "flexlv.model.vehicles"
 
@@ -144,12 +144,4 @@ def read_vehicle_file(path: Path) -> VehicleFile:
     VehicleFileError
         The file is not TOML, cannot be read, or fails validation.
     """
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise VehicleFileError(str(path), "", f"not valid TOML: {exc}") from None
-    except RecursionError:
-        raise VehicleFileError(str(path), "", "not valid TOML: nested too deeply") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise VehicleFileError(str(path), "", f"cannot be read: {exc}") from None
-    return parse_vehicle(data, str(path))
+    return parse_vehicle(load_toml(path, VehicleFileError), str(path))
