@@ -16,8 +16,11 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e .
 	touch $(STAMP)
 
+# pyNastran (the `fe` extra) without its numpy<2 pin, so that the tests run on the
+# runtime's numpy (docs/decisions.md, NASTRAN modes)
 $(TEST_STAMP): $(STAMP)
 	$(BIN)/python -m pip install --quiet -e ".[test]"
+	$(BIN)/python -m pip install --quiet --no-deps "pyNastran>=1.4.1"
 	touch $(TEST_STAMP)
 
 run: $(STAMP)

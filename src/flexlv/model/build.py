@@ -171,8 +171,10 @@ def vehicle_modes(vf: VehicleFile, source: str = "") -> ModeSet | None:
         return None
     if vf.modes.source == "beam":
         return beam_mode_set(vf, source)
-    from flexlv.model.modes_io import load_mode_file
+    from flexlv.model.modes_io import load_mode_file, load_op2_mode_set
 
+    if vf.modes.source == "op2":
+        return load_op2_mode_set(modes_file_path(vf, source), vf)
     return load_mode_file(modes_file_path(vf, source), vf)
 
 
@@ -187,7 +189,7 @@ def modes_file_path(vf: VehicleFile, source: str = "") -> Path | None:
     source : str, optional
         Name of the file in error messages (default empty).
     """
-    if vf.modes is None or vf.modes.source != "file":
+    if vf.modes is None or vf.modes.source not in ("file", "op2"):
         return None
     base = Path(source).parent if source else Path.cwd()
     path = Path(vf.modes.file)

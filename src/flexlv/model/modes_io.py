@@ -1,4 +1,4 @@
-"""Bending modes from outside flexlv: a plain modes file (TOML) and an Ansys importer.
+"""Bending modes from outside flexlv: a plain modes file (TOML), Ansys and NASTRAN importers.
 
 The modes file lists lateral bending modes, one ``[[mode]]`` table each::
 
@@ -14,12 +14,15 @@ Shapes are mass-normalised (``Phi^T M Phi = I``), in SI units. A vehicle uses su
 with ``[modes] source = "file"`` and ``file = "path"`` (relative to the vehicle file). The
 modes are fixed along the flight (one fuel node). :func:`mode_file_text` writes the format,
 :func:`read_ansys_modes` reads the modal results of an Ansys MAPDL ``.rst`` file and
-:func:`ansys_modes_to_file_text` converts them once into a modes file.
+:func:`ansys_modes_to_file_text` converts them once into a modes file;
+:func:`read_op2_modes` reads the eigenvectors of a NASTRAN SOL 103 ``.op2`` file, which a
+vehicle uses directly with ``[modes] source = "op2"`` (:func:`load_op2_mode_set`).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,7 +32,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from flexlv.errors import FlexlvInputError, VehicleFileError
-from flexlv.model.schema import FieldError, VehicleFile
+from flexlv.model.schema import FieldError, Op2Mapping, VehicleFile
 from flexlv.model.structure import ModeSet, plane_vectors
 from flexlv.model.vehicle import validation_error
 from flexlv.tomlfile import parse_toml
@@ -167,18 +170,29 @@ def load_mode_file(path: str | Path, vf: VehicleFile) -> ModeSet:
         raise VehicleFileError(source, "", f"cannot read the modes file: {exc}") from None
     mf = parse_mode_file(parse_toml(text, source, VehicleFileError), source)
 
+    return _sampled_mode_set(
+        [(m.frequency_hz, m.damping, m.plane, np.asarray(m.station_m, float),
+          np.asarray(m.phi, float), None if m.slope is None else np.asarray(m.slope, float))
+         for m in mf.mode], vf, source)
+
+
+def _sampled_mode_set(modes: Sequence[tuple[float, float, str, np.ndarray, np.ndarray,
+                                            np.ndarray | None]],
+                      vf: VehicleFile, source: str) -> ModeSet:
+    """A fixed :class:`ModeSet` of tabulated modes ``(frequency_hz, damping, plane,
+    station_m, phi, slope or None)``, sampled at the vehicle's nozzle and sensor (the
+    rules of :func:`load_mode_file`; errors name ``source``)."""
     g = vf.geometry
     length = g.length_m
     eps = 1e-9 * max(length, 1.0)
     probes = (("geometry.nozzle_station_m", g.nozzle_station_m),
               ("geometry.sensor_station_m", g.sensor_station_m))
-    n = len(mf.mode)
+    n = len(modes)
     omega = np.zeros((1, n))
     damping = np.zeros(n)
     arrays = {name: np.zeros((1, n, 3)) for name in
               ("phi_nozzle", "sigma_nozzle", "phi_sensor", "sigma_sensor")}
-    for k, m in enumerate(mf.mode):
-        s = np.asarray(m.station_m, float)
+    for k, (frequency_hz, zeta, plane, s, phi, slope) in enumerate(modes):
         if s[0] < -eps or s[-1] > length + eps:
             raise VehicleFileError(source, f"mode[{k}].station_m",
                                    f"stations {s[0]:g} .. {s[-1]:g} m leave the vehicle body "
@@ -188,18 +202,18 @@ def load_mode_file(path: str | Path, vf: VehicleFile) -> ModeSet:
                 raise VehicleFileError(source, f"mode[{k}].station_m",
                                        f"{name} = {station:g} m is outside the tabulated "
                                        f"stations ({s[0]:g} .. {s[-1]:g} m)")
-        phi = np.asarray(m.phi, float)
-        slope = np.asarray(m.slope, float) if m.slope is not None else _gradient(phi, s)
-        omega[0, k] = 2.0 * math.pi * m.frequency_hz
-        damping[k] = m.damping
+        if slope is None:
+            slope = _gradient(phi, s)
+        omega[0, k] = 2.0 * math.pi * frequency_hz
+        damping[k] = zeta
         for where, station in (("nozzle", g.nozzle_station_m), ("sensor", g.sensor_station_m)):
             w = float(np.interp(station, s, phi))
             t = float(np.interp(station, s, slope))
             arrays[f"phi_{where}"][0, k], arrays[f"sigma_{where}"][0, k] = plane_vectors(
-                m.plane, w, t)
+                plane, w, t)
     ref = vf.modes.reference_fuel_fraction if vf.modes is not None else 1.0
     return ModeSet(fuel_nodes=np.array([float(ref)]), omega=omega, damping=damping,
-                   planes=tuple(m.plane for m in mf.mode), **arrays)
+                   planes=tuple(m[2] for m in modes), **arrays)
 
 
 def _toml_array(values: np.ndarray, per_line: int = 5) -> str:
@@ -286,12 +300,13 @@ def mode_file_text(frequencies_hz: Sequence[float], dampings: Sequence[float],
 
 @dataclass(frozen=True)
 class ImportedMode:
-    """One lateral bending mode read from an Ansys modal result.
+    """One lateral bending mode read from an Ansys or NASTRAN modal result.
 
     Attributes
     ----------
     frequency_hz : float
-        Natural frequency [Hz] (the result set's time value).
+        Natural frequency [Hz] (Ansys: the result set's time value; NASTRAN: from the
+        eigenvalue).
     damping : float
         Modal damping ratio (not in the result file: the importer's ``damping`` argument).
     plane : str
@@ -367,10 +382,37 @@ def _align_pair(d_a: np.ndarray, d_b: np.ndarray, lat_a: np.ndarray, lat_b: np.n
     of (body y, body z). A rotation within a degenerate eigenspace keeps both vectors mass
     orthonormal eigenvectors.
     """
+    c, s = _pair_rotation(lat_a, lat_b)
+    return c * d_a + s * d_b, -s * d_a + c * d_b
+
+
+def _pair_rotation(lat_a: np.ndarray, lat_b: np.ndarray) -> tuple[float, float]:
+    """Cosine and sine of the rotation of :func:`_align_pair` (station means
+    (n_stations, 2) of (body y, body z) of the two modes)."""
     z = np.column_stack([lat_a[:, 1], lat_b[:, 1]])
     _, vecs = np.linalg.eigh(z.T @ z)
-    c, s = vecs[:, 0]
-    return c * d_a + s * d_b, -s * d_a + c * d_b
+    return float(vecs[0, 0]), float(vecs[1, 0])
+
+
+def _check_mapping(axis: str, lateral: Sequence[str], origin: float, direction: float,
+                   min_lateral_fraction: float, damping: float) -> None:
+    """Refuse an invalid axis mapping or importer option (arguments of
+    :func:`read_ansys_modes`), naming the argument."""
+    if axis not in _AXES:
+        raise FlexlvInputError(f"axis must be 'x', 'y' or 'z' (got {axis!r})")
+    if (len(lateral) != 2 or any(a not in _AXES for a in lateral) or lateral[0] == lateral[1]
+            or axis in lateral):
+        raise FlexlvInputError(f"lateral must be two distinct axes other than axis {axis!r} "
+                               f"(got {lateral!r})")
+    if direction not in (1.0, -1.0):
+        raise FlexlvInputError(f"direction must be +1 or -1 (got {direction!r})")
+    if not 0.0 < min_lateral_fraction <= 1.0:
+        raise FlexlvInputError(f"min_lateral_fraction must be in (0, 1] "
+                               f"(got {min_lateral_fraction!r})")
+    if not (math.isfinite(damping) and 0.0 <= damping < 1.0):
+        raise FlexlvInputError(f"damping must be in [0, 1) (got {damping!r})")
+    if not math.isfinite(origin):
+        raise FlexlvInputError(f"origin must be finite (got {origin!r})")
 
 
 def read_ansys_modes(rst_path: str | Path, *, axis: str = "z",
@@ -436,21 +478,7 @@ def read_ansys_modes(rst_path: str | Path, *, axis: str = "z",
         ``ansys-mapdl-reader`` is not installed (``pip install flexlv[ansys]``), the file
         cannot be read or is not a modal analysis in SI units, or an argument is invalid.
     """
-    if axis not in _AXES:
-        raise FlexlvInputError(f"axis must be 'x', 'y' or 'z' (got {axis!r})")
-    if (len(lateral) != 2 or any(a not in _AXES for a in lateral) or lateral[0] == lateral[1]
-            or axis in lateral):
-        raise FlexlvInputError(f"lateral must be two distinct axes other than axis {axis!r} "
-                               f"(got {lateral!r})")
-    if direction not in (1.0, -1.0):
-        raise FlexlvInputError(f"direction must be +1 or -1 (got {direction!r})")
-    if not 0.0 < min_lateral_fraction <= 1.0:
-        raise FlexlvInputError(f"min_lateral_fraction must be in (0, 1] "
-                               f"(got {min_lateral_fraction!r})")
-    if not (math.isfinite(damping) and 0.0 <= damping < 1.0):
-        raise FlexlvInputError(f"damping must be in [0, 1) (got {damping!r})")
-    if not math.isfinite(origin):
-        raise FlexlvInputError(f"origin must be finite (got {origin!r})")
+    _check_mapping(axis, lateral, origin, direction, min_lateral_fraction, damping)
     try:
         from ansys.mapdl.reader import read_binary
     except ImportError:
@@ -551,3 +579,266 @@ def ansys_modes_to_file_text(modes: Sequence[ImportedMode], header: str = "") ->
     return mode_file_text([m.frequency_hz for m in modes], [m.damping for m in modes],
                           [m.plane for m in modes], [m.station_m for m in modes],
                           [m.phi for m in modes], [m.slope for m in modes], header=head)
+
+
+# --------------------------------------------------------------------------------------------
+# NASTRAN OP2 eigenvectors (pyNastran)
+# --------------------------------------------------------------------------------------------
+
+#: Default lowest frequency an OP2 mode may have to be kept [Hz]: a free-free model's six
+#: rigid-body modes come out of the eigensolver at |f| ~ 1e-4 Hz or with a slightly negative
+#: eigenvalue; a launch vehicle's first bending mode is above 0.5 Hz.
+OP2_MIN_FREQUENCY_HZ = 0.01
+
+
+def _in1d(ar1, ar2, assume_unique=False, invert=False, **kwargs):
+    """numpy's ``in1d`` (removed in numpy 2.4), which pyNastran 1.4 still calls."""
+    return np.isin(np.ravel(ar1), ar2, assume_unique=assume_unique, invert=invert, **kwargs)
+
+
+def _op2_class(path: Path) -> type:
+    """pyNastran's ``OP2Geom`` (the OP2 reader that also reads the grid geometry), or a
+    :class:`FlexlvInputError` naming ``path`` where pyNastran is not installed."""
+    if not hasattr(np, "in1d"):
+        # pyNastran 1.4.1 (the newest release) binds np.in1d at import; the alias has
+        # in1d's exact semantics (docs/decisions.md, the NASTRAN reader)
+        setattr(np, "in1d", _in1d)  # noqa: B010 (a missing attribute of numpy)
+    try:
+        from pyNastran.op2.op2_geom import OP2Geom
+    except ImportError:
+        raise FlexlvInputError(f"{path}: reading a NASTRAN OP2 file needs the optional "
+                               "dependency pyNastran: pip install 'flexlv[fe]'") from None
+    return OP2Geom
+
+
+def _quiet_log() -> object:
+    """A pyNastran logger that prints errors only (its reader logs every table)."""
+    from cpylog import SimpleLogger
+
+    return SimpleLogger(level="error")
+
+
+def read_op2_modes(op2_path: str | Path, *, axis: str = "x",
+                   lateral: tuple[str, str] = ("y", "z"), origin: float = 0.0,
+                   direction: float = 1.0, min_lateral_fraction: float = 0.5,
+                   min_frequency_hz: float = OP2_MIN_FREQUENCY_HZ, damping: float = 0.02,
+                   slope: Literal["rotations", "gradient"] = "rotations",
+                   align_pairs: bool = True, pair_rtol: float = 1e-6,
+                   subcase: int | None = None) -> list[ImportedMode]:
+    """Lateral bending modes of a NASTRAN real eigenvalue analysis (SOL 103 ``.op2``).
+
+    Reads the eigenvectors (table ``OUGV1``/``BOPHIG``: per grid point the translations
+    T1-T3 and rotations R1-R3) and the grid coordinates (``GEOM1``, written with
+    ``PARAM,POST,-1``) with pyNastran. The vehicle's long axis is the model's ``axis``; a
+    grid point's station from the nose is ``origin + direction * coordinate``. Grid points
+    are grouped by station (rounded to 1e-6 m) and averaged, so a stick model maps one
+    grid to one station and a shell model becomes a beam line (as
+    :func:`read_ansys_modes`). A mode is kept when its frequency ``sqrt(eigenvalue) / 2 pi``
+    is at least ``min_frequency_hz`` (which drops a free-free model's rigid-body modes)
+    and its lateral fraction (:func:`read_ansys_modes`, on the translations) is at least
+    ``min_lateral_fraction``. Its plane is the lateral axis of larger RMS displacement,
+    ``phi`` the station means of that translation and ``slope = d(phi)/ds`` the station
+    means of the rotation ``theta . (e_axis x e_lateral)`` times ``direction`` (the
+    small-rotation slope of the lateral displacement along the axis; exact for a beam
+    model) or, with ``slope = "gradient"`` (solid models, whose grids carry no
+    rotations), finite differences of ``phi``. Shapes are signed so that ``phi`` at the
+    first station is positive.
+
+    NASTRAN's default eigenvector normalisation is ``NORM=MASS`` (``Phi^T M Phi = I``);
+    this reader does not renormalise, so the ``EIGRL`` card must keep that default and the
+    model must be in SI units (m, kg, s): the shapes are then in [1/kg^0.5]. The OP2
+    carries no unit system, so this cannot be checked.
+
+    Parameters
+    ----------
+    op2_path : str or Path
+        The OP2 file of a SOL 103 run (with its geometry: ``PARAM,POST,-1``).
+    axis : {"x", "y", "z"}
+        Basic-system axis along the vehicle.
+    lateral : tuple of two of "x", "y", "z"
+        Basic-system axes taken as body y and body z.
+    origin : float
+        Station of the basic coordinate 0 along ``axis`` [m].
+    direction : {1.0, -1.0}
+        +1 if the coordinate grows from nose to tail, -1 otherwise.
+    min_lateral_fraction : float
+        Modes with a smaller lateral fraction are skipped (0 < value <= 1).
+    min_frequency_hz : float
+        Modes below this frequency are skipped [Hz] (>= 0).
+    damping : float
+        Damping ratio given to every mode (the OP2 has none).
+    slope : {"rotations", "gradient"}
+        Where the slope comes from: the grid rotations, or finite differences of ``phi``.
+    align_pairs : bool
+        Rotate each pair of equal-frequency modes into the two body planes (as
+        :func:`read_ansys_modes`); rotations are rotated with the translations.
+    pair_rtol : float
+        Relative frequency difference below which two modes form a pair.
+    subcase : int, optional
+        The subcase to read; needed only when the file holds several.
+
+    Returns
+    -------
+    list of ImportedMode
+        The kept modes, ascending frequency.
+
+    Raises
+    ------
+    FlexlvInputError
+        pyNastran is not installed (``pip install 'flexlv[fe]'``), the file cannot be
+        read, holds no eigenvectors or no grid geometry, uses grid points in a local
+        coordinate system, or an argument is invalid. The message names the file.
+    """
+    _check_mapping(axis, lateral, origin, direction, min_lateral_fraction, damping)
+    if not (math.isfinite(min_frequency_hz) and min_frequency_hz >= 0.0):
+        raise FlexlvInputError(f"min_frequency_hz must be >= 0 (got {min_frequency_hz!r})")
+    if slope not in ("rotations", "gradient"):
+        raise FlexlvInputError(f"slope must be 'rotations' or 'gradient' (got {slope!r})")
+    path = Path(op2_path)
+    op2_class = _op2_class(path)
+    if not path.is_file():
+        raise FlexlvInputError(f"{path}: no such NASTRAN OP2 file")
+    model = op2_class(log=_quiet_log())
+    try:
+        with warnings.catch_warnings():  # pyNastran 1.4's np.chararray is deprecated
+            warnings.simplefilter("ignore", DeprecationWarning)
+            model.read_op2(str(path), build_dataframe=False)
+    except Exception as exc:  # pyNastran raises assorted errors on foreign files
+        raise FlexlvInputError(f"{path}: cannot be read as a NASTRAN OP2 file: "
+                               f"{type(exc).__name__}: {exc}") from None
+    vectors = dict(model.eigenvectors)
+    if not vectors:
+        raise FlexlvInputError(f"{path}: holds no eigenvectors (a SOL 103 run with "
+                               "DISPLACEMENT(PLOT) = ALL writes them)")
+    if subcase is None:
+        if len(vectors) > 1:
+            raise FlexlvInputError(f"{path}: holds the eigenvectors of subcases "
+                                   f"{sorted(int(k) for k in vectors)}; choose one (subcase)")
+        ev = next(iter(vectors.values()))
+    else:
+        match = [v for k, v in vectors.items() if int(k) == subcase]
+        if not match:
+            raise FlexlvInputError(f"{path}: has no eigenvectors of subcase {subcase} (it has "
+                                   f"{sorted(int(k) for k in vectors)})")
+        ev = match[0]
+    if not model.nodes:
+        raise FlexlvInputError(f"{path}: holds no grid geometry (GEOM1); write it with "
+                               "PARAM,POST,-1")
+
+    grids = np.asarray(ev.node_gridtype)[:, 1] == 1  # grid points (not scalar points)
+    ids = np.asarray(ev.node_gridtype)[grids, 0]
+    data = np.asarray(ev.data, float)[:, grids, :]
+    if data.shape[0] == 0 or data.shape[2] < 6:
+        raise FlexlvInputError(f"{path}: the eigenvector table has no 6-component grid data")
+    xyz = np.zeros((ids.shape[0], 3))
+    for j, nid in enumerate(ids):
+        node = model.nodes.get(int(nid))
+        if node is None:
+            raise FlexlvInputError(f"{path}: grid {int(nid)} has an eigenvector but no "
+                                   "coordinates")
+        if node.cp != 0 or node.cd != 0:
+            raise FlexlvInputError(f"{path}: grid {int(nid)} uses a local coordinate system "
+                                   f"(CP = {node.cp}, CD = {node.cd}); flexlv reads grids in "
+                                   "the basic system only")
+        xyz[j] = np.asarray(node.xyz, float)
+    eig = np.asarray(ev.eigns, float)
+    freqs = np.sqrt(np.maximum(eig, 0.0)) / (2.0 * math.pi)
+    ia, iy, iz = _AXES[axis], _AXES[lateral[0]], _AXES[lateral[1]]
+    unit = np.eye(3)
+    # slope of the displacement along e_l with the axis coordinate: theta . (e_a x e_l)
+    tangent = np.stack([np.cross(unit[ia], unit[il]) for il in (iy, iz)], axis=1)  # (3, 2)
+
+    station = np.round(origin + direction * xyz[:, ia], 6)
+    st, inverse, counts = np.unique(station, return_inverse=True, return_counts=True)
+    if st.shape[0] < 2:
+        raise FlexlvInputError(f"{path}: all grid points lie at one station along {axis!r}")
+    sets: list[tuple[_ResultSet, np.ndarray]] = []
+    for i in range(data.shape[0]):
+        disp, rot = data[i, :, :3], data[i, :, 3:6]
+        if not np.all(np.isfinite(data[i])):
+            raise FlexlvInputError(f"{path}: mode {i + 1} has a non-finite eigenvector value")
+        rs = _ResultSet(float(freqs[i]), st, inverse, counts, disp, (iy, iz))
+        if freqs[i] >= min_frequency_hz and rs.fraction >= min_lateral_fraction:
+            sets.append((rs, rot))
+
+    if align_pairs:
+        k = 0
+        while k + 1 < len(sets):
+            (a, ra), (b, rb) = sets[k], sets[k + 1]
+            if abs(a.frequency - b.frequency) <= pair_rtol * b.frequency:
+                c, s = _pair_rotation(a.lateral, b.lateral)
+                sets[k] = (a.with_disp(c * a.disp + s * b.disp), c * ra + s * rb)
+                sets[k + 1] = (b.with_disp(-s * a.disp + c * b.disp), -s * ra + c * rb)
+                k += 2
+            else:
+                k += 1
+
+    out = []
+    for rs, rot in sets:
+        j = int(np.argmax(np.sqrt(np.mean(rs.lateral**2, axis=0))))
+        phi = rs.lateral[:, j].copy()
+        if slope == "rotations":
+            dphi = direction * _station_means(rot @ tangent[:, j], rs.inverse, rs.counts)
+        else:
+            dphi = _gradient(phi, rs.stations)
+        first = phi[np.argmax(np.abs(phi) > 1e-9 * np.max(np.abs(phi)))]
+        if first < 0.0:
+            phi, dphi = -phi, -dphi
+        out.append(ImportedMode(frequency_hz=rs.frequency, damping=float(damping),
+                                plane="yz"[j], station_m=rs.stations, phi=phi, slope=dphi,
+                                lateral_fraction=rs.fraction))
+    return out
+
+
+def load_op2_mode_set(path: str | Path, vf: VehicleFile) -> ModeSet:
+    """The bending modes of a vehicle file's OP2 (``[modes] source = "op2"``).
+
+    Reads the file with :func:`read_op2_modes`, mapped by the vehicle's ``[modes.op2]``
+    table, keeps the first ``modes.modes_per_plane`` modes of each plane (fewer where the
+    file has fewer), gives the i-th mode of each plane the damping ``modes.damping[i]`` and
+    samples the shapes at the nozzle and the sensor as :func:`load_mode_file` does.
+
+    Parameters
+    ----------
+    path : str or Path
+        The OP2 file (``modes.file`` resolved against the vehicle file).
+    vf : VehicleFile
+        The validated vehicle, with ``[modes] source = "op2"``.
+
+    Returns
+    -------
+    ModeSet
+        Fixed modes (one fuel node, ``modes.reference_fuel_fraction``).
+
+    Raises
+    ------
+    VehicleFileError
+        Naming the OP2 file: pyNastran missing, unreadable file, no lateral mode kept,
+        nozzle or sensor outside the grid points' stations.
+    """
+    source = str(path)
+    modes = vf.modes
+    mapping = modes.op2 if modes is not None and modes.op2 is not None else Op2Mapping()
+    try:
+        imported = read_op2_modes(
+            path, axis=mapping.axis, lateral=tuple(mapping.lateral), origin=mapping.origin_m,
+            direction=float(mapping.direction), min_lateral_fraction=mapping.min_lateral_fraction,
+            min_frequency_hz=mapping.min_frequency_hz, damping=0.0, slope=mapping.slope)
+    except VehicleFileError:
+        raise
+    except FlexlvInputError as exc:
+        raise VehicleFileError(source, "", str(exc).removeprefix(f"{source}: ")) from None
+    per_plane = modes.modes_per_plane if modes is not None else 2
+    dampings = modes.damping if modes is not None else [0.02]
+    kept: list[tuple[float, float, str, np.ndarray, np.ndarray, np.ndarray | None]] = []
+    rank = {"y": 0, "z": 0}
+    for m in imported:
+        if rank[m.plane] < per_plane:
+            zeta = dampings[min(rank[m.plane], len(dampings) - 1)]
+            kept.append((m.frequency_hz, float(zeta), m.plane, m.station_m, m.phi, m.slope))
+            rank[m.plane] += 1
+    if not kept:
+        raise VehicleFileError(source, "", "no lateral bending mode above "
+                               f"{mapping.min_frequency_hz:g} Hz with a lateral fraction of "
+                               f"at least {mapping.min_lateral_fraction:g} (modes.op2)")
+    return _sampled_mode_set(kept, vf, source)

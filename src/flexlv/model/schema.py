@@ -9,7 +9,7 @@ model built from a validated file is always physically possible. The field refer
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -386,11 +386,33 @@ class Structure(_Section):
         return self
 
 
+class Op2Mapping(_Section):
+    """How a NASTRAN OP2's grid points map onto the vehicle (``[modes.op2]``; the
+    arguments of :func:`flexlv.model.modes_io.read_op2_modes`)."""
+
+    axis: Literal["x", "y", "z"] = "x"
+    lateral: list[Literal["x", "y", "z"]] = Field(default=["y", "z"], min_length=2,
+                                                  max_length=2)
+    origin_m: Annotated[float, Field(ge=-1e4, le=1e4, allow_inf_nan=False)] = 0.0
+    direction: Literal[1, -1] = 1
+    slope: Literal["rotations", "gradient"] = "rotations"
+    min_frequency_hz: Annotated[float, Field(ge=0.0, le=1e3, allow_inf_nan=False)] = 0.01
+    min_lateral_fraction: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.5
+
+    @model_validator(mode="after")
+    def _axes(self) -> Op2Mapping:
+        if self.lateral[0] == self.lateral[1] or self.axis in self.lateral:
+            raise FieldError("lateral", f"lateral must be two distinct axes other than axis "
+                             f"{self.axis!r}")
+        return self
+
+
 class Modes(_Section):
     """Where the bending modes come from and how they vary along the flight."""
 
-    source: Annotated[str, Field(pattern="^(beam|file)$")] = "beam"
+    source: Annotated[str, Field(pattern="^(beam|file|op2)$")] = "beam"
     file: str | None = None
+    op2: Op2Mapping | None = None
     variation: Annotated[str, Field(pattern="^(fixed|fuel)$")] = "fixed"
     reference_fuel_fraction: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] = 1.0
     modes_per_plane: Annotated[int, Field(ge=1, le=10)] = 2
@@ -402,9 +424,10 @@ class Modes(_Section):
 
     @model_validator(mode="after")
     def _consistent(self) -> Modes:
-        if self.source == "file" and not self.file:
-            raise FieldError("file", "source = 'file' needs file = 'path of the modes file'")
-        if len(self.damping) < self.modes_per_plane and self.source == "beam":
+        if self.source in ("file", "op2") and not self.file:
+            raise FieldError("file", f"source = '{self.source}' needs file = 'path of the "
+                             "modes file'")
+        if len(self.damping) < self.modes_per_plane and self.source in ("beam", "op2"):
             raise FieldError("damping", f"damping needs {self.modes_per_plane} values (one "
                              "per bending mode of a plane)")
         if self.shape_scale is not None and len(self.shape_scale) != self.modes_per_plane:
