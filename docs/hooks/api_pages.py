@@ -1,0 +1,34 @@
+"""mkdocs hook: one API reference page per module of src/flexlv, generated at build time.
+
+Each page is ``docs/api/<dotted.module>.md`` holding the mkdocstrings directive
+``::: flexlv.<module>``, so a module added to the package appears in the reference
+without editing the site configuration.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mkdocs.structure.files import File, Files
+
+SRC = Path(__file__).resolve().parents[2] / "src"
+
+
+def modules() -> list[str]:
+    """Dotted names of the package's modules (``__init__`` as the package), sorted."""
+    names = []
+    for path in sorted((SRC / "flexlv").rglob("*.py")):
+        parts = path.relative_to(SRC).with_suffix("").parts
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        if any(p.startswith("_") for p in parts):
+            continue
+        names.append(".".join(parts))
+    return names
+
+
+def on_files(files: Files, config) -> Files:  # noqa: ANN001 (mkdocs' config object)
+    """Add the generated API pages to the site's files."""
+    for name in modules():
+        files.append(File.generated(config, f"api/{name}.md", content=f"::: {name}\n"))
+    return files
