@@ -29,8 +29,11 @@ app = typer.Typer(
     add_completion=True,
     pretty_exceptions_enable=False,
 )
+# progress, notes and the result line (stdout) are muted by --quiet; errors and warnings
+# go to alert_console, which never is
 err_console = Console(stderr=True, soft_wrap=True)
 console = Console(soft_wrap=True)
+alert_console = Console(stderr=True, soft_wrap=True)
 
 VehicleOpt = Annotated[str, typer.Option(
     "--vehicle", "-v", metavar="NAME|FILE",
@@ -63,19 +66,35 @@ def _print_version(value: bool) -> None:
         raise typer.Exit()
 
 
+def _quiet_first(argv: list[str]) -> list[str]:
+    """``argv`` with ``--quiet``/``-q`` moved before the command (the root option may then
+    follow any command: ``flexlv simulate --quiet``); tokens after ``--`` are left alone."""
+    end = argv.index("--") if "--" in argv else len(argv)
+    flags = [a for a in argv[1:end] if a in ("--quiet", "-q")]
+    if not flags:
+        return argv
+    rest = [a for a in argv[1:end] if a not in ("--quiet", "-q")]
+    return [argv[0], "--quiet", *rest, *argv[end:]]
+
+
 @app.callback()
 def _root(version: Annotated[bool, typer.Option(
         "--version", callback=_print_version, is_eager=True,
-        help="Print the version and exit.")] = False) -> None:
+        help="Print the version and exit.")] = False,
+        quiet: Annotated[bool, typer.Option(
+            "--quiet", "-q", help="No progress, notes or result line: only errors and "
+            "warnings (stderr) and, with --json, the JSON object (stdout). Before or after "
+            "the command.")] = False) -> None:
     """flexlv: ascent flight dynamics and attitude control of flexible launch vehicles.
 
     Exit status: 0 done; 1 with --strict when a flight or a run is not ok; 2 bad input
     (one line naming the file, field or option); 130 interrupted (finished runs kept).
     """
+    console.quiet = err_console.quiet = quiet
 
 
 def _fail(message: str) -> None:
-    err_console.print(f"[bold red]error:[/bold red] {escape(one_line(message))}",
+    alert_console.print(f"[bold red]error:[/bold red] {escape(one_line(message))}",
                       highlight=False)
     raise typer.Exit(code=2)
 
@@ -120,7 +139,7 @@ def _warn_step_check(checks: dict) -> None:
     """A warning for every step check whose verdicts changed at half the step."""
     for where, check in checks.items():
         if check and check.get("verdict_flips"):
-            err_console.print(f"[bold yellow]warning:[/bold yellow] step check ({where}): "
+            alert_console.print(f"[bold yellow]warning:[/bold yellow] step check ({where}): "
                               f"{len(check['verdict_flips'])} of {check['runs']} runs change "
                               "verdict at half the step (runs "
                               f"{', '.join(map(str, check['verdict_flips'][:10]))}); force a "
@@ -190,7 +209,7 @@ def _cluster_client(scheduler: str | None, ca: Path | None, cert: Path | None,
         _fail(f"--scheduler {scheduler}: --tls-* options need a tls:// address")
     if not scheduler.startswith("tcp://") or scheduler.split("://", 1)[1].split(":")[0] not in (
             "127.0.0.1", "localhost", "[::1]"):
-        err_console.print(f"[bold yellow]warning:[/bold yellow] --scheduler {scheduler}: clear "
+        alert_console.print(f"[bold yellow]warning:[/bold yellow] --scheduler {scheduler}: clear "
                           "text, and its workers run what the scheduler sends; use tls:// "
                           "with certificates beyond a network you trust", highlight=False)
     # connect first: an unreachable scheduler is one message before any store is created
@@ -686,7 +705,7 @@ def montecarlo(
                                       resume=resume, on_record=tick,
                                       input_files=extra_inputs)
         except KeyboardInterrupt:
-            err_console.print(f"interrupted: the finished runs are in {escape(str(store))}; "
+            alert_console.print(f"interrupted: the finished runs are in {escape(str(store))}; "
                               "continue with --resume", highlight=False)
             raise typer.Exit(130) from None
         except CampaignMismatchError as exc:
@@ -711,13 +730,13 @@ def montecarlo(
         # SystemError whose context is the KeyboardInterrupt
         if isinstance(exc, SystemError) and not isinstance(exc.__context__, KeyboardInterrupt):
             raise
-        err_console.print(f"interrupted while writing the results: every finished run is in "
+        alert_console.print(f"interrupted while writing the results: every finished run is in "
                           f"{escape(str(store))}; rerun with --resume to write them",
                           highlight=False)
         raise typer.Exit(130) from None
     _warn_step_check({"campaign": summary["step_check"]})
     if summary["error"]:
-        err_console.print(f"[bold yellow]warning:[/bold yellow] {summary['error']} runs raised "
+        alert_console.print(f"[bold yellow]warning:[/bold yellow] {summary['error']} runs raised "
                           f"(first: {escape(summary['first_error'])}); --resume flies them "
                           "again", highlight=False)
     if as_json:
@@ -905,9 +924,9 @@ def main() -> None:
     # the edge (the plots modules leave a notebook's or an application's backend alone)
     matplotlib.use("Agg")
     try:
-        app(standalone_mode=True)
+        app(args=_quiet_first(sys.argv)[1:], prog_name="flexlv", standalone_mode=True)
     except FlexlvInputError as exc:
-        err_console.print(f"[bold red]error:[/bold red] {escape(one_line(str(exc)))}",
+        alert_console.print(f"[bold red]error:[/bold red] {escape(one_line(str(exc)))}",
                           highlight=False)
         sys.exit(2)
 

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import itertools
 
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from flexlv.core.outputs import METRIC_NAMES
 from flexlv.flight.outcome import Outcome
+from flexlv.plots import axes_for, subplots_for, tight_layout
 
 #: Columns of a runs table that are not dispersed factors: identity, outcome (every field
 #: of :class:`~flexlv.flight.outcome.Outcome`), step and metrics.
@@ -30,7 +31,8 @@ def factor_names(df: pd.DataFrame) -> list[str]:
     return [c for c in df.columns if c not in NON_FACTORS]
 
 
-def plot_outcome_scatter(df: pd.DataFrame, title: str = "", max_pairs: int = 6) -> Figure:
+def plot_outcome_scatter(df: pd.DataFrame, title: str = "", max_pairs: int = 6,
+                         *, fig: Figure | None = None) -> Figure:
     """Factor pairs of every run, stable runs in blue, diverged ones in red (the outcome
     as a function of the variation).
 
@@ -42,6 +44,9 @@ def plot_outcome_scatter(df: pd.DataFrame, title: str = "", max_pairs: int = 6) 
         Figure title (default empty: no title).
     max_pairs : int, optional
         Largest number of factor pairs plotted (default 6).
+    fig : matplotlib.figure.Figure, optional
+        Empty figure or subfigure to draw the grid of axes into (default: a new figure);
+        it is the figure returned.
     """
     factors = factor_names(df)
     if not factors:  # nothing was dispersed: the outcome against the run index
@@ -50,7 +55,7 @@ def plot_outcome_scatter(df: pd.DataFrame, title: str = "", max_pairs: int = 6) 
     pairs = list(itertools.combinations(factors, 2))[:max_pairs] or [(factors[0], factors[0])]
     ncol = min(3, len(pairs))
     nrow = int(np.ceil(len(pairs) / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.8 * nrow), squeeze=False)
+    fig, axes = subplots_for(fig, nrow, ncol, figsize=(4.2 * ncol, 3.8 * nrow), squeeze=False)
     ok = df["status"] == "ok"
     for ax, (a, b) in zip(axes.ravel(), pairs, strict=False):
         ax.scatter(df.loc[ok, a], df.loc[ok, b], s=8, c="C0", label="stable")
@@ -63,11 +68,12 @@ def plot_outcome_scatter(df: pd.DataFrame, title: str = "", max_pairs: int = 6) 
     axes.ravel()[0].legend(loc="best", fontsize=8)
     fig.suptitle(title or f"Outcome of {len(df)} runs: {int(ok.sum())} stable, "
                  f"{int((~ok).sum())} diverged")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
-def plot_metric_histograms(df: pd.DataFrame, title: str = "") -> Figure:
+def plot_metric_histograms(df: pd.DataFrame, title: str = "",
+                           *, fig: Figure | None = None) -> Figure:
     """Histograms of the per-run metrics (stable runs).
 
     Parameters
@@ -76,9 +82,12 @@ def plot_metric_histograms(df: pd.DataFrame, title: str = "") -> Figure:
         Campaign runs table (``runs.csv``).
     title : str, optional
         Figure title (default empty: no title).
+    fig : matplotlib.figure.Figure, optional
+        Empty figure or subfigure to draw the grid of axes into (default: a new figure);
+        it is the figure returned.
     """
     ok = df[df["status"] == "ok"]
-    fig, axes = plt.subplots(2, 4, figsize=(14, 6))
+    fig, axes = subplots_for(fig, 2, 4, figsize=(14, 6))
     for ax, name in zip(axes.ravel(), METRIC_NAMES, strict=True):
         # a campaign whose runs all raised has no metric columns
         values = ok[name].to_numpy(float) if name in ok else np.empty(0)
@@ -90,11 +99,12 @@ def plot_metric_histograms(df: pd.DataFrame, title: str = "") -> Figure:
     axes[0, 0].set_ylabel("runs")
     axes[1, 0].set_ylabel("runs")
     fig.suptitle(title or f"Metrics of the {len(ok)} stable runs")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
-def plot_error_envelope(times: np.ndarray, errors: np.ndarray, title: str = "") -> Figure:
+def plot_error_envelope(times: np.ndarray, errors: np.ndarray, title: str = "",
+                        *, fig: Figure | None = None) -> Figure:
     """Envelope (max |error| over runs) and median |error| of the attitude errors of the
     stable runs versus time.
 
@@ -106,8 +116,11 @@ def plot_error_envelope(times: np.ndarray, errors: np.ndarray, title: str = "") 
         Measured attitude errors [deg] of each run (roll, pitch, yaw).
     title : str, optional
         Figure title (default empty: no title).
+    fig : matplotlib.figure.Figure, optional
+        Empty figure or subfigure to draw the grid of axes into (default: a new figure);
+        it is the figure returned.
     """
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    fig, axes = subplots_for(fig, 3, 1, figsize=(8, 7), sharex=True)
     mag = np.abs(errors)
     for j, axis in enumerate(("roll", "pitch", "yaw")):
         ax = axes[j]
@@ -119,11 +132,12 @@ def plot_error_envelope(times: np.ndarray, errors: np.ndarray, title: str = "") 
     axes[0].legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(title or f"Attitude-error envelope of {errors.shape[0]} stable runs")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
-def plot_robustness_levels(levels_by_filter: dict[str, list[dict]], title: str = "") -> Figure:
+def plot_robustness_levels(levels_by_filter: dict[str, list[dict]], title: str = "",
+                           *, ax: Axes | None = None) -> Figure:
     """Stable fraction of each level tried by the robustness search, per filter.
 
     Parameters
@@ -132,8 +146,10 @@ def plot_robustness_levels(levels_by_filter: dict[str, list[dict]], title: str =
         The level records of each robustness search, by filter name.
     title : str, optional
         Figure title (default empty: no title).
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into (default: a new figure); the figure returned is its figure.
     """
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = axes_for(ax, figsize=(8, 4.5))
     for i, (name, levels) in enumerate(levels_by_filter.items()):
         x = np.array([lv["spread"] for lv in levels]) * 100.0
         y = np.array([lv["stable"] / lv["runs"] for lv in levels])
@@ -145,5 +161,5 @@ def plot_robustness_levels(levels_by_filter: dict[str, list[dict]], title: str =
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best")
     ax.set_title(title or "Robustness to modal uncertainty")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig

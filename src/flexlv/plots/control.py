@@ -6,13 +6,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from flexlv.analysis.control_design import LoopAnalysis
 from flexlv.analysis.margins import frequency_grid, loop_response
+from flexlv.plots import axes_for, subplots_for, tight_layout
 
 
 def _label(a: LoopAnalysis) -> str:
@@ -23,7 +24,8 @@ def _loop_response(a: LoopAnalysis, w: np.ndarray) -> np.ndarray:
     return loop_response(a.loop_flexible, w)
 
 
-def plot_step_comparison(analyses: Sequence[LoopAnalysis], title: str = "") -> Figure:
+def plot_step_comparison(analyses: Sequence[LoopAnalysis], title: str = "",
+                         *, ax: Axes | None = None) -> Figure:
     """Unit attitude-step responses of the closed flexible loop, one line per filter.
 
     Parameters
@@ -32,8 +34,10 @@ def plot_step_comparison(analyses: Sequence[LoopAnalysis], title: str = "") -> F
         Loop analyses to compare, one per filter.
     title : str, optional
         Figure title (default empty: no title).
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into (default: a new figure); the figure returned is its figure.
     """
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = axes_for(ax, figsize=(8, 4.5))
     for a in analyses:
         stable = "" if a.flexible.closed_loop_stable else " (unstable)"
         ax.plot(a.step_t_s, a.step_flexible, label=_label(a) + stable)
@@ -45,11 +49,12 @@ def plot_step_comparison(analyses: Sequence[LoopAnalysis], title: str = "") -> F
     ax.legend(loc="best")
     t = analyses[0].design_point_t_s if analyses else 0.0
     ax.set_title(title or f"Step response of the attitude loop at the design point t = {t:g} s")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
-def plot_loop_bode_comparison(analyses: Sequence[LoopAnalysis], title: str = "") -> Figure:
+def plot_loop_bode_comparison(analyses: Sequence[LoopAnalysis], title: str = "",
+                              *, fig: Figure | None = None) -> Figure:
     """Bode diagram of the flexible loop L(j w) broken at the actuator, one line per
     filter; the phase is shown wrapped to (-360, 0] so that the -180 deg crossings read
     directly.
@@ -60,8 +65,11 @@ def plot_loop_bode_comparison(analyses: Sequence[LoopAnalysis], title: str = "")
         Loop analyses to compare, one per filter.
     title : str, optional
         Figure title (default empty: no title).
+    fig : matplotlib.figure.Figure, optional
+        Empty figure or subfigure to draw the grid of axes into (default: a new figure);
+        it is the figure returned.
     """
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    fig, (ax1, ax2) = subplots_for(fig, 2, 1, figsize=(8, 6.5), sharex=True)
     for a in analyses:
         w = frequency_grid(a.loop_flexible, 1e-2, 1e3, n=6000)
         h = _loop_response(a, w)
@@ -77,11 +85,12 @@ def plot_loop_bode_comparison(analyses: Sequence[LoopAnalysis], title: str = "")
     ax1.legend(loc="best")
     t = analyses[0].design_point_t_s if analyses else 0.0
     fig.suptitle(title or f"Loop shape at the design point t = {t:g} s (broken at the actuator)")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
-def plot_nichols(analyses: Sequence[LoopAnalysis], title: str = "") -> Figure:
+def plot_nichols(analyses: Sequence[LoopAnalysis], title: str = "",
+                 *, ax: Axes | None = None) -> Figure:
     """Nichols chart (gain vs phase of L) of the flexible loop, one line per filter, with
     the critical point (-180 deg, 0 dB).
 
@@ -91,8 +100,10 @@ def plot_nichols(analyses: Sequence[LoopAnalysis], title: str = "") -> Figure:
         Loop analyses to compare, one per filter.
     title : str, optional
         Figure title (default empty: no title).
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into (default: a new figure); the figure returned is its figure.
     """
-    fig, ax = plt.subplots(figsize=(7, 6))
+    fig, ax = axes_for(ax, figsize=(7, 6))
     for a in analyses:
         w = frequency_grid(a.loop_flexible, 1e-2, 1e3, n=6000)
         h = _loop_response(a, w)
@@ -108,12 +119,12 @@ def plot_nichols(analyses: Sequence[LoopAnalysis], title: str = "") -> Figure:
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best")
     ax.set_title(title or "Nichols chart of the flexible pitch loop")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
-def plot_margins_along_trajectory(analyses: Sequence[LoopAnalysis], title: str = ""
-                                  ) -> Figure:
+def plot_margins_along_trajectory(analyses: Sequence[LoopAnalysis], title: str = "",
+                                  *, fig: Figure | None = None) -> Figure:
     """Worst gain margin, phase margin and closed-loop stability versus flight time.
 
     Parameters
@@ -122,8 +133,11 @@ def plot_margins_along_trajectory(analyses: Sequence[LoopAnalysis], title: str =
         Loop analyses to compare, one per filter.
     title : str, optional
         Figure title (default empty: no title).
+    fig : matplotlib.figure.Figure, optional
+        Empty figure or subfigure to draw the grid of axes into (default: a new figure);
+        it is the figure returned.
     """
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
+    fig, axes = subplots_for(fig, 3, 1, figsize=(8, 7.5), sharex=True)
     for a in analyses:
         df = a.to_pandas()
         axes[0].plot(df["t_s"], df["worst_gain_margin_db"].astype(float), label=_label(a))
@@ -138,11 +152,12 @@ def plot_margins_along_trajectory(analyses: Sequence[LoopAnalysis], title: str =
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="best")
     fig.suptitle(title or "Flexible pitch loop along the trajectory")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
-def plot_nominal_flights(flights: dict[str, pd.DataFrame], title: str = "") -> Figure:
+def plot_nominal_flights(flights: dict[str, pd.DataFrame], title: str = "",
+                         *, fig: Figure | None = None) -> Figure:
     """Pitch/yaw attitude errors and virtual commands of several nonlinear flights (the
     paper's nominal-performance comparison of the two filters).
 
@@ -152,8 +167,11 @@ def plot_nominal_flights(flights: dict[str, pd.DataFrame], title: str = "") -> F
         Flight time histories by filter name.
     title : str, optional
         Figure title (default empty: no title).
+    fig : matplotlib.figure.Figure, optional
+        Empty figure or subfigure to draw the grid of axes into (default: a new figure);
+        it is the figure returned.
     """
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    fig, axes = subplots_for(fig, 2, 2, figsize=(10, 6.5), sharex=True)
     for name, df in flights.items():
         t = df["time_s"]
         axes[0, 0].plot(t, df["pitch_error_deg"], label=name)
@@ -169,5 +187,5 @@ def plot_nominal_flights(flights: dict[str, pd.DataFrame], title: str = "") -> F
         ax.set_xlabel("time [s]")
     axes[0, 0].legend(loc="best")
     fig.suptitle(title or "Nominal flights with wind: attitude errors and commands")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig

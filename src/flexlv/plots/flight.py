@@ -6,10 +6,12 @@ import matplotlib.pyplot as plt
 import pandas as pd
 from matplotlib.figure import Figure
 
+from flexlv.plots import subplots_for, tight_layout
+
 AXES = ("roll", "pitch", "yaw")
 
 
-def plot_euler_angles(df: pd.DataFrame, title: str = "") -> Figure:
+def plot_euler_angles(df: pd.DataFrame, title: str = "", *, fig: Figure | None = None) -> Figure:
     """Euler angles with their references, and the attitude errors (paper: "Nominal
     performance: Euler angles and attitude errors").
 
@@ -19,8 +21,11 @@ def plot_euler_angles(df: pd.DataFrame, title: str = "") -> Figure:
         :meth:`SimulationResult.to_pandas` output.
     title : str, optional
         Figure title (default empty: no title).
+    fig : matplotlib.figure.Figure, optional
+        Empty figure or subfigure to draw the grid of axes into (default: a new figure);
+        it is the figure returned.
     """
-    fig, axes = plt.subplots(3, 2, figsize=(10, 7.5), sharex=True)
+    fig, axes = subplots_for(fig, 3, 2, figsize=(10, 7.5), sharex=True)
     t = df["time_s"]
     for i, axis in enumerate(AXES):
         ax = axes[i, 0]
@@ -36,11 +41,12 @@ def plot_euler_angles(df: pd.DataFrame, title: str = "") -> Figure:
     axes[-1, 0].set_xlabel("time [s]")
     axes[-1, 1].set_xlabel("time [s]")
     fig.suptitle(title or "Euler angles (yaw-pitch-roll) and attitude errors")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
-def plot_controller_commands(df: pd.DataFrame, title: str = "") -> Figure:
+def plot_controller_commands(df: pd.DataFrame, title: str = "",
+                             *, fig: Figure | None = None) -> Figure:
     """Virtual controller commands delta_A, delta_E, delta_R and the largest gimbal angle
     (paper: "Nominal performance: Controller commands").
 
@@ -50,8 +56,11 @@ def plot_controller_commands(df: pd.DataFrame, title: str = "") -> Figure:
         :meth:`SimulationResult.to_pandas` output.
     title : str, optional
         Figure title (default empty: no title).
+    fig : matplotlib.figure.Figure, optional
+        Empty figure or subfigure to draw the grid of axes into (default: a new figure);
+        it is the figure returned.
     """
-    fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
+    fig, axes = subplots_for(fig, 4, 1, figsize=(8, 8), sharex=True)
     t = df["time_s"]
     for ax, name, label in zip(axes[:3], ("delta_a", "delta_e", "delta_r"),
                                ("delta_A (roll)", "delta_E (pitch)", "delta_R (yaw)"),
@@ -66,11 +75,11 @@ def plot_controller_commands(df: pd.DataFrame, title: str = "") -> Figure:
     axes[3].set_xlabel("time [s]")
     axes[3].grid(True, alpha=0.3)
     fig.suptitle(title or "Controller commands")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
-def plot_trajectory(df: pd.DataFrame, title: str = "") -> Figure:
+def plot_trajectory(df: pd.DataFrame, title: str = "", *, fig: Figure | None = None) -> Figure:
     """Altitude, speed, Mach, dynamic pressure and angle of attack versus time.
 
     Parameters
@@ -79,8 +88,11 @@ def plot_trajectory(df: pd.DataFrame, title: str = "") -> Figure:
         :meth:`SimulationResult.to_pandas` output.
     title : str, optional
         Figure title (default empty: no title).
+    fig : matplotlib.figure.Figure, optional
+        Empty figure or subfigure to draw the grid of axes into (default: a new figure);
+        it is the figure returned.
     """
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    fig, axes = subplots_for(fig, 2, 2, figsize=(10, 6), sharex=True)
     t = df["time_s"]
     axes[0, 0].plot(t, df["altitude_m"] / 1000.0)
     axes[0, 0].set_ylabel("altitude [km]")
@@ -98,7 +110,7 @@ def plot_trajectory(df: pd.DataFrame, title: str = "") -> Figure:
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
     fig.suptitle(title or "Trajectory")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
 from flexlv.analysis.modal import ModalAnalysisResult
+from flexlv.plots import subplots_for, tight_layout
 
 
-def plot_bending_shapes(res: ModalAnalysisResult, title: str = "") -> Figure:
+def plot_bending_shapes(res: ModalAnalysisResult, title: str = "",
+                        *, fig: Figure | None = None) -> Figure:
     """Exaggerated deformed shapes of the first two bending modes (paper: "First two
     flexible modes").
 
@@ -18,9 +19,12 @@ def plot_bending_shapes(res: ModalAnalysisResult, title: str = "") -> Figure:
         Result of the modal analysis.
     title : str, optional
         Figure title (default empty: no title).
+    fig : matplotlib.figure.Figure, optional
+        Empty figure or subfigure to draw the grid of axes into (default: a new figure);
+        it is the figure returned.
     """
     n_el = res.omega.shape[0] - res.n_rigid
-    fig, axes = plt.subplots(1, min(n_el, 2), figsize=(10, 3.2), squeeze=False)
+    fig, axes = subplots_for(fig, 1, min(n_el, 2), figsize=(10, 3.2), squeeze=False)
     L = res.stations[-1]
     for b, ax in enumerate(axes[0]):
         k = res.n_rigid + b
@@ -36,11 +40,12 @@ def plot_bending_shapes(res: ModalAnalysisResult, title: str = "") -> Figure:
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(loc="best", fontsize=8)
     fig.suptitle(title or f"{res.vehicle}: bending modes at fuel fraction {res.fuel_fraction:g}")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
 
 
-def plot_displacement_and_slope(res: ModalAnalysisResult, title: str = "") -> Figure:
+def plot_displacement_and_slope(res: ModalAnalysisResult, title: str = "",
+                                *, fig: Figure | None = None) -> Figure:
     """Mass-normalised displacement and slope along the length, both planes (paper:
     "Variation of displacement and slope along the length of SLV").
 
@@ -50,8 +55,11 @@ def plot_displacement_and_slope(res: ModalAnalysisResult, title: str = "") -> Fi
         Result of the modal analysis.
     title : str, optional
         Figure title (default empty: no title).
+    fig : matplotlib.figure.Figure, optional
+        Empty figure or subfigure to draw the grid of axes into (default: a new figure);
+        it is the figure returned.
     """
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    fig, axes = subplots_for(fig, 2, 2, figsize=(10, 6), sharex=True)
     n_el = res.omega.shape[0] - res.n_rigid
     for col, plane in enumerate(("y", "z")):
         for b in range(n_el):
@@ -69,5 +77,5 @@ def plot_displacement_and_slope(res: ModalAnalysisResult, title: str = "") -> Fi
     axes[0, 0].legend(loc="best")
     fig.suptitle(title or f"{res.vehicle}: displacement and slope (sensor at "
                  f"{res.sensor_station:g} m, nozzle at {res.nozzle_station:g} m)")
-    fig.tight_layout()
+    tight_layout(fig)
     return fig
