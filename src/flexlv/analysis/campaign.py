@@ -34,7 +34,7 @@ from flexlv.core.engine import run_flight
 from flexlv.core.outputs import METRIC_NAMES, run_metrics
 from flexlv.core.params import FlightComputerParams, SimulationSettings, VehicleParams
 from flexlv.errors import FlexlvInputError
-from flexlv.flight.outcome import classify_flight
+from flexlv.flight.outcome import Outcome, classify_flight
 from flexlv.flight.step import plant_substeps
 from flexlv.linear.robustness import mode_numbers_from_planes
 from flexlv.model.prepared import Vehicle, as_vehicle, prepare_vehicle
@@ -647,13 +647,19 @@ def _setup_of(spec: dict | CampaignSpec) -> CampaignSetup:
     return campaign_setup(json.dumps(d, sort_keys=True))
 
 
+#: Key of a run function's spec dict naming the folder where each run writes its history
+#: (:mod:`flexlv.campaigns.histories`); not part of the campaign's spec.
+KEEP_HISTORIES = "keep_histories_dir"
+
+
 def run_member(spec: dict, index: int) -> dict:
     """Fly run ``index`` of a campaign and return its record (pure in ``(spec, index)``).
 
     Parameters
     ----------
     spec : dict
-        :meth:`CampaignSpec.to_dict` output.
+        :meth:`CampaignSpec.to_dict` output (with :data:`KEEP_HISTORIES`: the run also
+        writes its time histories into that folder).
     index : int
         Run number, 0 .. runs - 1.
 
@@ -666,10 +672,18 @@ def run_member(spec: dict, index: int) -> dict:
         :class:`flexlv.flight.outcome.Outcome`, ``substeps`` and the metrics of
         :data:`flexlv.core.outputs.METRIC_NAMES`.
     """
+    keep = spec.get(KEEP_HISTORIES) if isinstance(spec, dict) else None
+    if keep is not None:
+        spec = {k: v for k, v in spec.items() if k != KEEP_HISTORIES}
     setup = _setup_of(spec)
     run_seed, factors = draw_factors(setup.spec, index, setup.n_modes_per_plane,
                                      setup.n_engines)
     fl = _fly(setup, factors)
+    if keep is not None:
+        from flexlv.campaigns.histories import write_history
+
+        write_history(keep, index, fl.times, fl.states, fl.errors, setup.n_engines,
+                      int(fl.params.n_modes))
     outcome = classify_flight(fl.times, fl.states, fl.params, setup.options.outcome,
                               fl.status, setup.reference_modal_amplitude)
     metrics = run_metrics(fl.times, fl.states, fl.errors, fl.params, setup.spec.check_after_s)
@@ -762,25 +776,55 @@ class CampaignResult:
 
         return summary_html(f"flexlv campaign: {self.spec.runs} runs", self.summary())
 
-    def summary(self) -> dict:
-        """``summary.json`` content."""
+    def summary(self, confidence: float = 0.95,
+                percentiles: tuple[float, ...] | None = None) -> dict:
+        """``summary.json`` content, with the statistics of
+        :func:`flexlv.campaigns.statistics.summary_statistics` (``stable_fraction_ci`` at
+        ``confidence``, ``runs_needed``, bootstrap ``percentiles`` of every metric) and
+        the ``sensitivity`` of failure and metrics to the factors
+        (:func:`flexlv.campaigns.sensitivity.sensitivity_record`).
+
+        Parameters
+        ----------
+        confidence : float, optional
+            Confidence level of the intervals [-] (default 0.95).
+        percentiles : tuple of float, optional
+            Percentiles of the metrics [%] (default 1, 50, 99).
+        """
+        from flexlv.campaigns.sensitivity import sensitivity_record
+        from flexlv.campaigns.statistics import DEFAULT_PERCENTILES, summary_statistics
+
         n = len(self.records)
         count = {k: sum(r["status"] == k for r in self.records)
                  for k in ("ok", "limit_cycle", "diverged", "error")}
+        stats = summary_statistics(self.records, METRIC_NAMES, confidence=confidence,
+                                   percentiles=percentiles or DEFAULT_PERCENTILES,
+                                   seed=self.spec.seed)
+        stats.pop("stable_fraction")
+        columns = [c for c in (self.records[0] if self.records else {})
+                   if c not in _NON_FACTORS]
         return {"runs": n, "stable": count["ok"], "limit_cycle": count["limit_cycle"],
                 "diverged": count["diverged"], "error": count["error"],
                 "stable_fraction": count["ok"] / n if n else float("nan"),
+                **stats,
+                "sensitivity": sensitivity_record(self.records, columns, METRIC_NAMES),
                 "first_error": next((f"run {r['index']}: {r.get('cause', '')}"
                                      for r in self.records if r["status"] == "error"), None),
                 "wall_time_s": self.wall_time_s, "bending_filter": self.spec.filter_name,
                 "seed": self.spec.seed, "step_check": self.step_check}
 
 
+#: Record keys that are not dispersed factors (identity, outcome, step, metrics).
+_NON_FACTORS = {"index", "seed", "status", "cause", "t_end_s", "substeps", *METRIC_NAMES,
+                *Outcome._fields}
+
+
 def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
                  workers: int = 1, scheduler=None, resume: bool = False,
                  on_record: Callable[[dict], None] | None = None,
                  check_step: bool = True,
-                 input_files: dict[str, str | Path] | None = None) -> CampaignResult:
+                 input_files: dict[str, str | Path] | None = None,
+                 keep_histories: str | Path | None = None) -> CampaignResult:
     """Run (or resume) a campaign; every finished run is committed to the store at once.
 
     Parameters
@@ -805,6 +849,9 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
         vehicle's own files (vehicle, modes) and the flexlv version their digests are
         recorded in a new store and must match on resume
         (:func:`flexlv.analysis.store.input_record`).
+    keep_histories : str or Path, optional
+        Folder where every run flown writes its time histories
+        (:func:`flexlv.campaigns.histories.read_histories` reads them back); default none.
 
     Raises
     ------
@@ -819,6 +866,8 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
         register_vehicle(spec.vehicle)
     campaign_vehicle(spec).filter(spec.bending_filter)  # refused before any run flies
     spec_dict = spec.to_dict()
+    run_dict = (spec_dict if keep_histories is None
+                else spec_dict | {KEEP_HISTORIES: str(Path(keep_histories).resolve())})
     start = time.perf_counter()
     if workers > 1 and scheduler is None:
         # compile here once and fill numba's cache, so that the workers load it instead of
@@ -832,7 +881,7 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
             if on_record:
                 on_record(rec)
 
-        execute(run_member, spec_dict, list(range(spec.runs)), workers=workers,
+        execute(run_member, run_dict, list(range(spec.runs)), workers=workers,
                 scheduler=scheduler, on_result=keep, initializer=warm_up)
         ordered = tuple(records[i] for i in sorted(records))
         check = (step_check(spec, ordered, workers=workers, scheduler=scheduler)
@@ -846,7 +895,7 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
             raise StoreInUseError(f"{path} exists: resume it with resume=True (--resume) or "
                                   "choose another output folder")
         return _run_stored(spec, spec_dict, path, start, workers, scheduler, on_record,
-                           check_step, inputs)
+                           check_step, inputs, run_dict)
 
 
 def campaign_inputs(spec: CampaignSpec, extra: dict[str, str | Path] | None = None) -> dict:
@@ -910,7 +959,8 @@ def store_lock(path: Path):
 
 
 def _run_stored(spec: CampaignSpec, spec_dict: dict, path: Path, start: float, workers: int,
-                scheduler, on_record, check_step: bool, inputs: dict) -> CampaignResult:
+                scheduler, on_record, check_step: bool, inputs: dict,
+                run_dict: dict | None = None) -> CampaignResult:
     from flexlv.analysis.execution import execute
     from flexlv.analysis.store import CampaignStore
 
@@ -930,8 +980,9 @@ def _run_stored(spec: CampaignSpec, spec_dict: dict, path: Path, start: float, w
                 on_record(rec)
 
         if todo:
-            execute(run_member, spec_dict, todo, workers=workers, scheduler=scheduler,
-                    on_result=save, initializer=warm_up)
+            execute(run_member, spec_dict if run_dict is None else run_dict, todo,
+                    workers=workers, scheduler=scheduler, on_result=save,
+                    initializer=warm_up)
         ordered = tuple(store.records())
     check = (step_check(spec, ordered, workers=workers, scheduler=scheduler)
              if check_step else None)

@@ -897,6 +897,11 @@ def vehicles() -> None:
         _print_filters(v)
 
 
+from flexlv.cli.screen import screen as _screen  # noqa: E402 - the helpers above first
+
+app.command(name="screen")(_screen)
+
+
 def main() -> None:
     """Entry point: run the app, turning input errors into exit status 2."""
     import matplotlib

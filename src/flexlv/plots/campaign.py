@@ -147,3 +147,95 @@ def plot_robustness_levels(levels_by_filter: dict[str, list[dict]], title: str =
     ax.set_title(title or "Robustness to modal uncertainty")
     fig.tight_layout()
     return fig
+
+
+def _axes(ax=None, fig=None, figsize=(6.4, 4.2)):
+    """The axes to draw on: ``ax``, else a new one on ``fig``, else a new figure."""
+    if ax is not None:
+        return ax.figure, ax
+    if fig is not None:
+        return fig, fig.add_subplot(1, 1, 1)
+    f, a = plt.subplots(figsize=figsize, layout="constrained")
+    return f, a
+
+
+def plot_sensitivity(ranking: list[dict], title: str = "", *, measure: str = "ks_distance",
+                     ax=None, fig=None) -> Figure:
+    """Horizontal bars of the factors' influence on failure, most influential on top.
+
+    Parameters
+    ----------
+    ranking : list of dict
+        :func:`flexlv.campaigns.sensitivity.failure_sensitivity` (or one metric's list of
+        :func:`~flexlv.campaigns.sensitivity.metric_sensitivity` with
+        ``measure="spearman"``).
+    title : str, optional
+        Figure title.
+    measure : str, optional
+        Key plotted ("ks_distance", or "spearman" as its magnitude).
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw on (default: a new figure).
+    fig : matplotlib.figure.Figure, optional
+        Figure to add the axes to (when no ``ax``).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    f, a = _axes(ax, fig)
+    names = [r["factor"] for r in ranking][::-1]
+    vals = [abs(float(r[measure])) for r in ranking][::-1]
+    signs = [float(r.get("spearman", 0.0)) for r in ranking][::-1]
+    colors = ["tab:red" if s > 0 else "tab:blue" for s in signs]
+    a.barh(names, vals, color=colors)
+    a.set_xlabel("Kolmogorov-Smirnov distance, failing vs passing [-]"
+                 if measure == "ks_distance" else f"|{measure}| [-]")
+    a.set_xlim(0, max(1e-9, max(vals, default=0.0)) * 1.1)
+    a.grid(True, axis="x", alpha=0.3)
+    a.set_title(title or "Sensitivity of failure (red: larger value fails more)")
+    return f
+
+
+def plot_failure_boundary(df: pd.DataFrame, x: str, y: str, title: str = "", *,
+                          stable: str = "status", max_points: int = 20000,
+                          ax=None, fig=None) -> Figure:
+    """Passing and failing cases in the plane of two factors (the two most influential:
+    the failure boundary), failing ones drawn on top.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        Runs or screen cases with the factor columns and ``stable`` ("ok" passes).
+    x, y : str
+        Factor columns on the axes.
+    title : str, optional
+        Figure title.
+    stable : str, optional
+        Status column.
+    max_points : int, optional
+        Passing cases drawn at most (an evenly spaced subset); every failing case is drawn.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw on (default: a new figure).
+    fig : matplotlib.figure.Figure, optional
+        Figure to add the axes to (when no ``ax``).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    f, a = _axes(ax, fig, figsize=(5.6, 4.8))
+    ok = (df[stable] == "ok").to_numpy()
+    good = df[ok]
+    if len(good) > max_points:
+        good = good.iloc[np.linspace(0, len(good) - 1, max_points).astype(int)]
+    bad = df[~ok]
+    a.scatter(good[x], good[y], s=3, c="tab:blue", alpha=0.35, label=f"pass ({int(ok.sum())})",
+              rasterized=True)
+    a.scatter(bad[x], bad[y], s=6, c="tab:red", alpha=0.8, label=f"fail ({int((~ok).sum())})",
+              rasterized=True)
+    a.set_xlabel(x)
+    a.set_ylabel(y)
+    a.legend(loc="upper right", fontsize=8)
+    a.grid(True, alpha=0.3)
+    a.set_title(title or "Failure boundary")
+    return f

@@ -1,0 +1,181 @@
+"""``screen.json``, the per-case table and the report fragment of a linear screen
+(:mod:`flexlv.linear.screen`): the summary table as HTML and the figures, for the study
+report or a notebook."""
+
+from __future__ import annotations
+
+import html
+import math
+
+import numpy as np
+
+from flexlv.campaigns.sensitivity import failure_sensitivity, metric_sensitivity
+from flexlv.campaigns.statistics import DEFAULT_PERCENTILES, bootstrap_percentiles
+from flexlv.campaigns.statistics import stable_fraction_record as _sf
+
+__all__ = ["screen_figures", "screen_html", "screen_summary"]
+
+
+def _fin(x):
+    return float(x) if x is not None and np.isfinite(x) else None
+
+
+def screen_summary(result, *, threshold: dict | None = None, confirmation: dict | None =
+                   None, confidence: float = 0.95, spread: float | None = None,
+                   worst: int = 10, wall_time_s: float | None = None) -> dict:
+    """``screen.json`` content.
+
+    Parameters
+    ----------
+    result : ScreenResult
+        The screen (:func:`flexlv.linear.screen.run_screen`).
+    threshold : dict, optional
+        :func:`flexlv.linear.screen.screen_threshold`.
+    confirmation : dict, optional
+        :func:`flexlv.linear.screen.confirm`.
+    confidence : float
+        Confidence level of the intervals [-].
+    spread : float, optional
+        The paper box's spread screened [-] (recorded).
+    worst : int
+        Worst cases listed.
+    wall_time_s : float, optional
+        Wall time of the whole job [s] (default the screen's own).
+
+    Returns
+    -------
+    dict
+        ``cases``, ``stable_fraction``, ``stable_fraction_ci``, ``threshold_fraction``,
+        ``critical_times_s``, ``worst_cases``, ``confirmation`` (``flown``, ``agreed``, ...),
+        ``wall_time_s``, and ``confidence``, ``runs_needed``, ``sensitivity``,
+        ``percentiles`` (growth and largest root modulus), ``definition``, the checks.
+    """
+    n = result.cases
+    k = int(result.stable.sum())
+    stats = _sf(k, n, confidence)
+    failed = ~result.stable
+    fail = failure_sensitivity(result.factors, failed, result.columns)
+    driving = fail[0]["factor"] if failed.any() and not failed.all() else None
+    order = np.argsort(-result.growth, kind="stable")[:worst]
+    worst_cases = [{"index": int(i),
+                    **{c: float(result.factors[i, j]) for j, c in enumerate(result.columns)},
+                    "status": "ok" if result.stable[i] else "unstable",
+                    "growth": float(result.growth[i]),
+                    "amplification": float(math.exp(min(result.growth[i], 700.0))),
+                    "max_abs_z": float(result.max_abs_z[i]),
+                    "critical_time_s": float(result.critical_time_s[i]),
+                    "growth_stretch_s": [float(result.growth_start_s[i]),
+                                         float(result.growth_end_s[i])]}
+                   for i in order]
+    crit_t, counts = np.unique(result.critical_time_s[failed], return_counts=True)
+    o = np.argsort(-counts, kind="stable")[:10]
+    critical = [{"time_s": float(crit_t[i]), "cases": int(counts[i])} for i in o]
+    conf = None
+    if confirmation is not None:
+        conf = {key: confirmation[key] for key in ("flown", "agreed", "agreement",
+                                                    "boundary_flown", "boundary_agreed",
+                                                    "disagreements", "cases")}
+    metrics = {"growth": result.growth, "max_abs_z": result.max_abs_z}
+    return {
+        "cases": n, "stable": k, "stable_fraction": stats["stable_fraction"],
+        "stable_fraction_ci": stats["stable_fraction_ci"], "confidence": stats["confidence"],
+        "demonstrated_reliability": stats["demonstrated_reliability"],
+        "runs_needed": stats["runs_needed"],
+        "threshold_fraction": None if threshold is None else threshold["threshold_fraction"],
+        "threshold": threshold,
+        "critical_times_s": critical,
+        "worst_cases": worst_cases,
+        "confirmation": conf,
+        "sensitivity": {"failure": fail, "driving_factor": driving,
+                        "metrics": metric_sensitivity(result.factors, metrics,
+                                                      result.columns)},
+        "percentiles": {m: bootstrap_percentiles(v, DEFAULT_PERCENTILES, confidence)
+                        for m, v in metrics.items()},
+        "definition": {
+            "verdict": "fails when the loop's largest growth over any stretch of the flight, "
+                       "max integral ln(rho)/T_s dt, reaches ln(amplitude_ratio)",
+            "amplitude_ratio": result.amplitude_ratio, "channel": result.channel,
+            "times": int(result.times_s.size),
+            "coarse_times_s": [float(t) for t in result.coarse_times_s],
+            "refined_cases": int(result.refined.sum())},
+        "channel_check": result.channel_check, "grid_check": result.grid_check,
+        "bending_filter": result.bending_filter, "spread": spread,
+        "seed": int(result.spec.seed),
+        "timings_s": {kk: float(v) for kk, v in result.timings.items()},
+        "wall_time_s": float(result.wall_time_s if wall_time_s is None else wall_time_s),
+    }
+
+
+def screen_html(summary: dict) -> str:
+    """The screen's summary table as an HTML fragment (escaped), for a report section.
+
+    Parameters
+    ----------
+    summary : dict
+        :func:`screen_summary`.
+
+    Returns
+    -------
+    str
+        A ``<table>`` (and a warning paragraph when a confirmation flight disagreed).
+    """
+    def row(name: str, value) -> str:
+        return f"<tr><th>{html.escape(name)}</th><td>{html.escape(str(value))}</td></tr>"
+
+    lo, hi = summary["stable_fraction_ci"] or (float("nan"), float("nan"))
+    c = summary["confidence"]
+    rows = [row("cases", summary["cases"]),
+            row("stable fraction", f"{summary['stable_fraction']:.5f} "
+                f"({100 * c:g} % exact interval {lo:.5f} .. {hi:.5f})")]
+    if summary.get("threshold_fraction") is not None:
+        rows.append(row("threshold (bisection on the screen)",
+                        f"+-{100 * summary['threshold_fraction']:.2f} %"))
+    drv = summary["sensitivity"]["driving_factor"]
+    rows.append(row("factor driving failure", drv or "none (no case fails)"))
+    if summary["critical_times_s"]:
+        rows.append(row("critical times [s]", ", ".join(
+            f"{t['time_s']:g} ({t['cases']})" for t in summary["critical_times_s"][:5])))
+    conf = summary.get("confirmation")
+    if conf:
+        rows.append(row("confirmation flights", f"{conf['agreed']} of {conf['flown']} agree "
+                        f"({conf['boundary_agreed']} of {conf['boundary_flown']} boundary)"))
+    for rn in summary["runs_needed"]:
+        rows.append(row(f"runs for R = {rn['reliability']:g} at {100 * c:g} %",
+                        f"{rn['zero_failures']} with no failure"))
+    rows.append(row("wall time [s]", f"{summary['wall_time_s']:.1f}"))
+    out = "<table class='flexlv-screen'>" + "".join(rows) + "</table>"
+    if conf and conf["disagreements"]:
+        items = "".join(
+            f"<li>case {d['index']}: screen {html.escape(d['screen'])}, flight "
+            f"{html.escape(d['flight'])} ({html.escape(str(d['cause']))}), margin "
+            f"{d['margin']:+.3f}</li>" for d in conf["cases"] if not d["agree"])
+        out += ("<p class='flexlv-warning'>Confirmation flights that disagree with the "
+                f"screen:</p><ul>{items}</ul>")
+    return out
+
+
+def screen_figures(df, summary: dict) -> dict:
+    """The screen's figures: ``sensitivity`` (factors' influence on failure) and
+    ``failure_boundary`` (cases in the plane of the two most influential factors).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        :meth:`flexlv.linear.screen.ScreenResult.to_pandas`.
+    summary : dict
+        :func:`screen_summary`.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+    """
+    from flexlv.plots.campaign import plot_failure_boundary, plot_sensitivity
+
+    fail = summary["sensitivity"]["failure"]
+    figs = {"sensitivity": plot_sensitivity(
+        fail, f"Linear screen, {summary['bending_filter']}: sensitivity of failure")}
+    if len(fail) >= 2:
+        x, y = fail[0]["factor"], fail[1]["factor"]
+        figs["failure_boundary"] = plot_failure_boundary(
+            df, x, y, f"Linear screen, {summary['bending_filter']}: failure boundary")
+    return figs

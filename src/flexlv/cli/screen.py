@@ -1,0 +1,146 @@
+"""``flexlv screen``: the linear screen of a dispersion campaign, with its confirmation
+flights (registered from :mod:`flexlv.cli.main`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+__all__ = ["screen"]
+
+
+def screen(
+    out: Annotated[Path, typer.Option("--out", "-o", help="Output folder (created if missing).")],
+    overwrite: Annotated[bool, typer.Option(
+        "--overwrite", help="Replace the results of an earlier job in --out.")] = False,
+    vehicle: Annotated[str, typer.Option(
+        "--vehicle", "-v", metavar="NAME|FILE",
+        help="Bundled vehicle name (e.g. falcon9) or path of a vehicle TOML file.")] = "falcon9",
+    bending_filter: Annotated[str, typer.Option(
+        "--filter", metavar="NAME", help="Bending filter (flexlv check lists them).")
+    ] = "elliptic",
+    cases: Annotated[int, typer.Option("--cases", min=1, max=10_000_000,
+                                       help="Number of cases screened.")] = 100_000,
+    spread: Annotated[float | None, typer.Option(
+        "--spread", help="Required unless --campaign: modal frequencies and mode shapes "
+        "uniform within +-spread (relative, 0.34 = +-34 %), corners of the box first.")
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the cases.")] = 0,
+    campaign: Annotated[Path | None, typer.Option(
+        "--campaign", help="Campaign TOML instead of --filter/--spread/--seed (its runs "
+        "are overridden by --cases); only the dispersions the linear models carry.")
+    ] = None,
+    confidence: Annotated[float, typer.Option(
+        "--confidence", min=0.5, max=0.999999,
+        help="Confidence level of the intervals and of the runs-needed figures.")] = 0.95,
+    confirm_boundary: Annotated[int, typer.Option(
+        "--confirm-boundary", min=0, help="Cases nearest the boundary flown nonlinearly.")
+    ] = 16,
+    confirm_random: Annotated[int, typer.Option(
+        "--confirm-random", min=0, help="Random cases flown nonlinearly.")] = 8,
+    threshold: Annotated[bool, typer.Option(
+        "--threshold/--no-threshold", help="Bisect the robustness threshold on the screen.")
+    ] = True,
+    workers: Annotated[int | None, typer.Option(
+        "--workers", min=1, help="Worker processes of the confirmation flights and threads "
+        "of the screen (default: all cores).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print screen.json on stdout.")
+    ] = False,
+    strict: Annotated[bool, typer.Option(
+        "--strict", help="Exit 1 when a confirmation flight disagrees with the screen.")
+    ] = False,
+) -> None:
+    """Linear screen: every case's flight loop on the frozen-time linear models along the
+    trajectory, judged at every time (batched eigenvalues); the cases nearest the
+    boundary and a random sample flown nonlinearly. Writes screen.json, cases.parquet
+    and figures."""
+    import dataclasses
+    import time
+
+    from rich.markup import escape
+
+    from flexlv.cli.main import (
+        _campaign_spec,
+        _fail,
+        _filter,
+        _out_dir,
+        _prepare,
+        _worker_count,
+        _writing,
+        console,
+        err_console,
+    )
+    from flexlv.report.jsonfile import json_text
+
+    start = time.perf_counter()
+    if campaign is None:
+        v = _prepare(vehicle)
+        _filter(v, bending_filter)
+    spec = _campaign_spec(vehicle, bending_filter, cases, spread, seed, campaign)
+    spec = dataclasses.replace(spec, runs=int(cases))
+    from flexlv.analysis.campaign import campaign_vehicle, register_vehicle
+    from flexlv.linear.screen import (
+        ScreenInputError,
+        confirm,
+        run_screen,
+        screen_threshold,
+    )
+
+    v = campaign_vehicle(spec)
+    register_vehicle(v)
+    out = _out_dir(out, "screen", overwrite)
+    n = _worker_count(workers)
+    from flexlv.analysis.linearize import linearize_trajectory
+
+    err_console.print("linearising along the trajectory ...", highlight=False)
+    lin = linearize_trajectory(v)
+    try:
+        err_console.print(f"screening {spec.runs} cases ...", highlight=False)
+        result = run_screen(spec, linearization=lin, threads=n)
+    except ScreenInputError as exc:
+        _fail(f"{'--campaign ' + str(campaign) if campaign else 'screen'}: {exc}")
+    th = None
+    if threshold:
+        err_console.print("bisecting the threshold on the screen ...", highlight=False)
+        th = screen_threshold(v, spec.bending_filter, linearization=lin, seed=spec.seed,
+                              threads=n)
+    conf = None
+    if confirm_boundary + confirm_random:
+        err_console.print(f"flying {confirm_boundary + confirm_random} confirmation cases ...",
+                          highlight=False)
+        conf = confirm(result, boundary=confirm_boundary, random=confirm_random,
+                       seed=spec.seed, workers=n)
+    from flexlv.campaigns.screen_report import screen_figures, screen_summary
+    from flexlv.plots.flight import save_figure
+
+    summary = screen_summary(result, threshold=th, confirmation=conf, confidence=confidence,
+                             spread=spread)
+    df = result.to_pandas()
+    with _writing(out):
+        df.to_parquet(out / "cases.parquet", index=False)
+        for name, fig in screen_figures(df, summary).items():
+            save_figure(fig, str(out / f"screen_{name}.png"))
+        summary["wall_time_s"] = time.perf_counter() - start
+        (out / "screen.json").write_text(json_text(summary))
+    if conf and conf["disagreements"]:
+        err_console.print(f"[bold yellow]warning:[/bold yellow] {len(conf['disagreements'])} of "
+                          f"{conf['flown']} confirmation flights disagree with the screen "
+                          f"(cases {', '.join(map(str, conf['disagreements'][:10]))}); see "
+                          "screen.json confirmation.cases", highlight=False)
+    if as_json:
+        typer.echo(json_text(summary | {"out": str(out)}))
+    else:
+        lo, hi = summary["stable_fraction_ci"]
+        thr = ("" if summary["threshold_fraction"] is None
+               else f"; threshold +-{100 * summary['threshold_fraction']:.2f} %")
+        agree = "" if conf is None else f"; confirmation {conf['agreed']}/{conf['flown']} agree"
+        console.print(f"{summary['cases']} cases: stable fraction "
+                      f"{summary['stable_fraction']:.4f} ({100 * confidence:g} % CI "
+                      f"{lo:.4f}..{hi:.4f}){thr}; driving factor "
+                      f"{summary['sensitivity']['driving_factor'] or 'none'}{agree}; wall "
+                      f"{summary['wall_time_s']:.1f} s  -> {escape(str(out))}",
+                      highlight=False, markup=False)
+    if strict and conf and conf["disagreements"]:
+        raise typer.Exit(1)

@@ -1,0 +1,792 @@
+"""Linear screen of a dispersion campaign: every case's flight loop, closed around the
+frozen-time linear models along the nominal trajectory, judged at every time, vectorised.
+
+Case ``i`` of a screen is run ``i`` of the nonlinear campaign with the same spec (the
+same per-run random stream, :func:`flexlv.analysis.campaign.draw_factors`), so a screened
+case is confirmed by flying exactly that run (:func:`confirm`).
+
+Dispersions carried (exactly, as rescalings of the nominal models, as in
+:mod:`flexlv.linear.robustness`): modal frequencies and mode shapes, modal damping
+(the ``-2 zeta omega`` entry), the TVC servo's natural frequency and damping (its two
+rows). The other dispersions change the trajectory or the aerodynamic derivatives and
+need a re-linearisation per case: a screen refuses them (fly them with ``flexlv
+montecarlo``).
+
+Stability test (decision "The linear screen"): the eigenvalues of the discrete closed-loop
+matrix (``numpy.linalg.eigvals``, batched; the zero-order hold by the batched matrix
+exponential) at each linearisation time. The verdict is the one the nonlinear judge
+(:func:`flexlv.flight.outcome.classify_flight`) would give a linear oscillation: a case
+*fails* when the largest growth of its loop over any stretch of the flight,
+``max_{t1<t2} integral_{t1}^{t2} ln(rho(t)) / T_s dt`` (``rho``: spectral radius,
+``T_s``: the flight computer's period), reaches ``ln(amplitude_ratio)``: the amplitude
+ratio at which the judge calls a sustained oscillation a limit cycle (10), divided by
+the level an unstable mode starts from (:data:`SEED_LEVEL`). A case with ``rho >= 1``
+only in the last seconds of the burn, where an oscillation has no time to grow, is
+therefore not a failure, as in flight (decision #29).
+
+Time grid: every case is first judged on a coarse sub-grid of the linearisation times
+(``coarse_step_s``); every case with any ``rho >= 1`` there, or a coarse growth above
+``refine_fraction`` of the limit, is judged again on every linearisation time, and its
+verdict and growth are those of the full grid.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flexlv.linear.robustness import (
+    _closed_loop_matrices,
+    _disperse,
+    _stack,
+    mode_numbers_from_planes,
+)
+
+__all__ = [
+    "CARRIED",
+    "SEED_LEVEL",
+    "ScreenResult",
+    "confirm",
+    "corner_count",
+    "draw_cases",
+    "fly_case",
+    "growth_exponent",
+    "run_screen",
+    "screen_threshold",
+]
+
+#: Second word of the seed sequence of a screen's random stream ("screen" in ASCII).
+SCREEN_STREAM = 0x73637265
+
+#: Level [-] at which an unstable closed-loop mode starts, relative to the nominal flight's
+#: trailing bending amplitude (the judge's reference): the nominal oscillation is mostly
+#: the forced response at other frequencies. With it a case fails at an amplification of
+#: ``OutcomeCriteria.amplitude_ratio / SEED_LEVEL`` = 100, inside the bracket both of
+#: Falcon 9's nonlinear thresholds allow (decision "The linear screen").
+SEED_LEVEL = 0.1
+
+#: Dispersions a screen carries exactly.
+CARRIED = ("mode_frequencies", "mode_shapes", "mode_damping", "actuator_frequency",
+           "actuator_damping")
+
+
+class ScreenInputError(ValueError):
+    """A campaign a screen cannot carry (the message names the dispersion)."""
+
+
+def growth_exponent(times_s: np.ndarray, rho: np.ndarray, sample_time_s: float,
+                    start_level: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Largest growth of the loop over any stretch of the flight, from the level the
+    oscillation has where the stretch starts (maximum-subarray of the growth rate
+    integrated in time, trapezoidal rule).
+
+    Equation: ``a = max_{t1 <= t2} [ln(E(t1)) + integral_{t1}^{t2} sigma(t) dt]`` with the
+    frozen-time growth rate ``sigma = ln(rho) / T_s`` [1/s] and ``ln(E(t1))`` the log
+    level at the start (``start_level``; 0 without: the pure growth exponent).
+    ``exp(integral sigma)`` bounds the amplification of any mode of the loop over the
+    stretch (``rho`` is the largest modulus: a slower-decaying root than the growing
+    mode's own in a stable stretch makes the bound conservative).
+
+    Parameters
+    ----------
+    times_s : ndarray (T,)
+        Linearisation times [s], increasing.
+    rho : ndarray (..., T)
+        Spectral radius of the discrete closed loop at each time [-].
+    sample_time_s : float
+        Flight-computer period T_s [s].
+    start_level : ndarray (T,), optional
+        ``ln(E(t))`` [-]: log of the oscillation's level at each time relative to the
+        reference the verdict compares with (default 0).
+
+    Returns
+    -------
+    a, t_start, t_end : ndarray (...)
+        Exponent [-] and the stretch [s].
+    """
+    t = np.asarray(times_s, float)
+    sigma = np.log(np.asarray(rho, float)) / float(sample_time_s)
+    b = np.zeros(t.size) if start_level is None else np.asarray(start_level, float)
+    if t.size == 1:
+        a = np.broadcast_to(b[0], sigma.shape[:-1]).astype(float)
+        return a, np.full(a.shape, t[0]), np.full(a.shape, t[0])
+    seg = 0.5 * (sigma[..., 1:] + sigma[..., :-1]) * np.diff(t)
+    S = np.concatenate([np.zeros((*seg.shape[:-1], 1)), np.cumsum(seg, axis=-1)], axis=-1)
+    entry = S - b  # a = S(t2) - min_{t1 <= t2} (S(t1) - b(t1))
+    run_min = np.minimum.accumulate(entry, axis=-1)
+    gain = S - run_min
+    j = np.argmax(gain, axis=-1)
+    a = np.take_along_axis(gain, j[..., None], axis=-1)[..., 0]
+    emin = np.take_along_axis(run_min, j[..., None], axis=-1)
+    idx = np.arange(S.shape[-1])
+    i0 = np.argmax((idx <= j[..., None]) & (entry == emin), axis=-1)
+    return a, t[i0], t[j]
+
+
+# ------------------------------------------------------------------------------------------
+# Cases
+# ------------------------------------------------------------------------------------------
+
+
+def draw_cases(spec, n_modes_per_plane: int, n_engines: int) -> tuple[list[str], np.ndarray]:
+    """Factor values of a screen's cases, as a matrix, drawn at once.
+
+    The corners of the "uniform, corners" factors come first (case ``i < 2^m``: bit j of
+    ``i`` picks the sign of factor j, as in a campaign); the other values come from one
+    stream, ``default_rng(SeedSequence([seed, SCREEN_STREAM]))``, in one call per
+    dispersion (a campaign's per-run streams cost about 40 us a run to set up, 4 s for
+    100,000 cases). Case ``i`` is therefore not run ``i`` of the campaign beyond the
+    corners; :func:`confirm` flies the screen's own factor values.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign (``spec.runs`` cases).
+    n_modes_per_plane : int
+        Bending modes per lateral plane.
+    n_engines : int
+        Gimballed engines.
+
+    Returns
+    -------
+    columns : list of str
+        Factor columns (:func:`flexlv.analysis.campaign.factor_columns`).
+    values : ndarray (cases, columns)
+        Relative (scale) or unit-of-the-name (offset) factor values.
+    """
+    from flexlv.analysis.campaign import corner_factors, dispersion_factors
+
+    n = int(spec.runs)
+    rng = np.random.default_rng(np.random.SeedSequence([int(spec.seed), SCREEN_STREAM]))
+    factors = [(d, f) for d in spec.dispersions
+               for f in dispersion_factors(d, n_modes_per_plane, n_engines)]
+    columns = [f.column for _, f in factors]
+    out = np.empty((n, len(factors)))
+    for j, (d, _) in enumerate(factors):
+        if d.distribution == "uniform":
+            out[:, j] = rng.uniform(-d.half_width, d.half_width, n)
+        elif d.distribution == "normal":
+            out[:, j] = rng.normal(d.mean, d.sigma, n)
+        else:
+            vals = np.asarray(d.values, float)
+            out[:, j] = vals[np.arange(n) % vals.size]
+    corner = corner_factors(spec, n_modes_per_plane, n_engines)
+    if corner:
+        m = min(n, 2 ** len(corner))
+        i = np.arange(m)
+        for j, f in enumerate(corner):
+            p = columns.index(f.column)
+            hw = next(d.half_width for d, g in factors if g == f)
+            out[:m, p] = np.where((i >> j) & 1, hw, -hw)
+    return columns, out
+
+
+def corner_count(spec, n_modes_per_plane: int, n_engines: int) -> int:
+    """Number of corner cases at the start of a screen (``2^m``, at most ``runs``).
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    n_modes_per_plane : int
+        Bending modes per lateral plane.
+    n_engines : int
+        Gimballed engines.
+    """
+    from flexlv.analysis.campaign import corner_factors
+
+    m = len(corner_factors(spec, n_modes_per_plane, n_engines))
+    return min(int(spec.runs), 2 ** m) if m else 0
+
+
+def _scales(spec, columns: list[str], values: np.ndarray, numbers: Sequence[int],
+            n_modes_per_plane: int, n_engines: int) -> dict[str, np.ndarray]:
+    """Per-case scale factors on the model entries: frequency, shape (per mode index),
+    damping, servo frequency and damping."""
+    from flexlv.analysis.campaign import dispersion_factors
+
+    n = values.shape[0]
+    nums = np.asarray(numbers, int)
+    f = np.ones((n, nums.size))
+    s = np.ones((n, nums.size))
+    zeta = np.ones(n)
+    act_w = np.ones(n)
+    act_z = np.ones(n)
+    for d in spec.dispersions:
+        if d.name not in CARRIED:
+            raise ScreenInputError(
+                f"dispersion {d.name!r}: the linear screen carries only "
+                f"{', '.join(CARRIED)} (it changes the trajectory or the aerodynamic "
+                "derivatives: fly it with flexlv montecarlo)")
+        for fac in dispersion_factors(d, n_modes_per_plane, n_engines):
+            v = values[:, columns.index(fac.column)]
+            if d.name == "mode_frequencies":
+                f[:, nums == fac.component] += v[:, None]
+            elif d.name == "mode_shapes":
+                s[:, nums == fac.component] += v[:, None]
+            elif d.name == "mode_damping":
+                zeta += v
+            elif d.name == "actuator_frequency":
+                act_w += v
+            else:
+                act_z += v
+    return {"f": f, "s": s, "zeta": zeta, "act_w": act_w, "act_z": act_z}
+
+
+# ------------------------------------------------------------------------------------------
+# Batched spectral radius
+# ------------------------------------------------------------------------------------------
+
+
+def _sub(st, idx: np.ndarray):
+    return dataclasses.replace(st, A=st.A[idx], B=st.B[idx], C=st.C[idx], k_att=st.k_att[idx],
+                               k_int=st.k_int[idx], k_rate=st.k_rate[idx])
+
+
+def _rho(st, sc: dict, rows: np.ndarray, wn: float, zeta_a: float, servo: bool
+         ) -> np.ndarray:
+    """Spectral radius (rows, T) of the closed loop of the cases ``rows``."""
+    f = sc["f"][rows][:, None, :]
+    s = sc["s"][rows][:, None, :]
+    m = rows.size
+    A, B, C = _disperse(np.broadcast_to(st.A, (m, *st.A.shape)),
+                        np.broadcast_to(st.B, (m, *st.B.shape)),
+                        np.broadcast_to(st.C, (m, *st.C.shape)), st.positions, f, s)
+    z = sc["zeta"][rows]
+    if np.any(z != 1.0):
+        r = st.positions[2]
+        A[..., r, r] *= z[:, None, None]
+    if servo:
+        a, b = sc["act_w"][rows], sc["act_z"][rows]
+        if np.any(a != 1.0) or np.any(b != 1.0):
+            n = A.shape[-1] - 2
+            w = (wn * a)[:, None]
+            A[..., n + 1, n] = -w**2
+            A[..., n + 1, n + 1] = -2.0 * (zeta_a * b)[:, None] * w
+            B[..., n + 1, 0] = w**2
+    M = _closed_loop_matrices(st, A, B, C)
+    return np.abs(np.linalg.eigvals(M)).max(axis=-1)
+
+
+def _rho_cases(st, sc: dict, rows: np.ndarray, wn: float, zeta_a: float, servo: bool,
+               threads: int, chunk_matrices: int = 24_000) -> np.ndarray:
+    """:func:`_rho` in chunks of cases, on ``threads`` threads (the batched LAPACK calls
+    release the interpreter lock)."""
+    T = st.A.shape[0]
+    per = max(1, chunk_matrices // max(T, 1))
+    chunks = [rows[i:i + per] for i in range(0, rows.size, per)]
+    if not chunks:
+        return np.empty((0, T))
+    if threads <= 1 or len(chunks) == 1:
+        return np.concatenate([_rho(st, sc, c, wn, zeta_a, servo) for c in chunks])
+    with concurrent.futures.ThreadPoolExecutor(threads) as ex:
+        parts = list(ex.map(lambda c: _rho(st, sc, c, wn, zeta_a, servo), chunks))
+    return np.concatenate(parts)
+
+
+# ------------------------------------------------------------------------------------------
+# Result
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ScreenResult:
+    """A linear screen (immutable).
+
+    Attributes
+    ----------
+    spec : CampaignSpec
+        The campaign screened (case i is its run i).
+    columns : tuple of str
+        Factor columns.
+    factors : ndarray (cases, columns)
+        Factor values.
+    stable : ndarray of bool (cases,)
+        Verdict: the loop's growth stays below ``ln(amplitude_ratio)``.
+    growth : ndarray (cases,)
+        Growth exponent g [-] (:func:`growth_exponent`).
+    max_abs_z : ndarray (cases,)
+        Largest closed-loop root modulus over the times judged [-].
+    critical_time_s : ndarray (cases,)
+        Time [s] of that largest modulus.
+    growth_start_s, growth_end_s : ndarray (cases,)
+        The stretch of largest growth [s].
+    refined : ndarray of bool (cases,)
+        Judged on every linearisation time (the pilot and the refined cases; else on the
+        coarse grid).
+    channel : str
+        Channel of the bulk screen ("pitch"); ``channel_check`` compares the other.
+    amplitude_ratio : float
+        Amplification that fails a case [-].
+    times_s : ndarray
+        Linearisation times [s].
+    coarse_times_s : ndarray
+        The coarse sub-grid [s].
+    wall_time_s : float
+        Screen time [s] (linearisation included when made here).
+    timings : dict
+        Wall time of each stage [s].
+    channel_check : dict or None
+        The other channel on the refined cases: ``cases``, ``max_abs_z_difference``,
+        ``verdict_differences``.
+    grid_check : dict or None
+        The coarse rule checked on the pilot's random cases (judged on every time):
+        ``cases``, ``failing``, ``missed`` (failing but not refined by the rule),
+        ``refined``; None without a coarse grid.
+    bending_filter : str
+        Filter name.
+    """
+
+    spec: object = field(repr=False)
+    columns: tuple
+    factors: np.ndarray = field(repr=False)
+    stable: np.ndarray = field(repr=False)
+    growth: np.ndarray = field(repr=False)
+    max_abs_z: np.ndarray = field(repr=False)
+    critical_time_s: np.ndarray = field(repr=False)
+    growth_start_s: np.ndarray = field(repr=False)
+    growth_end_s: np.ndarray = field(repr=False)
+    refined: np.ndarray = field(repr=False)
+    channel: str
+    amplitude_ratio: float
+    times_s: np.ndarray = field(repr=False)
+    coarse_times_s: np.ndarray = field(repr=False)
+    wall_time_s: float
+    timings: dict
+    channel_check: dict | None
+    grid_check: dict | None
+    bending_filter: str
+
+    @property
+    def cases(self) -> int:
+        """Number of cases."""
+        return int(self.stable.size)
+
+    @property
+    def margin(self) -> np.ndarray:
+        """``ln(amplitude_ratio) - growth`` [-]: > 0 stable; near 0 at the boundary."""
+        return math.log(self.amplitude_ratio) - self.growth
+
+    def to_pandas(self):
+        """One row per case: index, factors, status ("ok"/"unstable"), growth,
+        amplification, max_abs_z, critical_time_s, the growth stretch, refined."""
+        import pandas as pd
+
+        d = {"index": np.arange(self.cases)}
+        for j, c in enumerate(self.columns):
+            d[c] = self.factors[:, j]
+        d["status"] = np.where(self.stable, "ok", "unstable")
+        d["growth"] = self.growth
+        d["amplification"] = np.exp(np.minimum(self.growth, 700.0))
+        d["margin"] = self.margin
+        d["max_abs_z"] = self.max_abs_z
+        d["critical_time_s"] = self.critical_time_s
+        d["growth_start_s"] = self.growth_start_s
+        d["growth_end_s"] = self.growth_end_s
+        d["refined"] = self.refined
+        return pd.DataFrame(d)
+
+    def boundary_cases(self, n: int) -> np.ndarray:
+        """Indices of the ``n`` cases nearest the stability boundary (smallest
+        ``|margin|``).
+
+        Parameters
+        ----------
+        n : int
+            Number of cases.
+        """
+        n = min(int(n), self.cases)
+        return np.argsort(np.abs(self.margin), kind="stable")[:n]
+
+
+# ------------------------------------------------------------------------------------------
+# Screen
+# ------------------------------------------------------------------------------------------
+
+
+def _setup(vehicle, bending_filter, linearization):
+    from flexlv.analysis.control_design import flight_loop_elements, vehicle_pitch_controller
+    from flexlv.analysis.linearize import linearize_trajectory
+    from flexlv.model.prepared import as_vehicle
+
+    v = as_vehicle(vehicle)
+    if v.modes is None:
+        raise ScreenInputError(f"{v.name}: the linear screen needs bending modes")
+    bf = v.filter(bending_filter)
+    lin = linearization if linearization is not None else linearize_trajectory(v)
+    el = flight_loop_elements(v.file)
+    times = np.asarray(lin.times, float)
+    gains = np.array([[c.k_att, c.k_int, c.k_rate] for c in
+                      (vehicle_pitch_controller(v.file, bf, float(t)) for t in times)])
+    return v, bf, lin, el, times, gains
+
+
+def run_screen(spec, *, linearization=None, coarse_step_s: float = 40.0,
+               pilot_cases: int = 256, refine_fraction: float = 0.25,
+               amplitude_ratio: float | None = None, threads: int | None = None,
+               channel: str = "pitch", on_stage: Callable[[str], None] | None = None
+               ) -> ScreenResult:
+    """Screen every case of a campaign on the linear flight loop along the trajectory.
+
+    Stages: (1) a *pilot* (the corners of the box and ``pilot_cases`` random cases) is
+    judged on every linearisation time; (2) the *coarse grid* is every ``coarse_step_s``
+    (with the last time) plus the three times of the pilot's largest root modulus (a
+    quarter step apart at least); every
+    other case is judged there; (3) a case with a root on or outside the unit circle on
+    the coarse grid, or a coarse growth above ``refine_fraction`` of the limit, is judged
+    again on every time. The pilot's random cases check the coarse rule:
+    ``grid_check["missed"]`` counts those failing on the full grid that the coarse rule
+    would not have refined.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign (its vehicle, filter, seed, runs and dispersions; only
+        :data:`CARRIED` dispersions).
+    linearization : TrajectoryLinearization, optional
+        Models along the nominal trajectory (default: linearised here, every second).
+    coarse_step_s : float
+        Spacing of the regular part of the coarse grid [s]; 0 judges every case on every
+        time.
+    pilot_cases : int
+        Random cases of the pilot (besides the corners).
+    refine_fraction : float
+        Coarse growth, as a fraction of ``ln(amplitude_ratio)``, above which a case is
+        judged on every time [-].
+    amplitude_ratio : float, optional
+        Amplification that fails a case [-] (default: the nonlinear judge's
+        ``OutcomeCriteria.amplitude_ratio`` over :data:`SEED_LEVEL`, 10 / 0.1 = 100).
+    threads : int, optional
+        Threads of the batched eigenvalue calls (default: the cores this process may use).
+    channel : str
+        Channel of the bulk screen ("pitch" or "yaw"); the other one is checked on the
+        cases nearest the boundary.
+    on_stage : callable, optional
+        Called with the name of each stage as it starts (progress).
+
+    Returns
+    -------
+    ScreenResult
+    """
+    from flexlv.analysis.campaign import campaign_vehicle
+    from flexlv.flight.outcome import OutcomeCriteria
+
+    start = time.perf_counter()
+    timings: dict[str, float] = {}
+
+    def stage(name: str) -> None:
+        timings[name] = time.perf_counter()
+        if on_stage:
+            on_stage(name)
+
+    stage("linearize")
+    v = campaign_vehicle(spec)
+    v, bf, lin, el, times, gains = _setup(v, spec.bending_filter, linearization)
+    if not el.discrete:
+        raise ScreenInputError("the linear screen closes the discrete flight loop")
+    if channel not in ("pitch", "yaw"):
+        raise ScreenInputError(f"channel {channel!r}: pitch or yaw")
+    ratio = (OutcomeCriteria().amplitude_ratio / SEED_LEVEL if amplitude_ratio is None
+             else float(amplitude_ratio))
+    limit = math.log(ratio)
+    threads = threads or max(1, len(os.sched_getaffinity(0)))
+    numbers = mode_numbers_from_planes(lin.planes)
+    n_pp = max(numbers, default=0)
+    n_eng = int(v.params.engine_lambda.shape[0])
+    stage("draw")
+    columns, values = draw_cases(spec, n_pp, n_eng)
+    sc = _scales(spec, columns, values, numbers, n_pp, n_eng)
+    st = _stack(getattr(lin, channel), el, gains, bf)
+    servo = bool(el.actuator_wn_rad_s)
+    if servo and getattr(lin.pitch[0], "E", None) is not None and (
+            np.any(sc["act_w"] != 1) or np.any(sc["act_z"] != 1)):
+        raise ScreenInputError("actuator dispersions with tail-wags-dog coupling are not "
+                               "carried by the linear screen")
+    wn, za = float(el.actuator_wn_rad_s or 0.0), float(el.actuator_zeta or 0.0)
+    dt = float(el.sample_time_s)
+    level = np.zeros(times.size)
+    n = values.shape[0]
+    T = times.size
+    g = np.zeros(n)
+    t0 = np.full(n, times[0])
+    t1 = np.full(n, times[0])
+    max_z = np.zeros(n)
+    t_crit = np.full(n, times[-1])
+    full = np.zeros(n, bool)
+
+    def judge_full(rows: np.ndarray) -> np.ndarray:
+        rho = _rho_cases(st, sc, rows, wn, za, servo, threads)
+        gg, a, b = growth_exponent(times, rho, dt, level)
+        k = np.argmax(rho, axis=1)
+        g[rows], t0[rows], t1[rows] = gg, a, b
+        max_z[rows] = rho[np.arange(rows.size), k]
+        t_crit[rows] = times[k]
+        full[rows] = True
+        return rho
+
+    stage("pilot")
+    n_corner = corner_count(spec, n_pp, n_eng)
+    coarse = coarse_step_s > 0.0 and T > 1
+    if coarse:
+        rng = np.random.default_rng(np.random.SeedSequence([int(spec.seed), SCREEN_STREAM, 1]))
+        rest = np.arange(n_corner, n)
+        rand = np.sort(rng.choice(rest, size=min(int(pilot_cases), rest.size), replace=False))
+        pilot = np.r_[np.arange(n_corner), rand].astype(int)
+        rho_p = judge_full(pilot)
+        step = max(1, int(round(coarse_step_s / max(float(np.median(np.diff(times))), 1e-9))))
+        regular = np.arange(T - 1, -1, -step)[::-1]
+        # the pilot's three hottest times, apart from each other and from the grid by a
+        # quarter of the step at least (neighbouring frozen-time models are alike)
+        chosen = list(regular)
+        for k in np.argsort(rho_p.max(axis=0), kind="stable")[::-1]:
+            if len(chosen) >= regular.size + 3:
+                break
+            if min(abs(int(k) - c) for c in chosen) >= max(1, step // 4):
+                chosen.append(int(k))
+        ci = np.unique(np.r_[chosen, T - 1]).astype(int)
+        # the check of the coarse rule on the pilot's random cases
+        rr = np.searchsorted(pilot, rand)
+        gc, _, _ = growth_exponent(times[ci], rho_p[rr][:, ci], dt, level[ci])
+        flagged = (rho_p[rr][:, ci].max(axis=1) >= 1.0) | (gc >= refine_fraction * limit)
+        failing = g[rand] >= limit
+        grid_check = {"cases": int(rand.size), "failing": int(failing.sum()),
+                      "missed": int(np.sum(failing & ~flagged)),
+                      "refined": int(flagged.sum())}
+        stage("coarse")
+        others = np.setdiff1d(np.arange(n), pilot)
+        rho_c = _rho_cases(_sub(st, ci), sc, others, wn, za, servo, threads)
+        gc, a, b = growth_exponent(times[ci], rho_c, dt, level[ci])
+        k = np.argmax(rho_c, axis=1)
+        g[others], t0[others], t1[others] = gc, a, b
+        max_z[others] = rho_c[np.arange(others.size), k]
+        t_crit[others] = times[ci][k]
+        refine = others[(max_z[others] >= 1.0) | (gc >= refine_fraction * limit)]
+        stage("refine")
+        if refine.size:
+            judge_full(refine)
+    else:
+        ci = np.arange(T)
+        grid_check = None
+        stage("full")
+        judge_full(np.arange(n))
+    check = None
+    if n and T:
+        stage("channel check")
+        near = np.flatnonzero(full)
+        sample = near[np.argsort(np.abs(limit - g[near]), kind="stable")[:64]]
+        other = "yaw" if channel == "pitch" else "pitch"
+        st_o = _stack(getattr(lin, other), el, gains, bf)
+        rho_o = _rho_cases(st_o, sc, sample, wn, za, servo, threads)
+        go, _, _ = growth_exponent(times, rho_o, dt, level)
+        check = {"channel": other, "cases": int(sample.size),
+                 "max_abs_z_difference": float(np.max(np.abs(rho_o.max(axis=1)
+                                                              - max_z[sample]))),
+                 "verdict_differences": int(np.sum((go < limit) != (g[sample] < limit)))}
+    stage("done")
+    names = list(timings)
+    tim = {k: timings[names[i + 1]] - timings[k] for i, k in enumerate(names[:-1])}
+    return ScreenResult(
+        spec=spec, columns=tuple(columns), factors=values, stable=g < limit, growth=g,
+        max_abs_z=max_z, critical_time_s=t_crit, growth_start_s=t0, growth_end_s=t1,
+        refined=full, channel=channel, amplitude_ratio=ratio, times_s=times,
+        coarse_times_s=times[ci], wall_time_s=time.perf_counter() - start, timings=tim,
+        channel_check=check, grid_check=grid_check, bending_filter=bf.name)
+
+
+def screen_threshold(vehicle, bending_filter, *, linearization=None, random_cases: int = 16,
+                     seed: int = 0, lower: float = 0.0, upper: float = 0.6,
+                     tolerance: float = 0.0025, amplitude_ratio: float | None = None,
+                     threads: int | None = None) -> dict:
+    """Robustness threshold on the screen: bisection on the spread X of the paper's box
+    (modal frequencies and shapes at +-X), a level stable when its corners and
+    ``random_cases`` random cases all pass the screen's verdict (the definition of
+    :func:`flexlv.analysis.campaign.robustness_threshold`, judged on the linear loop).
+
+    Parameters
+    ----------
+    vehicle : Vehicle or str
+        Prepared vehicle, or a name or path.
+    bending_filter : BendingFilter or str
+        The filter.
+    linearization : TrajectoryLinearization, optional
+        Models along the trajectory (default: linearised here).
+    random_cases : int
+        Random cases per level beside the corners.
+    seed : int
+        Seed of the levels' campaigns.
+    lower, upper : float
+        Bisection bracket on the spread [-]; ``upper`` tried first.
+    tolerance : float
+        Bracket width at which the bisection stops [-].
+    amplitude_ratio : float, optional
+        Amplification that fails a case [-] (default 100, as :func:`run_screen`).
+    threads : int, optional
+        Threads of the eigenvalue calls.
+
+    Returns
+    -------
+    dict
+        ``threshold_fraction``, ``first_unstable_fraction`` (None if ``upper`` is stable),
+        ``levels`` (``spread``, ``cases``, ``stable``, ``max_growth``), ``critical_time_s``
+        (largest-growth stretch end at the first unstable level), ``cases_per_level``.
+    """
+    from flexlv.analysis.campaign import CampaignSpec, paper_dispersions, register_vehicle
+    from flexlv.model.prepared import as_vehicle
+
+    v = as_vehicle(vehicle)
+    register_vehicle(v)
+    bf = v.filter(bending_filter)
+    if linearization is None:
+        from flexlv.analysis.linearize import linearize_trajectory
+
+        linearization = linearize_trajectory(v)
+    n_pp = max(mode_numbers_from_planes(linearization.planes), default=0)
+    runs = 2 ** (2 * n_pp) + int(random_cases)
+    levels: list[dict] = []
+    worst: dict[float, ScreenResult] = {}
+
+    def level(x: float) -> bool:
+        spec = CampaignSpec(vehicle=v, bending_filter=bf, runs=runs, seed=seed,
+                            dispersions=paper_dispersions(x))
+        # the corners on every time, the random cases on the coarse grid (refined when
+        # near the limit, as in a screen)
+        res = run_screen(spec, linearization=linearization, pilot_cases=0,
+                         amplitude_ratio=amplitude_ratio, threads=threads)
+        worst[x] = res
+        ok = bool(res.stable.all())
+        levels.append({"spread": float(x), "cases": runs, "stable": int(res.stable.sum()),
+                       "max_growth": float(res.growth.max())})
+        return ok
+
+    lo, hi = float(lower), float(upper)
+    if not level(lo):
+        hi = lo
+    elif level(hi):
+        lo, hi = hi, float("nan")
+    else:
+        while hi - lo > tolerance:
+            mid = round(0.5 * (lo + hi), 8)
+            if level(mid):
+                lo = mid
+            else:
+                hi = mid
+    crit = None
+    if hi in worst:
+        r = worst[hi]
+        k = int(np.argmax(r.growth))
+        crit = {"time_s": float(r.critical_time_s[k]),
+                "growth_stretch_s": [float(r.growth_start_s[k]), float(r.growth_end_s[k])],
+                "case": {c: float(r.factors[k, j]) for j, c in enumerate(r.columns)}}
+    return {"threshold_fraction": lo,
+            "first_unstable_fraction": None if not np.isfinite(hi) else hi,
+            "cases_per_level": runs, "tolerance": tolerance, "levels": levels,
+            "critical": crit}
+
+
+def fly_case(payload: dict, index: int) -> dict:
+    """Fly one screened case nonlinearly (the campaign's flight and judge, with the
+    screen's factor values): the run function of :func:`confirm` for the executor.
+
+    Parameters
+    ----------
+    payload : dict
+        ``spec`` (:meth:`CampaignSpec.to_dict`), ``columns`` (factor columns) and
+        ``cases`` (case index as a string -> factor values, in column order).
+    index : int
+        Case index.
+
+    Returns
+    -------
+    dict
+        ``index``, ``status``, ``cause`` and ``onset_s`` of the flight's outcome.
+    """
+    from flexlv.analysis.campaign import _fly, _setup_of, dispersion_factors
+    from flexlv.flight.outcome import classify_flight
+
+    setup = _setup_of(payload["spec"])
+    by_column = {f.column: f for d in setup.spec.dispersions
+                 for f in dispersion_factors(d, setup.n_modes_per_plane, setup.n_engines)}
+    values = payload["cases"][str(int(index))]
+    factors = {by_column[c]: float(x) for c, x in zip(payload["columns"], values, strict=True)}
+    fl = _fly(setup, factors)
+    out = classify_flight(fl.times, fl.states, fl.params, setup.options.outcome, fl.status,
+                          setup.reference_modal_amplitude).to_dict()
+    return {"index": int(index), "status": out["status"], "cause": out.get("cause", ""),
+            "onset_s": out.get("onset_s")}
+
+
+def confirm(result: ScreenResult, *, boundary: int = 16, random: int = 8, seed: int = 0,
+            workers: int = 1) -> dict:
+    """Fly the cases nearest the boundary and a random sample nonlinearly (the campaign's
+    flight and outcome judge, with each case's factor values) and compare the verdicts.
+
+    Parameters
+    ----------
+    result : ScreenResult
+        The screen.
+    boundary : int
+        Cases nearest the boundary flown.
+    random : int
+        Further random cases flown.
+    seed : int
+        Seed of the random pick.
+    workers : int
+        Local worker processes.
+
+    Returns
+    -------
+    dict
+        ``flown``, ``agreed``, ``agreement`` (fraction), ``boundary_flown``,
+        ``boundary_agreed``, ``cases`` (per flown case: ``index``, ``kind``, ``screen``,
+        ``flight``, ``cause``, ``margin``, ``amplification``, ``agree``),
+        ``disagreements`` (the indices).
+    """
+    from flexlv.analysis.campaign import register_vehicle, warm_up
+    from flexlv.analysis.execution import execute
+    from flexlv.model.prepared import Vehicle
+
+    b = [int(i) for i in result.boundary_cases(boundary)]
+    rest = np.setdiff1d(np.arange(result.cases), b)
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), SCREEN_STREAM, 2]))
+    r = [int(i) for i in rng.choice(rest, size=min(int(random), rest.size), replace=False)]
+    kinds = {i: "boundary" for i in b} | {i: "random" for i in r}
+    indices = sorted(kinds)
+    spec = result.spec
+    if isinstance(spec.vehicle, Vehicle):
+        register_vehicle(spec.vehicle)
+    payload = {"spec": spec.to_dict(), "columns": list(result.columns),
+               "cases": {str(i): [float(x) for x in result.factors[i]] for i in indices}}
+    flown: dict[int, dict] = {}
+    if indices:
+        execute(fly_case, payload, indices, workers=min(int(workers), len(indices)),
+                on_result=lambda rec: flown.__setitem__(rec["index"], rec),
+                initializer=warm_up if workers > 1 else None)
+    cases = []
+    for i in indices:
+        rec = flown.get(i)
+        if rec is None:
+            continue
+        screen_ok = bool(result.stable[i])
+        flight_ok = rec["status"] == "ok"
+        cases.append({"index": i, "kind": kinds[i],
+                      "screen": "ok" if screen_ok else "unstable",
+                      "flight": rec["status"], "cause": rec.get("cause", ""),
+                      "margin": float(result.margin[i]),
+                      "amplification": float(np.exp(min(result.growth[i], 700.0))),
+                      "factors": {c: float(result.factors[i, j])
+                                  for j, c in enumerate(result.columns)},
+                      "agree": screen_ok == flight_ok})
+    bcases = [c for c in cases if c["kind"] == "boundary"]
+    agreed = sum(c["agree"] for c in cases)
+    return {"flown": len(cases), "agreed": agreed,
+            "agreement": agreed / len(cases) if cases else None,
+            "boundary_flown": len(bcases), "boundary_agreed": sum(c["agree"] for c in bcases),
+            "cases": cases, "disagreements": [c["index"] for c in cases if not c["agree"]]}
