@@ -13,7 +13,7 @@ from flexlv.campaigns.sensitivity import failure_sensitivity, metric_sensitivity
 from flexlv.campaigns.statistics import DEFAULT_PERCENTILES, bootstrap_percentiles
 from flexlv.campaigns.statistics import stable_fraction_record as _sf
 
-__all__ = ["screen_figures", "screen_html", "screen_summary"]
+__all__ = ["explain_disagreement", "screen_figures", "screen_html", "screen_summary"]
 
 
 def _fin(x):
@@ -55,7 +55,16 @@ def screen_summary(result, *, threshold: dict | None = None, confirmation: dict 
     stats = _sf(k, n, confidence)
     failed = ~result.stable
     fail = failure_sensitivity(result.factors, failed, result.columns)
-    driving = fail[0]["factor"] if failed.any() and not failed.all() else None
+    metrics = {"growth": result.growth, "max_abs_z": result.max_abs_z}
+    by_metric = metric_sensitivity(result.factors, metrics, result.columns)
+    if failed.any() and not failed.all():
+        driving, basis = fail[0]["factor"], "failure"
+    elif np.ptp(result.growth) > 0.0:
+        # no case fails: the factor that brings the cases nearest failure (the largest
+        # rank correlation with the growth exponent)
+        driving, basis = by_metric["growth"][0]["factor"], "growth"
+    else:
+        driving, basis = None, None
     order = np.argsort(-result.growth, kind="stable")[:worst]
     worst_cases = [{"index": int(i),
                     **{c: float(result.factors[i, j]) for j, c in enumerate(result.columns)},
@@ -74,8 +83,9 @@ def screen_summary(result, *, threshold: dict | None = None, confirmation: dict 
     if confirmation is not None:
         conf = {key: confirmation[key] for key in ("flown", "agreed", "agreement",
                                                     "boundary_flown", "boundary_agreed",
-                                                    "disagreements", "cases")}
-    metrics = {"growth": result.growth, "max_abs_z": result.max_abs_z}
+                                                    "disagreements")}
+        conf["cases"] = [dict(c, explanation=explain_disagreement(c, result.amplitude_ratio))
+                         if not c["agree"] else c for c in confirmation["cases"]]
     return {
         "cases": n, "stable": k, "stable_fraction": stats["stable_fraction"],
         "stable_fraction_ci": stats["stable_fraction_ci"], "confidence": stats["confidence"],
@@ -87,9 +97,9 @@ def screen_summary(result, *, threshold: dict | None = None, confirmation: dict 
         "worst_cases": worst_cases,
         "confirmation": conf,
         "sensitivity": {"failure": fail, "driving_factor": driving,
-                        "metrics": metric_sensitivity(result.factors, metrics,
-                                                      result.columns)},
-        "percentiles": {m: bootstrap_percentiles(v, DEFAULT_PERCENTILES, confidence)
+                        "driving_factor_basis": basis, "metrics": by_metric},
+        "percentiles": {m: bootstrap_percentiles(v, DEFAULT_PERCENTILES, confidence,
+                                                 resamples=200, seed=int(result.spec.seed))
                         for m, v in metrics.items()},
         "definition": {
             "verdict": "fails when the loop's largest growth over any stretch of the flight, "
@@ -104,6 +114,43 @@ def screen_summary(result, *, threshold: dict | None = None, confirmation: dict 
         "timings_s": {kk: float(v) for kk, v in result.timings.items()},
         "wall_time_s": float(result.wall_time_s if wall_time_s is None else wall_time_s),
     }
+
+
+def explain_disagreement(case: dict, limit: float) -> str:
+    """Why a confirmation flight and the screen disagree, from the flight's measured
+    oscillation: the screen assumes an unstable mode starts at ``SEED_LEVEL`` of the
+    nominal flight's reference amplitude; the flight's own start level is its amplitude
+    ratio over the predicted amplification.
+
+    Parameters
+    ----------
+    case : dict
+        A ``confirmation.cases`` entry of :func:`flexlv.linear.screen.confirm`.
+    limit : float
+        The screen's amplification limit [-].
+
+    Returns
+    -------
+    str
+        One sentence.
+    """
+    from flexlv.flight.outcome import OutcomeCriteria
+    from flexlv.linear.screen import SEED_LEVEL
+
+    amp = float(case["amplification"])
+    ratio = case.get("flight_amplitude_ratio")
+    t0, t1 = case.get("growth_stretch_s", [float("nan")] * 2)
+    judge = OutcomeCriteria().amplitude_ratio
+    if ratio is None or not np.isfinite(ratio) or amp <= 1.0:
+        return (f"predicted amplification {amp:.3g} against the limit {limit:.3g}: the "
+                f"flight is {case['flight']} ({case['cause']}); no growth to compare with")
+    seed = ratio / amp
+    return (f"predicted amplification {amp:.3g} over {t0:g}-{t1:g} s against the limit "
+            f"{limit:.3g}; the flight's oscillation reached {ratio:.3g} x the nominal "
+            f"({case['flight']}), i.e. it started at {seed:.2g} of the reference where the "
+            f"screen assumes {SEED_LEVEL:g}: for this case the judge's {judge:g} x is an "
+            f"amplification of {judge / seed:.3g}, so a case this near the boundary is "
+            "decided by the start level, which the linear models do not give")
 
 
 def screen_html(summary: dict) -> str:
@@ -131,7 +178,9 @@ def screen_html(summary: dict) -> str:
         rows.append(row("threshold (bisection on the screen)",
                         f"+-{100 * summary['threshold_fraction']:.2f} %"))
     drv = summary["sensitivity"]["driving_factor"]
-    rows.append(row("factor driving failure", drv or "none (no case fails)"))
+    basis = summary["sensitivity"].get("driving_factor_basis")
+    rows.append(row("factor driving failure", "none" if drv is None else (
+        drv if basis == "failure" else f"{drv} (no case fails: nearest to failing)")))
     if summary["critical_times_s"]:
         rows.append(row("critical times [s]", ", ".join(
             f"{t['time_s']:g} ({t['cases']})" for t in summary["critical_times_s"][:5])))
@@ -148,7 +197,8 @@ def screen_html(summary: dict) -> str:
         items = "".join(
             f"<li>case {d['index']}: screen {html.escape(d['screen'])}, flight "
             f"{html.escape(d['flight'])} ({html.escape(str(d['cause']))}), margin "
-            f"{d['margin']:+.3f}</li>" for d in conf["cases"] if not d["agree"])
+            f"{d['margin']:+.3f}: {html.escape(d.get('explanation', ''))}</li>"
+            for d in conf["cases"] if not d["agree"])
         out += ("<p class='flexlv-warning'>Confirmation flights that disagree with the "
                 f"screen:</p><ul>{items}</ul>")
     return out

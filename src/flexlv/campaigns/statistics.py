@@ -154,8 +154,14 @@ def bootstrap_percentiles(values: Sequence[float], percentiles: Iterable[float] 
     if x.size == 0:
         return [{"percentile": p, "value": None, "ci": None, "n": 0} for p in ps]
     rng = np.random.default_rng(seed)
-    idx = rng.integers(0, x.size, size=(int(resamples), x.size))
-    boot = np.percentile(x[idx], ps, axis=1)  # (p, resamples)
+    # resamples in chunks of at most about 4 million values (memory)
+    per = max(1, 4_000_000 // x.size)
+    parts = []
+    for start in range(0, int(resamples), per):
+        m = min(per, int(resamples) - start)
+        idx = rng.integers(0, x.size, size=(m, x.size))
+        parts.append(np.percentile(x[idx], ps, axis=1).reshape(len(ps), m))
+    boot = np.concatenate(parts, axis=1)  # (p, resamples)
     q = np.percentile(x, ps)
     lo = np.quantile(boot, (1.0 - C) / 2.0, axis=1)
     hi = np.quantile(boot, (1.0 + C) / 2.0, axis=1)

@@ -37,9 +37,9 @@ def screen(
         help="Confidence level of the intervals and of the runs-needed figures.")] = 0.95,
     confirm_boundary: Annotated[int, typer.Option(
         "--confirm-boundary", min=0, help="Cases nearest the boundary flown nonlinearly.")
-    ] = 16,
+    ] = 12,
     confirm_random: Annotated[int, typer.Option(
-        "--confirm-random", min=0, help="Random cases flown nonlinearly.")] = 8,
+        "--confirm-random", min=0, help="Random cases flown nonlinearly.")] = 4,
     threshold: Annotated[bool, typer.Option(
         "--threshold/--no-threshold", help="Bisect the robustness threshold on the screen.")
     ] = True,
@@ -94,24 +94,36 @@ def screen(
     n = _worker_count(workers)
     from flexlv.analysis.linearize import linearize_trajectory
 
+    stages: dict[str, float] = {"prepare": time.perf_counter() - start}
+
+    def lap(name: str, t0: float) -> float:
+        t = time.perf_counter()
+        stages[name] = t - t0
+        return t
+
     err_console.print("linearising along the trajectory ...", highlight=False)
+    t0 = time.perf_counter()
     lin = linearize_trajectory(v)
+    t0 = lap("linearize", t0)
     try:
         err_console.print(f"screening {spec.runs} cases ...", highlight=False)
         result = run_screen(spec, linearization=lin, threads=n)
     except ScreenInputError as exc:
         _fail(f"{'--campaign ' + str(campaign) if campaign else 'screen'}: {exc}")
+    t0 = lap("screen", t0)
     th = None
     if threshold:
         err_console.print("bisecting the threshold on the screen ...", highlight=False)
         th = screen_threshold(v, spec.bending_filter, linearization=lin, seed=spec.seed,
                               threads=n)
+    t0 = lap("threshold", t0)
     conf = None
     if confirm_boundary + confirm_random:
         err_console.print(f"flying {confirm_boundary + confirm_random} confirmation cases ...",
                           highlight=False)
         conf = confirm(result, boundary=confirm_boundary, random=confirm_random,
                        seed=spec.seed, workers=n)
+    t0 = lap("confirmation", t0)
     from flexlv.campaigns.screen_report import screen_figures, screen_summary
     from flexlv.plots.flight import save_figure
 
@@ -122,6 +134,8 @@ def screen(
         df.to_parquet(out / "cases.parquet", index=False)
         for name, fig in screen_figures(df, summary).items():
             save_figure(fig, str(out / f"screen_{name}.png"))
+        lap("write", t0)
+        summary["job_timings_s"] = stages
         summary["wall_time_s"] = time.perf_counter() - start
         (out / "screen.json").write_text(json_text(summary))
     if conf and conf["disagreements"]:

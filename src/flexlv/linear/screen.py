@@ -438,7 +438,7 @@ def run_screen(spec, *, linearization=None, coarse_step_s: float = 40.0,
 
     Stages: (1) a *pilot* (the corners of the box and ``pilot_cases`` random cases) is
     judged on every linearisation time; (2) the *coarse grid* is every ``coarse_step_s``
-    (with the last time) plus the three times of the pilot's largest root modulus (a
+    (with the last time) plus the two times of the pilot's largest root modulus (a
     quarter step apart at least); every
     other case is judged there; (3) a case with a root on or outside the unit circle on
     the coarse grid, or a coarse growth above ``refine_fraction`` of the limit, is judged
@@ -543,11 +543,11 @@ def run_screen(spec, *, linearization=None, coarse_step_s: float = 40.0,
         rho_p = judge_full(pilot)
         step = max(1, int(round(coarse_step_s / max(float(np.median(np.diff(times))), 1e-9))))
         regular = np.arange(T - 1, -1, -step)[::-1]
-        # the pilot's three hottest times, apart from each other and from the grid by a
+        # the pilot's two hottest times, apart from each other and from the grid by a
         # quarter of the step at least (neighbouring frozen-time models are alike)
         chosen = list(regular)
         for k in np.argsort(rho_p.max(axis=0), kind="stable")[::-1]:
-            if len(chosen) >= regular.size + 3:
+            if len(chosen) >= regular.size + 2:
                 break
             if min(abs(int(k) - c) for c in chosen) >= max(1, step // 4):
                 chosen.append(int(k))
@@ -719,8 +719,11 @@ def fly_case(payload: dict, index: int) -> dict:
     fl = _fly(setup, factors)
     out = classify_flight(fl.times, fl.states, fl.params, setup.options.outcome, fl.status,
                           setup.reference_modal_amplitude).to_dict()
+    ref = float(setup.reference_modal_amplitude)
     return {"index": int(index), "status": out["status"], "cause": out.get("cause", ""),
-            "onset_s": out.get("onset_s")}
+            "onset_s": out.get("onset_s"),
+            "amplitude_ratio": (out["oscillation_amplitude"] / ref if ref > 0.0
+                                else float("nan"))}
 
 
 def confirm(result: ScreenResult, *, boundary: int = 16, random: int = 8, seed: int = 0,
@@ -779,6 +782,9 @@ def confirm(result: ScreenResult, *, boundary: int = 16, random: int = 8, seed: 
         cases.append({"index": i, "kind": kinds[i],
                       "screen": "ok" if screen_ok else "unstable",
                       "flight": rec["status"], "cause": rec.get("cause", ""),
+                      "flight_amplitude_ratio": rec.get("amplitude_ratio"),
+                      "growth_stretch_s": [float(result.growth_start_s[i]),
+                                           float(result.growth_end_s[i])],
                       "margin": float(result.margin[i]),
                       "amplification": float(np.exp(min(result.growth[i], 700.0))),
                       "factors": {c: float(result.factors[i, j])

@@ -1,0 +1,151 @@
+"""Campaign statistics and sensitivity (flexlv.campaigns): exact binomial intervals, runs
+needed, bootstrap percentiles, the factor that drives failure.
+
+References: Clopper and Pearson (1934) via scipy's ``binomtest(k, n).proportion_ci(
+method="exact")`` (the reference a reviewer checks against, issue 20); the zero-failure
+success-run formula ``n = ln(1 - C) / ln(R)`` (0.997 at 90 %: 767 runs, issue 20); the
+percentile bootstrap (Efron and Tibshirani 1993, ch. 13). No flights: the campaigns are
+constructed records (tests/campaign_fakes.py style).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import binom, binomtest
+
+from flexlv.analysis.campaign import CampaignResult, CampaignSpec
+from flexlv.campaigns.sensitivity import failure_sensitivity, sensitivity_record
+from flexlv.campaigns.statistics import (
+    bootstrap_percentiles,
+    clopper_pearson,
+    runs_needed,
+    stable_fraction_record,
+)
+from flexlv.core.outputs import METRIC_NAMES
+
+
+@pytest.mark.parametrize(("k", "n"), [(0, 1), (0, 30), (30, 30), (17, 40), (997, 1000),
+                                      (99_998, 100_000)])
+@pytest.mark.parametrize("confidence", [0.9, 0.95, 0.99])
+def test_clopper_pearson_is_scipys_exact_interval(k, n, confidence) -> None:
+    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="exact")
+    assert clopper_pearson(k, n, confidence) == (ci.low, ci.high)
+    lo, hi = clopper_pearson(k, n, confidence)
+    assert lo <= k / n <= hi
+    # the defining tail equations of the exact interval (alpha/2 in each tail)
+    a = 1.0 - confidence
+    if k > 0:
+        assert binom.sf(k - 1, n, lo) == pytest.approx(a / 2, rel=1e-6)
+    if k < n:
+        assert binom.cdf(k, n, hi) == pytest.approx(a / 2, rel=1e-6)
+
+
+def test_runs_needed_zero_failures_is_the_success_run_formula() -> None:
+    assert runs_needed(0.997, 0.90) == 767  # issue 20's figure
+    for R, C in [(0.9, 0.9), (0.99, 0.95), (0.999, 0.99), (0.95, 0.5)]:
+        assert runs_needed(R, C) == math.ceil(math.log(1 - C) / math.log(R))
+
+
+@pytest.mark.parametrize(("R", "C", "k"), [(0.997, 0.9, 1), (0.99, 0.95, 3), (0.9, 0.95, 2)])
+def test_runs_needed_with_failures_is_the_smallest_binomial_demonstration(R, C, k) -> None:
+    n = runs_needed(R, C, k)
+    assert binom.cdf(k, n, 1 - R) <= 1 - C < binom.cdf(k, n - 1, 1 - R)
+    assert n > runs_needed(R, C, k - 1)
+
+
+def test_bad_statistics_input_is_refused() -> None:
+    for bad in (0.0, 1.0, 1.5):
+        with pytest.raises(ValueError, match="confidence"):
+            clopper_pearson(1, 2, bad)
+        with pytest.raises(ValueError, match="reliability"):
+            runs_needed(bad, 0.9)
+    with pytest.raises(ValueError, match="k <= n"):
+        clopper_pearson(3, 2)
+
+
+def test_bootstrap_percentiles_bracket_the_sample_percentile_and_shrink_with_n() -> None:
+    rng = np.random.default_rng(3)
+    widths = []
+    for n in (200, 5000):
+        x = rng.normal(size=n)
+        rec = bootstrap_percentiles(x, (1, 50, 99), 0.95, resamples=400, seed=1)
+        for r in rec:
+            assert r["value"] == pytest.approx(np.percentile(x, r["percentile"]), abs=0)
+            assert r["ci"][0] <= r["value"] <= r["ci"][1]
+        widths.append(rec[1]["ci"][1] - rec[1]["ci"][0])
+        # the median of N(0,1): its standard error is sqrt(pi/2)/sqrt(n), the 95 % interval
+        # about 3.9 standard errors wide; the bootstrap's within a factor 2
+        se = math.sqrt(math.pi / 2) / math.sqrt(n)
+        assert 0.5 * 3.92 * se < widths[-1] < 2.0 * 3.92 * se
+    assert widths[1] < widths[0]
+    assert bootstrap_percentiles([np.nan], (50,))[0]["value"] is None
+
+
+def _constructed_records(n: int = 400, two_sided: bool = False) -> list[dict]:
+    """Runs whose failure depends on factor b only (b > 0.6, or |b| > 0.8), whose metric
+    max_gimbal_deg depends on c only; a and d are noise."""
+    rng = np.random.default_rng(11)
+    recs = []
+    for i in range(n):
+        a, b, c, d = rng.uniform(-1, 1, 4)
+        fail = abs(b) > 0.8 if two_sided else b > 0.6
+        rec = {"index": i, "seed": i, "fa_rel": a, "fb_rel": b, "fc_rel": c, "fd_rel": d,
+               "status": "diverged" if fail else "ok", "cause": "", "t_end_s": 165.0,
+               "substeps": 2}
+        rec.update({m: float(rng.normal()) for m in METRIC_NAMES})
+        rec["max_gimbal_deg"] = 3.0 * c + 0.1 * float(rng.normal())
+        recs.append(rec)
+    return recs
+
+
+@pytest.mark.parametrize("two_sided", [False, True])
+def test_sensitivity_ranks_the_only_factor_that_matters_first(two_sided) -> None:
+    recs = _constructed_records(two_sided=two_sided)
+    cols = ["fa_rel", "fb_rel", "fc_rel", "fd_rel"]
+    sens = sensitivity_record(recs, cols, METRIC_NAMES)
+    assert sens["driving_factor"] == "fb_rel"
+    first, second = sens["failure"][:2]
+    assert first["factor"] == "fb_rel" and first["rank"] == 1
+    # one threshold on b separates the classes exactly: KS distance 1; failing at both
+    # ends (|b| > 0.8), at b = -0.8 half the failing runs lie below and no passing run:
+    # 0.5 (sampling: 0.4..0.7); noise factors far below (n = 400: the 99.9 % KS critical
+    # value for these class sizes is below 0.3)
+    if two_sided:
+        assert 0.4 < first["ks_distance"] < 0.7
+    else:
+        assert first["ks_distance"] == pytest.approx(1.0)
+    assert second["ks_distance"] < 0.3
+    if not two_sided:
+        assert first["spearman"] > 0.5  # larger b fails
+    assert sens["metrics"]["max_gimbal_deg"][0]["factor"] == "fc_rel"
+
+
+def test_every_campaign_summary_carries_the_exact_interval_and_the_sensitivity() -> None:
+    recs = _constructed_records()
+    res = CampaignResult(spec=CampaignSpec(runs=len(recs)), records=tuple(recs))
+    k = sum(r["status"] == "ok" for r in recs)
+    for conf in (0.95, 0.9):
+        s = res.summary(confidence=conf)
+        ci = binomtest(k, len(recs)).proportion_ci(confidence_level=conf, method="exact")
+        assert s["stable_fraction_ci"] == [ci.low, ci.high]
+        assert s["confidence"] == conf
+        assert s["sensitivity"]["driving_factor"] == "fb_rel"
+        assert [p["percentile"] for p in s["percentiles"]["max_gimbal_deg"]] == [1, 50, 99]
+        assert s["runs_needed"][0]["zero_failures"] == runs_needed(0.9, conf)
+    # no failure: no driving factor; the interval's upper end is 1
+    ok = [dict(r, status="ok") for r in recs]
+    s = CampaignResult(spec=CampaignSpec(runs=len(ok)), records=tuple(ok)).summary()
+    assert s["sensitivity"]["driving_factor"] is None and s["stable_fraction_ci"][1] == 1.0
+
+
+def test_stable_fraction_record_of_an_empty_campaign() -> None:
+    assert stable_fraction_record(0, 0)["stable_fraction_ci"] is None
+
+
+def test_failure_sensitivity_of_constant_factor_is_zero() -> None:
+    X = np.column_stack([np.ones(50), np.linspace(0, 1, 50)])
+    r = failure_sensitivity(X, np.linspace(0, 1, 50) > 0.5, ["const", "x"])
+    assert r[0]["factor"] == "x" and r[1]["ks_distance"] == 0.0
