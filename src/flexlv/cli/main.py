@@ -624,6 +624,12 @@ def montecarlo(
     envelope_runs: Annotated[int, typer.Option(
         "--envelope-runs", min=0, help="Stable runs re-flown for the error-envelope plot.")
     ] = 50,
+    confidence: Annotated[float, typer.Option(
+        "--confidence", min=0.5, max=0.999999, help="Confidence level of summary.json's "
+        "stable-fraction interval, runs-needed figures and percentile intervals.")] = 0.95,
+    keep_histories: Annotated[bool, typer.Option(
+        "--keep-histories", help="Keep every run's time histories in --out/histories "
+        "(one Parquet file per run: run x time x channel).")] = False,
     as_json: JsonOpt = False,
     strict: StrictOpt = False,
 ) -> None:
@@ -684,7 +690,9 @@ def montecarlo(
             with _cluster_client(scheduler, tls_ca, tls_cert, tls_key) as cluster:
                 result = run_campaign(spec, store, workers=n_workers, scheduler=cluster,
                                       resume=resume, on_record=tick,
-                                      input_files=extra_inputs)
+                                      input_files=extra_inputs,
+                                      keep_histories=(out / "histories" if keep_histories
+                                                      else None))
         except KeyboardInterrupt:
             err_console.print(f"interrupted: the finished runs are in {escape(str(store))}; "
                               "continue with --resume", highlight=False)
@@ -693,7 +701,7 @@ def montecarlo(
             _fail(str(exc))
     try:
         df = result.to_pandas()
-        summary = result.summary()
+        summary = result.summary(confidence=confidence)
         with _writing(out):
             from flexlv.analysis.store import CampaignStore
 

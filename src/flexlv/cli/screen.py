@@ -121,8 +121,11 @@ def screen(
     if confirm_boundary + confirm_random:
         err_console.print(f"flying {confirm_boundary + confirm_random} confirmation cases ...",
                           highlight=False)
+        # a few flights fly faster in this process (its flight code is loaded by the
+        # linearisation) than in a pool that pays its start-up (about 5 s)
+        flights = confirm_boundary + confirm_random
         conf = confirm(result, boundary=confirm_boundary, random=confirm_random,
-                       seed=spec.seed, workers=n)
+                       seed=spec.seed, workers=1 if flights <= 32 else n)
     t0 = lap("confirmation", t0)
     from flexlv.campaigns.screen_report import screen_figures, screen_summary
     from flexlv.plots.flight import save_figure

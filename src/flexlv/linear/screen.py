@@ -429,7 +429,7 @@ def _setup(vehicle, bending_filter, linearization):
     return v, bf, lin, el, times, gains
 
 
-def run_screen(spec, *, linearization=None, coarse_step_s: float = 40.0,
+def run_screen(spec, *, linearization=None, coarse_step_s: float = 80.0,
                pilot_cases: int = 256, refine_fraction: float = 0.25,
                amplitude_ratio: float | None = None, threads: int | None = None,
                channel: str = "pitch", on_stage: Callable[[str], None] | None = None
