@@ -149,3 +149,26 @@ def test_failure_sensitivity_of_constant_factor_is_zero() -> None:
     X = np.column_stack([np.ones(50), np.linspace(0, 1, 50)])
     r = failure_sensitivity(X, np.linspace(0, 1, 50) > 0.5, ["const", "x"])
     assert r[0]["factor"] == "x" and r[1]["ks_distance"] == 0.0
+
+
+def test_sensitivity_and_boundary_figures_draw_on_given_axes() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    from flexlv.plots.campaign import plot_failure_boundary, plot_sensitivity
+
+    recs = _constructed_records(100)
+    cols = ["fa_rel", "fb_rel", "fc_rel", "fd_rel"]
+    ranking = sensitivity_record(recs, cols)["failure"]
+    fig, (a1, a2) = plt.subplots(1, 2)
+    assert plot_sensitivity(ranking, ax=a1) is fig
+    assert [t.get_text() for t in a1.get_yticklabels()][-1] == "fb_rel"  # on top
+    df = pd.DataFrame(recs)
+    assert plot_failure_boundary(df, "fb_rel", "fa_rel", ax=a2) is fig
+    fig2 = plt.figure()
+    assert plot_failure_boundary(df, "fb_rel", "fa_rel", fig=fig2) is fig2
+    assert len(fig2.axes) == 1
+    plt.close("all")

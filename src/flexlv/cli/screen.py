@@ -40,9 +40,9 @@ def screen(
     ] = 12,
     confirm_random: Annotated[int, typer.Option(
         "--confirm-random", min=0, help="Random cases flown nonlinearly.")] = 4,
-    threshold: Annotated[bool, typer.Option(
-        "--threshold/--no-threshold", help="Bisect the robustness threshold on the screen.")
-    ] = True,
+    no_threshold: Annotated[bool, typer.Option(
+        "--no-threshold", help="Skip the robustness threshold bisected on the screen.")
+    ] = False,
     workers: Annotated[int | None, typer.Option(
         "--workers", min=1, help="Worker processes of the confirmation flights and threads "
         "of the screen (default: all cores).")] = None,
@@ -112,7 +112,7 @@ def screen(
         _fail(f"{'--campaign ' + str(campaign) if campaign else 'screen'}: {exc}")
     t0 = lap("screen", t0)
     th = None
-    if threshold:
+    if not no_threshold:
         err_console.print("bisecting the threshold on the screen ...", highlight=False)
         th = screen_threshold(v, spec.bending_filter, linearization=lin, seed=spec.seed,
                               threads=n)
