@@ -188,6 +188,11 @@ def test_cli_screen_writes_screen_json_and_every_case(falcon9, tmp_path, monkeyp
     df = pd.read_parquet(out / "cases.parquet")
     assert len(df) == 300 and (df["status"] == "ok").sum() == k
     assert (out / "screen_failure_boundary.png").exists()
+    from flexlv.campaigns.screen_report import screen_html
+
+    frag = screen_html(d)
+    assert frag.startswith("<table") and "mode1_frequency_rel" in frag
+    assert f"{d['stable_fraction']:.5f}" in frag
 
 
 def test_kept_histories_are_the_flights_histories(tmp_path) -> None:
