@@ -627,6 +627,9 @@ def montecarlo(
     confidence: Annotated[float, typer.Option(
         "--confidence", min=0.5, max=0.999999, help="Confidence level of summary.json's "
         "stable-fraction interval, runs-needed figures and percentile intervals.")] = 0.95,
+    percentile: Annotated[list[float] | None, typer.Option(
+        "--percentile", min=0.0, max=100.0, help="A percentile [%] of every metric to report "
+        "beside 1, 50 and 99 (repeat the option for more).")] = None,
     keep_histories: Annotated[bool, typer.Option(
         "--keep-histories", help="Keep every run's time histories in --out/histories "
         "(one Parquet file per run: run x time x channel).")] = False,
@@ -701,7 +704,10 @@ def montecarlo(
             _fail(str(exc))
     try:
         df = result.to_pandas()
-        summary = result.summary(confidence=confidence)
+        from flexlv.campaigns.statistics import DEFAULT_PERCENTILES
+
+        summary = result.summary(confidence=confidence, percentiles=tuple(sorted(
+            set(DEFAULT_PERCENTILES) | set(percentile or ()))))
         with _writing(out):
             from flexlv.analysis.store import CampaignStore
 
