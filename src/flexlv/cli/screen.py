@@ -88,6 +88,12 @@ def screen(
         screen_threshold,
     )
 
+    from flexlv.linear.screen import CARRIED
+
+    refused = [d.name for d in spec.dispersions if d.name not in CARRIED]
+    if refused:  # before any output folder is claimed or model linearised
+        _fail(f"--campaign {campaign}: dispersion {refused[0]!r}: the linear screen carries "
+              f"only {', '.join(CARRIED)} (fly the others with flexlv montecarlo)")
     v = campaign_vehicle(spec)
     register_vehicle(v)
     out = _out_dir(out, "screen", overwrite)
