@@ -82,13 +82,12 @@ def screen(
     spec = dataclasses.replace(spec, runs=int(cases))
     from flexlv.analysis.campaign import campaign_vehicle, register_vehicle
     from flexlv.linear.screen import (
+        CARRIED,
         ScreenInputError,
         confirm,
         run_screen,
         screen_threshold,
     )
-
-    from flexlv.linear.screen import CARRIED
 
     refused = [d.name for d in spec.dispersions if d.name not in CARRIED]
     if refused:  # before any output folder is claimed or model linearised
