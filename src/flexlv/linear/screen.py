@@ -497,7 +497,8 @@ def run_screen(spec, *, linearization=None, coarse_step_s: float = 80.0,
     ratio = (OutcomeCriteria().amplitude_ratio / SEED_LEVEL if amplitude_ratio is None
              else float(amplitude_ratio))
     limit = math.log(ratio)
-    threads = threads or max(1, len(os.sched_getaffinity(0)))
+    threads = threads or max(1, len(os.sched_getaffinity(0)) if hasattr(
+        os, "sched_getaffinity") else (os.cpu_count() or 1))
     numbers = mode_numbers_from_planes(lin.planes)
     n_pp = max(numbers, default=0)
     n_eng = int(v.params.engine_lambda.shape[0])
