@@ -643,6 +643,15 @@ def montecarlo(
     envelope_runs: Annotated[int, typer.Option(
         "--envelope-runs", min=0, help="Stable runs re-flown for the error-envelope plot.")
     ] = 50,
+    confidence: Annotated[float, typer.Option(
+        "--confidence", min=0.5, max=0.999999, help="Confidence level of summary.json's "
+        "stable-fraction interval, runs-needed figures and percentile intervals.")] = 0.95,
+    percentile: Annotated[list[float] | None, typer.Option(
+        "--percentile", min=0.0, max=100.0, help="A percentile [%] of every metric to report "
+        "beside 1, 50 and 99 (repeat the option for more).")] = None,
+    keep_histories: Annotated[bool, typer.Option(
+        "--keep-histories", help="Keep every run's time histories in --out/histories "
+        "(one Parquet file per run: run x time x channel).")] = False,
     as_json: JsonOpt = False,
     strict: StrictOpt = False,
 ) -> None:
@@ -703,7 +712,9 @@ def montecarlo(
             with _cluster_client(scheduler, tls_ca, tls_cert, tls_key) as cluster:
                 result = run_campaign(spec, store, workers=n_workers, scheduler=cluster,
                                       resume=resume, on_record=tick,
-                                      input_files=extra_inputs)
+                                      input_files=extra_inputs,
+                                      keep_histories=(out / "histories" if keep_histories
+                                                      else None))
         except KeyboardInterrupt:
             alert_console.print(f"interrupted: the finished runs are in {escape(str(store))}; "
                               "continue with --resume", highlight=False)
@@ -712,7 +723,10 @@ def montecarlo(
             _fail(str(exc))
     try:
         df = result.to_pandas()
-        summary = result.summary()
+        from flexlv.campaigns.statistics import DEFAULT_PERCENTILES
+
+        summary = result.summary(confidence=confidence, percentiles=tuple(sorted(
+            set(DEFAULT_PERCENTILES) | set(percentile or ()))))
         with _writing(out):
             from flexlv.analysis.store import CampaignStore
 
@@ -914,6 +928,11 @@ def vehicles() -> None:
         v = prepare_vehicle(name)
         console.print(f"{name}: {v.file.vehicle.description}", highlight=False, markup=False)
         _print_filters(v)
+
+
+from flexlv.cli.screen import screen as _screen  # noqa: E402 - the helpers above first
+
+app.command(name="screen")(_screen)
 
 
 def main() -> None:
