@@ -168,7 +168,4 @@ def test_sensitivity_and_boundary_figures_draw_on_given_axes() -> None:
     assert [t.get_text() for t in a1.get_yticklabels()][-1] == "fb_rel"  # on top
     df = pd.DataFrame(recs)
     assert plot_failure_boundary(df, "fb_rel", "fa_rel", ax=a2) is fig
-    fig2 = plt.figure()
-    assert plot_failure_boundary(df, "fb_rel", "fa_rel", fig=fig2) is fig2
-    assert len(fig2.axes) == 1
     plt.close("all")

@@ -72,6 +72,8 @@ def inputs() -> dict[str, object]:
         "flight": flight, "lin": lin, "loops": loops, "modes": modal_analysis(v),
         "slosh": slosh_analysis(v, dt_s=20.0), "runs": runs,
         "envelope": (times, rng.normal(size=(4, times.shape[0], 3))),
+        "ranking": [{"factor": "freq_scale", "ks_distance": 0.8, "spearman": 0.5},
+                    {"factor": "shape_scale", "ks_distance": 0.2, "spearman": -0.1}],
         "levels": {"elliptic": [{"spread": 0.1, "stable": 8, "runs": 8},
                                 {"spread": 0.4, "stable": 3, "runs": 8}]},
     }
@@ -98,6 +100,8 @@ def _call(name: str, fn, inputs: dict, **where):  # noqa: ANN001, ANN202
         "campaign.plot_metric_histograms": (d["runs"],),
         "campaign.plot_error_envelope": d["envelope"],
         "campaign.plot_robustness_levels": (d["levels"],),
+        "campaign.plot_sensitivity": (d["ranking"],),
+        "campaign.plot_failure_boundary": (d["runs"], "freq_scale", "shape_scale"),
     }
     if name not in args:
         pytest.skip(f"{name}: no input in this test yet")

@@ -165,18 +165,8 @@ def plot_robustness_levels(levels_by_filter: dict[str, list[dict]], title: str =
     return fig
 
 
-def _axes(ax=None, fig=None, figsize=(6.4, 4.2)):
-    """The axes to draw on: ``ax``, else a new one on ``fig``, else a new figure."""
-    if ax is not None:
-        return ax.figure, ax
-    if fig is not None:
-        return fig, fig.add_subplot(1, 1, 1)
-    f, a = plt.subplots(figsize=figsize, layout="constrained")
-    return f, a
-
-
 def plot_sensitivity(ranking: list[dict], title: str = "", *, measure: str = "ks_distance",
-                     ax=None, fig=None) -> Figure:
+                     ax: Axes | None = None) -> Figure:
     """Horizontal bars of the factors' influence on failure, most influential on top.
 
     Parameters
@@ -191,14 +181,12 @@ def plot_sensitivity(ranking: list[dict], title: str = "", *, measure: str = "ks
         Key plotted ("ks_distance", or "spearman" as its magnitude).
     ax : matplotlib.axes.Axes, optional
         Axes to draw on (default: a new figure).
-    fig : matplotlib.figure.Figure, optional
-        Figure to add the axes to (when no ``ax``).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
-    f, a = _axes(ax, fig)
+    f, a = axes_for(ax, (6.4, 4.2))
     names = [r["factor"] for r in ranking][::-1]
     vals = [abs(float(r[measure])) for r in ranking][::-1]
     signs = [float(r.get("spearman", 0.0)) for r in ranking][::-1]
@@ -214,7 +202,7 @@ def plot_sensitivity(ranking: list[dict], title: str = "", *, measure: str = "ks
 
 def plot_failure_boundary(df: pd.DataFrame, x: str, y: str, title: str = "", *,
                           stable: str = "status", max_points: int = 20000,
-                          ax=None, fig=None) -> Figure:
+                          ax: Axes | None = None) -> Figure:
     """Passing and failing cases in the plane of two factors (the two most influential:
     the failure boundary), failing ones drawn on top.
 
@@ -232,14 +220,12 @@ def plot_failure_boundary(df: pd.DataFrame, x: str, y: str, title: str = "", *,
         Passing cases drawn at most (an evenly spaced subset); every failing case is drawn.
     ax : matplotlib.axes.Axes, optional
         Axes to draw on (default: a new figure).
-    fig : matplotlib.figure.Figure, optional
-        Figure to add the axes to (when no ``ax``).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
-    f, a = _axes(ax, fig, figsize=(5.6, 4.8))
+    f, a = axes_for(ax, (5.6, 4.8))
     ok = (df[stable] == "ok").to_numpy()
     good = df[ok]
     if len(good) > max_points:
