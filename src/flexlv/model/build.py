@@ -70,11 +70,7 @@ def vehicle_params(vf: VehicleFile, *, wind_knots: float | None = None,
         act_zeta=act.damping_ratio,
         act_rate_limit=act.rate_limit_deg_s * DEG,
         act_pos_limit=act.position_limit_deg * DEG,
-        aero_alpha=np.asarray(aero.alpha_deg, dtype=float) * DEG,
-        aero_mach=np.asarray(aero.mach, dtype=float),
-        aero_ca=np.asarray(aero.axial_force_coefficient, dtype=float),
-        aero_cn=np.asarray(aero.normal_force_coefficient, dtype=float),
-        aero_xcp=np.asarray(aero.center_of_pressure_from_nose_m, dtype=float),
+        **aero_table_fields(aero),
         cmq=aero.cmq_per_rad,
         cnr=aero.cnr_per_rad,
         clp=aero.clp_per_rad,
@@ -86,6 +82,28 @@ def vehicle_params(vf: VehicleFile, *, wind_knots: float | None = None,
         gyro_bias=np.zeros(3),
         **coupling_fields(vf),
     )
+
+
+def aero_table_fields(aero) -> dict:
+    """The ``VehicleParams`` aerodynamic-table fields: the file's tables, resampled on a
+    dense grid from their monotone cubic interpolant unless ``interpolation = "linear"``
+    (:func:`flexlv.model.aero.smooth_aero_tables`).
+
+    Parameters
+    ----------
+    aero : Aerodynamics
+        The vehicle file's ``[aerodynamics]`` section.
+    """
+    from flexlv.model.aero import smooth_aero_tables
+
+    tables = (np.asarray(aero.alpha_deg, dtype=float) * DEG, np.asarray(aero.mach, dtype=float),
+              np.asarray(aero.axial_force_coefficient, dtype=float),
+              np.asarray(aero.normal_force_coefficient, dtype=float),
+              np.asarray(aero.center_of_pressure_from_nose_m, dtype=float))
+    if aero.interpolation == "monotone_cubic":
+        tables = smooth_aero_tables(*tables)
+    return dict(zip(("aero_alpha", "aero_mach", "aero_ca", "aero_cn", "aero_xcp"), tables,
+                    strict=True))
 
 
 def coupling_fields(vf: VehicleFile, *, slosh: bool | None = None,

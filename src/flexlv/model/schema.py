@@ -9,7 +9,7 @@ model built from a validated file is always physically possible. The field refer
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -191,6 +191,9 @@ class Aerodynamics(_Section):
     cmq_per_rad: Annotated[float, Field(le=0.0, allow_inf_nan=False)]
     cnr_per_rad: Annotated[float, Field(le=0.0, allow_inf_nan=False)]
     clp_per_rad: Annotated[float, Field(le=0.0, allow_inf_nan=False)]
+    # how the core looks the tables up (flexlv.model.aero): a dense resampling of their
+    # monotone cubic interpolant (continuous slopes), or bilinear on the file's own nodes
+    interpolation: Literal["monotone_cubic", "linear"] = "monotone_cubic"
 
     @field_validator("alpha_deg")
     @classmethod
