@@ -65,15 +65,18 @@ def test_design_point_short_period_matches_the_paper(falcon9_linear) -> None:
     """paper, Eq. TFrigid: theta/delta_E = -0.017725 (s + 0.02853) / (s (s - 0.4067)
     (s + 0.4557)) [rad/deg]. Independent: nothing in the vehicle file was fitted to these.
     The short-period poles rest on the aerodynamic tables, which are not the paper's (its
-    CFD was not published; flexlv's are Atlas SLV-3D tables by similarity), hence the 10 %
-    (measured: -6.8 % and -2.5 %). The gain is M_delta / 57.3 with M_delta = 9 T (L - x_cg)
+    CFD was not published; flexlv's are Atlas SLV-3D tables by similarity), hence 12 %
+    (measured: -11.0 % and -6.4 %; before the smooth tables of docs/decisions.md #50,
+    -6.8 % and -2.5 %: the bilinear table's slope at the design point's 4.35 deg was the
+    secant of the 4-6 deg cell, 9.6 % above its generator's slope, which the smooth
+    table reproduces to 0.03 %). The gain is M_delta / 57.3 with M_delta = 9 T (L - x_cg)
     / J_yy from the paper's thrust law and mass table: only the design-point state (ambient
     pressure in T, fuel fraction in x_cg and J) is flexlv's, and a 1-s shift of the design
     time moves J and x_cg by about 0.1 %, so 1 % (measured: 0.53 %)."""
     dp = falcon9_linear.design_point()
     poles = np.array([complex(*p) for p in dp["rigid"]["poles"]])
-    assert np.max(poles.real) == pytest.approx(0.4067, rel=0.10)
-    assert np.min(poles.real) == pytest.approx(-0.4557, rel=0.10)
+    assert np.max(poles.real) == pytest.approx(0.4067, rel=0.12)
+    assert np.min(poles.real) == pytest.approx(-0.4557, rel=0.12)
     assert dp["rigid"]["gain"] == pytest.approx(-0.017725, rel=0.01)
     assert dp["input_unit"].startswith("deg") and dp["output_unit"].startswith("rad")
 
@@ -108,15 +111,16 @@ def test_third_rigid_pole_is_gravity_turning_the_velocity(falcon9_linear) -> Non
 
 
 def test_low_zero_is_the_incidence_zero(falcon9_linear) -> None:
-    """The zero near the origin, -0.0197 1/s (paper -0.02853, 31 % off), is the zero of q
+    """The zero near the origin, -0.0184 1/s (paper -0.02853, 36 % off; -0.0197 with the
+    bilinear tables before docs/decisions.md #50), is the zero of q
     (hence theta) per delta: s = Z_alpha/V - M_alpha Z_delta / (V M_delta) (expand the
     Rosenbrock matrix of the alpha-q-theta model along the theta output; Z_theta drops
-    out, so gravity does not move it). flexlv's numbers give -0.01178 - 0.00779 = -0.01957;
+    out, so gravity does not move it). flexlv's numbers give -0.01110 - 0.00713 = -0.01823;
     the numerical Jacobian's zero agrees to 1 % (its extra wind coupling, test below). The
     flexible TF has the same zero (the paper's -0.02848 vs its rigid -0.02853)."""
     dp = falcon9_linear.design_point()
     (z_rigid,) = [z[0] for z in dp["rigid"]["zeros"]]
-    assert z_rigid == pytest.approx(-0.0197, abs=2e-4)  # as measured: -0.01970
+    assert z_rigid == pytest.approx(-0.0184, abs=2e-4)  # as measured: -0.01836
     c = falcon9_linear.pitch_coefficients[falcon9_linear.design_index]
     V = c.airspeed_mps
     closed_form = c.z_alpha / V - c.m_alpha * c.z_delta / (V * c.m_delta)
@@ -132,8 +136,9 @@ def test_papers_rigid_tf_implies_flexlvs_pitch_damping(falcon9_linear) -> None:
     zero), with r = Z_delta / (V M_delta) = J_yy / (m V (L - x_cg)) a ratio of mass-table
     and trajectory quantities, not aerodynamics (taken from flexlv). Solved, they give
     the paper's M_q = -0.0290 1/s, M_alpha = 0.186 1/s^2 and Z_alpha/V = -0.0200 1/s.
-    flexlv's M_q (C_mq = -4 and Jdot/J) is within 3 % of that, its M_alpha within 10 %
-    (the aerodynamic tolerance above), but its Z_alpha/V = -0.0118 is 41 % smaller: the
+    flexlv's M_q (C_mq = -4 and Jdot/J) is within 3 % of that, its M_alpha within 18 %
+    (0.155, -16.5 %; 0.170 with the bilinear tables, whose slope at the design point was
+    9.6 % high, docs/decisions.md #50), but its Z_alpha/V = -0.0111 is 45 % smaller: the
     normal-force slope of flexlv's tables (Atlas SLV-3D by similarity) is about 0.6 of
     the paper's CFD, with the centre of pressure further forward so that M_alpha stays
     close. That, not a missing thrust term (which would make the zero -0.066), is the
@@ -156,12 +161,12 @@ def test_papers_rigid_tf_implies_flexlvs_pitch_damping(falcon9_linear) -> None:
     assert ma_p == pytest.approx(0.186, rel=0.01)
     assert a_p == pytest.approx(-0.0200, rel=0.01)
     assert c.m_q == pytest.approx(mq_p, rel=0.03)
-    assert c.m_alpha == pytest.approx(ma_p, rel=0.10)
+    assert c.m_alpha == pytest.approx(ma_p, rel=0.18)
     # the explanation: Z_alpha/V is the coefficient that differs, and by far the most
     dev = {name: abs(mine / theirs - 1.0) for name, mine, theirs in (
         ("z_alpha/V", c.z_alpha / c.airspeed_mps, a_p), ("m_q", c.m_q, mq_p),
         ("m_alpha", c.m_alpha, ma_p))}
-    assert dev["z_alpha/V"] > 0.3 and dev["z_alpha/V"] > 3 * max(dev["m_q"], dev["m_alpha"])
+    assert dev["z_alpha/V"] > 0.4 and dev["z_alpha/V"] > 2.5 * max(dev["m_q"], dev["m_alpha"])
 
 
 @pytest.mark.calibration
