@@ -39,11 +39,44 @@ import numpy as np
 
 from flexlv.analysis.filters import BendingFilter, filter_by_name
 from flexlv.analysis.linearize import LinearModel, TrajectoryLinearization
-from flexlv.analysis.margins import LoopMargins, frequency_grid, loop_margins, peak_gain_db
+from flexlv.analysis.margins import (
+    DiskMargin,
+    LoopMargins,
+    disk_margin,
+    frequency_grid,
+    loop_and_disk_margins,
+    loop_margins,
+    peak_gain_db,
+    readable_margins,
+)
 from flexlv.units import DEG
 
 #: Loop conventions: the loop as it flies and the paper's.
 CONVENTIONS = ("flight", "paper")
+#: The three attitude channels, in the order ``analyze`` reports them.
+AXES = ("pitch", "yaw", "roll")
+#: The margin conventions, written once (``margins.json`` ``conventions``, the CLI, the
+#: report's glossary; docs/theory.md "Margin conventions").
+MARGIN_CONVENTIONS = {
+    "loop": "broken at the actuator command of the channel (negative feedback, 1 + L = 0 "
+            "critical); per actuator: broken at one engine's gimbal command, every other "
+            "loop closed",
+    "gain_increase_margin_db": "how far the loop gain may be raised before instability "
+                               "[dB, positive], at its phase crossover",
+    "gain_reduction_margin_db": "how far the loop gain may be lowered before instability "
+                                "[dB, positive] (the low-frequency aerodynamic margin of "
+                                "an unstable vehicle), at its phase crossover",
+    "phase_margin": "the smallest phase change that makes the loop critical [deg, "
+                    "positive] at the gain crossover it belongs to; lag: the phase may be "
+                    "delayed by it (usual), lead: advanced by it (a crossover beyond -180 "
+                    "deg of a conditionally stable loop)",
+    "disk_margin": "alpha = 1/max|S + (skew - 1)/2| (skew 0, balanced): every simultaneous "
+                   "gain and phase variation in the disk is tolerated; given as its gain "
+                   "range (increase / reduction, dB) and phase (deg)",
+    "signed_fields": "gain_margins_db[].db, worst_gain_margin_db and phase_margin_deg keep "
+                     "the older signed form: a negative gain margin is a reduction, a "
+                     "negative phase margin a lead",
+}
 
 
 @dataclass(frozen=True)
@@ -111,6 +144,42 @@ def vehicle_pitch_controller(vf, bending_filter: BendingFilter | str = "elliptic
     return ChannelController(k_att=at("attitude_gain_deg_per_rad") * DEG,
                              k_int=at("integral_ratio_per_s"),
                              k_rate=at("rate_gain_deg_per_rad_s") * DEG, bending_filter=bf)
+
+
+def vehicle_channel_controller(vf, axis: str, bending_filter: BendingFilter | str = "elliptic",
+                               t_s: float = 0.0) -> ChannelController:
+    """The controller of one channel of a vehicle file at flight time ``t_s`` [s]: pitch
+    and yaw fly ``[control.pitch_yaw]`` with the bending filter, roll flies
+    ``[control.roll]`` without one (the flight computer's layout,
+    :func:`flexlv.analysis.filters.flight_computer_sos`).
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    axis : {"pitch", "yaw", "roll"}
+        The channel.
+    bending_filter : BendingFilter or str, optional
+        Filter of the pitch and yaw channels (default ``"elliptic"``); ignored for roll.
+    t_s : float, optional
+        Flight time at which scheduled gains are interpolated [s] (default 0).
+    """
+    from flexlv.analysis.filters import no_filter
+
+    if axis in ("pitch", "yaw"):
+        return vehicle_pitch_controller(vf, bending_filter, t_s)
+    if axis != "roll":
+        raise ValueError(f"axis must be one of {AXES}, got {axis!r}")
+    c = vf.control.roll
+    ts = c.times()
+
+    def at(name: str) -> float:
+        return float(np.interp(t_s, ts, c.table(name)))
+
+    return ChannelController(k_att=at("attitude_gain_deg_per_rad") * DEG,
+                             k_int=at("integral_ratio_per_s"),
+                             k_rate=at("rate_gain_deg_per_rad_s") * DEG,
+                             bending_filter=no_filter())
 
 
 @dataclass(frozen=True)
@@ -466,12 +535,21 @@ class TrajectoryPoint:
     closed_loop_stable: bool
     worst_gain_margin_db: float
     phase_margin_deg: float
+    #: Readable margins (:func:`flexlv.analysis.margins.readable_margins`).
+    readable: dict = field(default_factory=dict, repr=False)
+    #: Balanced disk margin alpha [-] (0 when the closed loop is unstable).
+    disk_alpha: float = float("nan")
 
     def to_dict(self) -> dict:
         """JSON-able record."""
         return {"t_s": self.t_s, "closed_loop_stable": self.closed_loop_stable,
                 "worst_gain_margin_db": _finite(self.worst_gain_margin_db),
-                "phase_margin_deg": _finite(self.phase_margin_deg)}
+                "phase_margin_deg": _finite(self.phase_margin_deg),
+                "gain_increase_margin_db": self.readable.get("gain_increase_margin_db"),
+                "gain_reduction_margin_db": self.readable.get("gain_reduction_margin_db"),
+                "phase_margin_abs_deg": self.readable.get("phase_margin_abs_deg"),
+                "phase_margin_direction": self.readable.get("phase_margin_direction"),
+                "disk_margin_alpha": _finite(self.disk_alpha)}
 
 
 def _finite(x: float) -> float | None:
@@ -524,6 +602,30 @@ class LoopAnalysis:
     step_rigid: np.ndarray = field(repr=False)
     step_flexible: np.ndarray = field(repr=False)
     paper: LoopAnalysis | None = field(default=None, repr=False)
+    #: The channel analysed ("pitch", "yaw" or "roll").
+    axis: str = "pitch"
+    #: Balanced disk margin of the flexible loop at the design point.
+    disk: DiskMargin | None = field(default=None, repr=False)
+    #: The other channels from :func:`analyze` (each with its own ``paper``), on the
+    #: pitch analysis only; empty otherwise.
+    axes: dict = field(default_factory=dict, repr=False)
+    #: Margins with the loop broken at each engine's gimbal command, the others closed
+    #: (:func:`actuator_loop_margins`), on the pitch analysis from :func:`analyze`.
+    actuator_loops: tuple = field(default=(), repr=False)
+
+    def axis_analysis(self, axis: str) -> LoopAnalysis:
+        """The analysis of one channel (``"pitch"`` is this one).
+
+        Parameters
+        ----------
+        axis : {"pitch", "yaw", "roll"}
+            The channel.
+        """
+        if axis == self.axis:
+            return self
+        if axis not in self.axes:
+            raise KeyError(f"no {axis} analysis (analyze() fills yaw and roll)")
+        return self.axes[axis]
 
     @property
     def convention(self) -> str:
@@ -543,7 +645,23 @@ class LoopAnalysis:
         ``phase_margin_deg`` is read (the gain crossover, |L| = 1, of the smallest margin).
         ``upper_gain_margin_db`` is the smallest positive gain margin (the allowed gain
         increase). All frequencies in rad/s, also for a discrete loop.
+
+        From :func:`analyze`, ``pitch``, ``yaw`` and ``roll`` hold one block per channel,
+        each with the top-level keys of a single channel (the top level repeats pitch for
+        compatibility); ``actuator_loops`` the loop broken at each engine's gimbal;
+        ``conventions`` how to read every margin (:data:`MARGIN_CONVENTIONS`).
         """
+        rec = self._axis_record()
+        if self.axes:
+            rec["pitch"] = self._axis_record()
+            for name, a in self.axes.items():
+                rec[name] = a._axis_record()
+        if self.actuator_loops:
+            rec["actuator_loops"] = [a.to_dict() for a in self.actuator_loops]
+        rec["conventions"] = MARGIN_CONVENTIONS
+        return rec
+
+    def _axis_record(self) -> dict:
         rec = self._loop_record()
         rec["paper_convention"] = None if self.paper is None else self.paper._loop_record()
         return rec
@@ -551,6 +669,7 @@ class LoopAnalysis:
     def _loop_record(self) -> dict:
         fl = self.flexible
         return {
+            "axis": self.axis,
             "convention": self.convention,
             "filter": {"name": self.controller.bending_filter.name,
                        "num": list(self.controller.bending_filter.num),
@@ -572,6 +691,8 @@ class LoopAnalysis:
             "rigid_phase_margin_deg": _finite(self.rigid.phase_margin_deg),
             "bending_frequencies_rad_s": list(self.bending_frequencies_rad_s),
             "bending_peaks_db": [float(v) for v in self.bending_peaks_db],
+            **readable_margins(fl),
+            "disk_margin": None if self.disk is None else self.disk.to_dict(),
             "along_trajectory": [p.to_dict() for p in self.along_trajectory],
         }
 
@@ -593,11 +714,28 @@ def _worst_gain_margin(m: LoopMargins) -> float:
     return float(m.worst_gain_margin_db) if m.gain_margins else float("inf")
 
 
+def _channel_models(lin: TrajectoryLinearization, axis: str) -> tuple:
+    if axis not in AXES:
+        raise ValueError(f"axis must be one of {AXES}, got {axis!r}")
+    return getattr(lin, axis)
+
+
+def _rigid_channel(model: LinearModel, axis: str) -> LinearModel:
+    """The channel model without its bending modes (slosh kept, as the pitch rigid loop)."""
+    from flexlv.analysis.linearize import pitch_channel, yaw_channel
+
+    if axis == "pitch":
+        return pitch_channel(model, ())
+    if axis == "yaw":
+        return yaw_channel(model, ())
+    return model
+
+
 def analyze_loops(lin: TrajectoryLinearization, ctrl: ChannelController,
                   elements: LoopElements = LoopElements(), *, step_t_final_s: float = 10.0,
-                  schedule: Callable[[float], ChannelController] | None = None
-                  ) -> LoopAnalysis:
-    """Margins and responses of the pitch loop with ``ctrl`` on every model of ``lin``.
+                  schedule: Callable[[float], ChannelController] | None = None,
+                  axis: str = "pitch") -> LoopAnalysis:
+    """Margins and responses of one channel's loop with ``ctrl`` on every model of ``lin``.
 
     Parameters
     ----------
@@ -613,35 +751,40 @@ def analyze_loops(lin: TrajectoryLinearization, ctrl: ChannelController,
         :func:`flight_loop_elements` for the loop as it flies).
     step_t_final_s : float
         Length of the step responses [s].
+    axis : {"pitch", "yaw", "roll"}, optional
+        The channel (default ``"pitch"``): its models ``lin.pitch`` / ``lin.yaw`` /
+        ``lin.roll``; the design point is the pitch channel's (the most unstable rigid
+        pitch dynamics), the same time for the three.
 
     Returns
     -------
     LoopAnalysis
         ``paper`` is None (see :func:`analyze` for both conventions).
     """
-    from flexlv.analysis.linearize import pitch_channel
-
+    models = _channel_models(lin, axis)
     d = lin.design_index
-    flex_model = lin.pitch[d]
-    rigid_model = pitch_channel(flex_model, ())
+    flex_model = models[d]
+    rigid_model = _rigid_channel(flex_model, axis)
     L_f = open_loop(flex_model, ctrl, elements)
     L_r = open_loop(rigid_model, ctrl, elements)
-    m_f = loop_margins(L_f)
+    m_f, disk = loop_and_disk_margins(L_f)
     m_r = loop_margins(L_r)
-    # natural frequency of each pitch-plane mode: xi_rate' = -w^2 xi + ...
+    # natural frequency of each mode of the channel's plane: xi_rate' = -w^2 xi + ...
     omegas = [float(np.sqrt(-flex_model.A[i + 1, i])) for i, name in
               enumerate(flex_model.states) if name.startswith("xi") and "_" not in name]
     peaks = tuple(peak_gain_db(L_f, w) for w in omegas)
     along = []
     for k, t in enumerate(lin.times):
         c_k = ctrl if schedule is None else schedule(float(t))
-        L_k = open_loop(lin.pitch[k], c_k, elements)
+        L_k = open_loop(models[k], c_k, elements)
         # a lighter base grid along the flight: the bands around the lightly damped roots
         # keep their refinement, the crossings are still refined by brentq
-        m = loop_margins(L_k, frequency_grid(L_k, n=3000))
+        grid = frequency_grid(L_k, n=3000)
+        m, dk = loop_and_disk_margins(L_k, grid)
         along.append(TrajectoryPoint(t_s=float(t), closed_loop_stable=bool(m.closed_loop_stable),
                                      worst_gain_margin_db=_worst_gain_margin(m),
-                                     phase_margin_deg=float(m.phase_margin_deg)))
+                                     phase_margin_deg=float(m.phase_margin_deg),
+                                     readable=readable_margins(m), disk_alpha=dk.alpha))
     if elements.discrete:
         dt = float(elements.sample_time_s)
         t = np.arange(0.0, step_t_final_s + 0.5 * dt, dt)
@@ -653,14 +796,16 @@ def analyze_loops(lin: TrajectoryLinearization, ctrl: ChannelController,
         controller=ctrl, elements=elements, design_point_t_s=lin.design_time, rigid=m_r,
         flexible=m_f, bending_frequencies_rad_s=tuple(omegas), bending_peaks_db=peaks,
         along_trajectory=tuple(along), loop_rigid=L_r, loop_flexible=L_f, step_t_s=t,
-        step_rigid=np.asarray(y_r).ravel(), step_flexible=np.asarray(y_f).ravel())
+        step_rigid=np.asarray(y_r).ravel(), step_flexible=np.asarray(y_f).ravel(), axis=axis,
+        disk=disk)
 
 
 def analyze(vehicle, bending_filter: BendingFilter | str = "elliptic", *,
-            with_actuator: bool = False, linearization: TrajectoryLinearization | None = None
-            ) -> LoopAnalysis:
-    """Pitch-loop analysis of a vehicle's controller with a bending filter (one entry point):
-    the loop as it flies, with the paper's convention beside it.
+            with_actuator: bool = False, linearization: TrajectoryLinearization | None = None,
+            actuator_loops: bool = True) -> LoopAnalysis:
+    """Loop analysis of a vehicle's controller with a bending filter (one entry point): the
+    pitch, yaw and roll loops as they fly, with the paper's convention beside each, and the
+    loop broken at each engine's gimbal.
 
     Parameters
     ----------
@@ -674,10 +819,15 @@ def analyze(vehicle, bending_filter: BendingFilter | str = "elliptic", *,
         level, the paper's convention in ``paper``).
     linearization : TrajectoryLinearization, optional
         Reuse models already built by :func:`linearize_trajectory` for this vehicle.
+    actuator_loops : bool, optional
+        Also break the loop at each engine's gimbal command, the other loops closed
+        (:func:`actuator_loop_margins`, flight loop at the design point; default True).
 
     Returns
     -------
     LoopAnalysis
+        The pitch analysis; ``axes["yaw"]`` and ``axes["roll"]`` the other channels (roll
+        without a bending filter, as it flies), ``actuator_loops`` the per-gimbal margins.
         The flight loop (:func:`flight_loop_elements`: the vehicle's second-order TVC
         servo, rate limit ignored, and the flight computer's zero-order hold, sampling and
         computation delay, as a discrete-time loop with the digital filter and law); its
@@ -693,13 +843,166 @@ def analyze(vehicle, bending_filter: BendingFilter | str = "elliptic", *,
     lin = linearization if linearization is not None else linearize_trajectory(v)
     del with_actuator  # deprecated: both conventions are analysed
     bf = v.filter(bending_filter)
-    ctrl = vehicle_pitch_controller(vf, bf, lin.design_time)
-    scheduled = vf.control.pitch_yaw.schedule_time_s is not None
+    out = {}
+    for axis in AXES:
+        ctrl = vehicle_channel_controller(vf, axis, bf, lin.design_time)
+        ch = vf.control.roll if axis == "roll" else vf.control.pitch_yaw
 
-    def schedule(t: float) -> ChannelController:
-        return vehicle_pitch_controller(vf, bf, t)
+        def schedule(t: float, axis: str = axis) -> ChannelController:
+            return vehicle_channel_controller(vf, axis, bf, t)
 
-    sched = schedule if scheduled else None
-    paper = analyze_loops(lin, ctrl, LoopElements(), schedule=sched)
-    flight = analyze_loops(lin, ctrl, flight_loop_elements(vf), schedule=sched)
-    return replace(flight, paper=paper)
+        sched = schedule if ch.schedule_time_s is not None else None
+        paper = analyze_loops(lin, ctrl, LoopElements(), schedule=sched, axis=axis)
+        flight = analyze_loops(lin, ctrl, flight_loop_elements(vf), schedule=sched, axis=axis)
+        out[axis] = replace(flight, paper=paper)
+    loops: tuple = ()
+    if actuator_loops and lin.engine_model is not None:
+        loops = actuator_loop_margins(v, lin, bf, flight_loop_elements(vf))
+    return replace(out["pitch"], axes={"yaw": out["yaw"], "roll": out["roll"]},
+                   actuator_loops=loops)
+
+
+@dataclass(frozen=True)
+class ActuatorLoop:
+    """Margins with the loop broken at one gimbal command, every other loop closed.
+
+    Attributes
+    ----------
+    input : str
+        The gimbal angle broken (``mu{i}_rad`` / ``eta{i}_rad``, engine ``i`` from 0).
+    engine : int
+        Engine number, from 1 (the file's ``[[propulsion.engines]]`` order).
+    margins : LoopMargins
+        Margins of the loop broken there (its closed loop is the whole vehicle's).
+    disk : DiskMargin
+        Balanced disk margin of the same loop.
+    """
+
+    input: str
+    engine: int
+    margins: LoopMargins = field(repr=False)
+    disk: DiskMargin = field(repr=False)
+
+    def to_dict(self) -> dict:
+        """JSON-able record (``margins.json`` ``actuator_loops``)."""
+        return {"input": self.input, "engine": self.engine,
+                "closed_loop_stable": bool(self.margins.closed_loop_stable),
+                **readable_margins(self.margins), "disk_margin": self.disk.to_dict()}
+
+
+def _servo_mimo(model: LinearModel, wn: float, zeta: float) -> tuple[np.ndarray, ...]:
+    """``(A, B, C)`` of a model whose inputs are gimbal angles with a second-order servo
+    ``wn``, ``zeta`` in front of each (inputs: the commands)."""
+    A, B, C = (np.asarray(m, float) for m in (model.A, model.B, model.C))
+    n, m = A.shape[0], B.shape[1]
+    Aa = np.zeros((n + 2 * m, n + 2 * m))
+    Aa[:n, :n] = A
+    Aa[:n, n:n + m] = B
+    Aa[n:n + m, n + m:] = np.eye(m)
+    Aa[n + m:, n:n + m] = -wn**2 * np.eye(m)
+    Aa[n + m:, n + m:] = -2.0 * zeta * wn * np.eye(m)
+    Ba = np.zeros((n + 2 * m, m))
+    Ba[n + m:, :] = wn**2 * np.eye(m)
+    E = model.E
+    if E is not None:  # tail-wags-dog: the plant feels each servo's acceleration
+        e = np.asarray(E, float)
+        Aa[:n, n:n + m] += -wn**2 * e
+        Aa[:n, n + m:] += -2.0 * zeta * wn * e
+        Ba[:n, :] += wn**2 * e
+    return Aa, Ba, np.hstack([C, np.zeros((C.shape[0], 2 * m))])
+
+
+def _three_channel_controller(ctrls: dict, allocation: np.ndarray, elements: LoopElements
+                              ) -> control.StateSpace:
+    """Measured (roll, pitch, yaw, p, q, r) -> gimbal commands ``-G^+ F_c K_c y_c`` of the
+    three channels (the flight computer's law; discrete for a discrete ``elements``)."""
+    blocks = []
+    for c, axis in enumerate(("roll", "pitch", "yaw")):
+        ctrl = ctrls[axis]
+        if elements.discrete:
+            dt = float(elements.sample_time_s)
+            k = control.series(_digital_feedback_gains(ctrl, dt),
+                               digital_filter(ctrl.bending_filter, dt))
+        else:
+            k = control.series(_feedback_gains(ctrl),
+                               control.ss(ctrl.bending_filter.to_control()), elements.system())
+        blocks.append(k)
+    K = control.append(*blocks)  # inputs (th0, w0, th1, w1, th2, w2) -> (v0, v1, v2)
+    perm = np.zeros((6, 6))
+    for c in range(3):
+        perm[2 * c, c] = 1.0
+        perm[2 * c + 1, 3 + c] = 1.0
+    return control.ss(K.A, K.B @ perm, -np.asarray(allocation) @ K.C,
+                      -np.asarray(allocation) @ K.D @ perm, K.dt)
+
+
+def actuator_loop_margins(vehicle, lin: TrajectoryLinearization,
+                          bending_filter: BendingFilter | str,
+                          elements: LoopElements | None = None) -> tuple[ActuatorLoop, ...]:
+    """Margins at the design point with the loop broken at each gimbal command in turn,
+    the other gimbals and the three channels' loops closed (loop-at-a-time margins of a
+    multi-engine vehicle; the channel margins break the loop at a virtual command, which
+    moves every engine at once).
+
+    The plant is :attr:`TrajectoryLinearization.engine_model` (the three channels coupled,
+    one input per gimbal angle); each gimbal gets the vehicle's servo and the flight
+    computer's hold when ``elements`` is discrete; the controller is the flight computer's
+    law of the three channels (pitch and yaw with ``bending_filter``, roll without) and
+    its allocation ``G^+``. Broken at gimbal ``j``: ``L_j = -T_j`` with ``T_j`` the
+    transfer from a signal injected at the plant's input ``j`` to the controller's command
+    ``j``.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The prepared vehicle (gains, allocation, servo, rate).
+    lin : TrajectoryLinearization
+        Its models (``engine_model`` at the design point).
+    bending_filter : BendingFilter or str
+        Filter of the pitch and yaw channels.
+    elements : LoopElements, optional
+        Default :func:`flight_loop_elements` (the loop as it flies); ``LoopElements()``
+        for the paper's convention.
+
+    Returns
+    -------
+    tuple of ActuatorLoop
+        One per gimbal angle, in the model's input order.
+    """
+    from flexlv.model.prepared import as_vehicle
+
+    v = as_vehicle(vehicle)
+    vf = v.file
+    el = flight_loop_elements(vf) if elements is None else elements
+    bf = v.filter(bending_filter)
+    model = lin.engine_model
+    if model is None:
+        raise ValueError("the linearisation carries no engine_model")
+    ctrls = {a: vehicle_channel_controller(vf, a, bf, lin.design_time) for a in AXES}
+    K = _three_channel_controller(ctrls, v.flight_computer(bf).allocation, el)
+    rows = list(range(6))  # measured attitude (3) and rates (3)
+    if el.discrete:
+        dt = float(el.sample_time_s)
+        A, B, C = _servo_mimo(model, el.actuator_wn_rad_s, el.actuator_zeta)
+        Phi, G0, _ = zoh_discretize(A, B, dt, 0.0)
+        P = control.ss(Phi, G0, C[rows], np.zeros((6, B.shape[1])), dt)
+    else:
+        if el.actuator_wn_rad_s:
+            A, B, C = _servo_mimo(model, el.actuator_wn_rad_s, el.actuator_zeta)
+        else:
+            A, B, C = model.A, model.B, model.C
+        P = control.ss(A, B, np.asarray(C)[rows], np.zeros((6, np.shape(B)[1])))
+    G = control.series(P, K)  # plant input -> controller command
+    Ag, Bg, Cg, Dg = (np.asarray(m, float) for m in (G.A, G.B, G.C, G.D))
+    if np.any(Dg != 0.0):
+        raise ValueError("the plant must be strictly proper")
+    out = []
+    for j, name in enumerate(model.inputs):
+        keep = np.ones(Bg.shape[1])
+        keep[j] = 0.0
+        Aj = Ag + Bg @ np.diag(keep) @ Cg
+        Lj = control.ss(Aj, Bg[:, j:j + 1], -Cg[j:j + 1], 0.0, G.dt)
+        grid = frequency_grid(Lj, n=4000)
+        m, dk = loop_and_disk_margins(Lj, grid)
+        out.append(ActuatorLoop(input=name, engine=j // 2 + 1, margins=m, disk=dk))
+    return tuple(out)

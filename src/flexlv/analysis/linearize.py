@@ -455,6 +455,9 @@ class TrajectoryLinearization:
     slosh: tuple = ()
     #: The tail-wags-dog zero at the design point (engine data and formula), or None.
     tail_wags_dog: dict | None = None
+    #: The coupled model at the design point with one input per gimbal angle (gimbals
+    #: following their commands; :func:`engine_input_model`), or None.
+    engine_model: LinearModel | None = field(default=None, repr=False)
 
     @property
     def design_time(self) -> float:
@@ -518,6 +521,82 @@ class TrajectoryLinearization:
                          "l_delta_a_per_s2": r.l_delta_a,
                          "max_real_pole_per_s": float(self.max_real_pole[k])})
         return pd.DataFrame(rows)
+
+
+def engine_input_model(p: VehicleParams, t: float, x0: np.ndarray, u0: np.ndarray
+                       ) -> LinearModel:
+    """The coupled attitude model about ``(t, x0, u0)`` with one input per gimbal angle
+    (the gimbals following their commands, the paper's convention): the loop broken at
+    one engine's actuator needs the engines separately, not the virtual commands.
+
+    The position states and the axial speed are dropped (the attitude loops do not close
+    on them: their integrators would sit on the imaginary axis); the lateral speeds,
+    attitude, rates, bending modes and slosh states are kept with their couplings between
+    the three channels.
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Frozen vehicle parameters.
+    t : float
+        Time [s] (frozen).
+    x0, u0 : numpy.ndarray
+        Operating state and gimbal commands [rad].
+
+    Returns
+    -------
+    LinearModel
+        Inputs ``mu{i}_rad``, ``eta{i}_rad`` (gimbal angles [rad]); outputs those of
+        :func:`linearize_point`.
+    """
+    n_in = 2 * p.engine_lambda.shape[0]
+    full = linearize_point(p, np.eye(n_in), t, x0, u0, actuator=False)
+    names = state_names(p.engine_lambda.shape[0], p.n_modes, p.n_slosh)
+    inputs = tuple(names[IX_GIMBAL - 1 + k] for k in range(n_in))
+    full = LinearModel(t=full.t, A=full.A, B=full.B, C=full.C,
+                       D=np.zeros((full.C.shape[0], n_in)), states=full.states,
+                       inputs=inputs, outputs=full.outputs, E=full.E)
+    keep = [s for s in full.states if s not in ("north_m", "east_m", "down_m", "u_mps")]
+    return full.subsystem(keep, list(inputs), list(full.outputs))
+
+
+def coefficient_jumps(lin: TrajectoryLinearization, *, qbar_fraction: float = 0.1
+                      ) -> dict[str, tuple[float, float]]:
+    """The largest jump of each linear-model coefficient between consecutive times: the
+    departure of a value from the mean of its two neighbours,
+    ``|c_k - (c_{k-1} + c_{k+1})/2| / |c_k|``, over the times where the dynamic pressure is
+    at least ``qbar_fraction`` of its maximum (where the aerodynamic coefficients matter;
+    beyond, they tend to 0 and a relative change means nothing).
+
+    A smooth coefficient sampled every second has a small second difference; a table node
+    crossed between two times (a slope that jumps) shows as a large one.
+
+    Parameters
+    ----------
+    lin : TrajectoryLinearization
+        Models along the trajectory.
+    qbar_fraction : float, optional
+        Part of the maximum dynamic pressure above which the times count [-] (default 0.1).
+
+    Returns
+    -------
+    dict
+        Coefficient column of :meth:`TrajectoryLinearization.to_pandas` -> (largest jump
+        [-], its time [s]).
+    """
+    df = lin.to_pandas()
+    q = df["qbar_pa"].to_numpy()
+    ok = q >= qbar_fraction * q.max()
+    out = {}
+    for name in ("z_alpha_over_v_per_s", "m_alpha_per_s2", "m_q_per_s",
+                 "z_delta_over_v_per_s", "m_delta_per_s2", "l_p_per_s", "l_delta_a_per_s2"):
+        x = df[name].to_numpy()
+        with np.errstate(all="ignore"):
+            j = np.abs(x[1:-1] - 0.5 * (x[:-2] + x[2:])) / np.abs(x[1:-1])
+        j = np.where(ok[1:-1] & ok[:-2] & ok[2:] & np.isfinite(j), j, 0.0)
+        k = int(np.argmax(j))
+        out[name] = (float(j[k]), float(df["t_s"].iloc[k + 1]))
+    return out
 
 
 def with_modes_at_rest(x_rigid: np.ndarray, p: VehicleParams) -> np.ndarray:
@@ -605,12 +684,15 @@ def linearize_trajectory(vehicle, times: np.ndarray | None = None) -> Trajectory
         rec_f = _tf_record(control.tf(*flex.transfer_function(0, 0)), per_deg)
     wall = _time.perf_counter() - start
     slosh, twd = _design_point_couplings(v, float(times[d]), nominal, idx[d], rec_f)
+    engines = engine_input_model(p, float(times[d]), with_modes_at_rest(nominal.states[idx[d]], p),
+                                 nominal.commands[idx[d]])
     return TrajectoryLinearization(
         times=times, mach=nominal.channel("mach")[idx], qbar=nominal.channel("qbar_pa")[idx],
         pitch=tuple(pitch), yaw=tuple(yaw), roll=tuple(roll), planes=planes,
         pitch_coefficients=tuple(cp), yaw_coefficients=tuple(cy), roll_coefficients=tuple(cr),
         rigid_pitch_poles=poles, max_real_pole=max_re, design_index=d, rigid=rec_r,
-        flexible=rec_f, wall_time_s=wall, slosh=slosh, tail_wags_dog=twd)
+        flexible=rec_f, wall_time_s=wall, slosh=slosh, tail_wags_dog=twd,
+        engine_model=engines)
 
 
 def _design_point_couplings(v, t: float, nominal, k: int, flexible: dict

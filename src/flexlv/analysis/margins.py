@@ -30,6 +30,27 @@ damped roots are mapped to the s plane by ``s = ln(z) / dt`` for the grid refine
 closed-loop pole is stable when ``|z| < 1``. ``nyquist_encirclements`` is
 continuous-time only.
 
+Reading the margins (the one convention of the CLI, ``margins.json`` and the report;
+docs/theory.md, "Margin conventions"):
+
+* **gain increase margin** [dB, positive]: how far the loop gain may be *raised* before the
+  closed loop goes unstable (the smallest positive :attr:`GainMargin.db`, at its phase
+  crossover);
+* **gain reduction margin** [dB, positive]: how far it may be *lowered* (minus the negative
+  :attr:`GainMargin.db` nearest 0 dB: the low-frequency "aerodynamic" margin of an
+  aerodynamically unstable vehicle, at its phase crossover);
+* **phase margin** [deg, positive]: the smallest phase change that puts the Nyquist plot on
+  -1, at the gain crossover it belongs to, with its direction: ``lag`` (the usual one: the
+  phase may be *delayed* by that much) or ``lead`` (a conditionally stable loop whose
+  crossover lies beyond -180 deg: the phase may be *advanced* by that much);
+* **disk margin** ``alpha`` (:func:`disk_margin`): the radius of the largest disk of
+  simultaneous gain and phase variations ``f in D(alpha, skew)`` the closed loop tolerates,
+  with its gain range (increase and reduction, dB) and phase (deg).
+
+The signed fields (``GainMargin.db``, ``worst_gain_margin_db``, ``phase_margin_deg``) are
+kept for compatibility: their sign is the direction (negative gain margin: a reduction;
+negative wrapped phase margin: a lead).
+
 All frequencies are in rad/s, gains in dB (``20 log10``), phases in degrees, times in s.
 The functions are pure: no file I/O, no plotting.
 """
@@ -46,6 +67,10 @@ import numpy as np
 from scipy.optimize import brentq, minimize_scalar
 
 __all__ = [
+    "DiskMargin",
+    "disk_margin",
+    "loop_and_disk_margins",
+    "readable_margins",
     "loop_response",
     "GainMargin",
     "GainPeak",
@@ -53,6 +78,8 @@ __all__ = [
     "PhaseMargin",
     "StepMetrics",
     "closed_loop_step",
+    "disk_gain_phase",
+    "margins_text",
     "frequency_grid",
     "loop_margins",
     "peak_gain",
@@ -199,7 +226,145 @@ class LoopMargins:
                 [_json_float(p.real), _json_float(p.imag)] for p in self.closed_loop_poles
             ],
             "closed_loop_stable": bool(self.closed_loop_stable),
+            **readable_margins(self),
         }
+
+
+def readable_margins(m: LoopMargins) -> dict[str, Any]:
+    """The margins of ``m`` in the readable convention (module docstring): positive
+    numbers with their direction and frequency, JSON-able (``None`` for none).
+
+    Parameters
+    ----------
+    m : LoopMargins
+        Margins of one loop.
+
+    Returns
+    -------
+    dict
+        ``gain_increase_margin_db``, ``gain_increase_rad_s``, ``gain_reduction_margin_db``,
+        ``gain_reduction_rad_s``, ``phase_margin_abs_deg``, ``phase_margin_direction``
+        (``"lag"`` / ``"lead"``), ``phase_margin_crossover_rad_s``.
+    """
+    up = [g for g in m.gain_margins if g.db > 0.0]
+    down = [g for g in m.gain_margins if g.db < 0.0]
+    inc = min(up, key=lambda g: g.db) if up else None
+    red = max(down, key=lambda g: g.db) if down else None
+    pm = min(m.phase_margins, key=lambda p: abs(p.deg)) if m.phase_margins else None
+    return {
+        "gain_increase_margin_db": None if inc is None else _json_float(inc.db),
+        "gain_increase_rad_s": None if inc is None else _json_float(inc.rad_s),
+        "gain_reduction_margin_db": None if red is None else _json_float(-red.db),
+        "gain_reduction_rad_s": None if red is None else _json_float(red.rad_s),
+        "phase_margin_abs_deg": None if pm is None else _json_float(abs(pm.deg)),
+        "phase_margin_direction": None if pm is None else ("lag" if pm.deg >= 0.0 else "lead"),
+        "phase_margin_crossover_rad_s": None if pm is None else _json_float(pm.rad_s),
+    }
+
+
+def margins_text(m: LoopMargins) -> str:
+    """One line of readable margins: ``gain +9.1 dB (increase, 6.1 rad/s) / -19.6 dB
+    (reduction, 0.58 rad/s), phase 38.1 deg (lag, 1.2 rad/s)``.
+
+    Parameters
+    ----------
+    m : LoopMargins
+        Margins of one loop.
+    """
+    r = readable_margins(m)
+    parts = []
+    if r["gain_increase_margin_db"] is not None:
+        parts.append(f"increase {r['gain_increase_margin_db']:.2f} dB at "
+                     f"{r['gain_increase_rad_s']:.3g} rad/s")
+    if r["gain_reduction_margin_db"] is not None:
+        parts.append(f"reduction {r['gain_reduction_margin_db']:.2f} dB at "
+                     f"{r['gain_reduction_rad_s']:.3g} rad/s")
+    gain = "gain margins " + (", ".join(parts) if parts else "none")
+    if r["phase_margin_abs_deg"] is None:
+        return gain + "; phase margin none (|L| never crosses 1)"
+    return (gain + f"; phase margin {r['phase_margin_abs_deg']:.1f} deg "
+            f"({r['phase_margin_direction']}) at {r['phase_margin_crossover_rad_s']:.3g} rad/s")
+
+
+@dataclass(frozen=True)
+class DiskMargin:
+    """Disk margin of a SISO loop (Seiler, Packard and Gahinet 2020, "An Introduction to
+    Disk Margins", IEEE Control Systems 40(5)).
+
+    The loop tolerates every multiplicative variation ``f`` in the disk ``D(alpha, skew)``
+    (real axis from ``gamma_min`` to ``gamma_max``) inserted at the loop break, gain and
+    phase varying together.
+
+    Attributes
+    ----------
+    alpha : float
+        Disk margin ``1 / max_w |S + (skew - 1)/2|`` [-]; 0 when the nominal closed loop is
+        unstable (no disk is tolerated), ``inf`` for no limit.
+    skew : float
+        Skew ``sigma`` of the disk [-] (0: balanced, ``(S - T)/2``).
+    gain_increase_db, gain_reduction_db : float
+        ``20 log10 gamma_max`` and ``-20 log10 gamma_min`` [dB], both positive (``inf``
+        when the disk reaches 0 or infinity).
+    phase_deg : float
+        Phase variation the disk allows at unit gain [deg] (``2 atan(alpha/2)`` balanced).
+    rad_s : float
+        Frequency of the critical ``max |S + (skew - 1)/2|`` [rad/s].
+    closed_loop_stable : bool
+        The nominal closed loop's stability (the disk margin presumes it).
+    """
+
+    alpha: float
+    skew: float
+    gain_increase_db: float
+    gain_reduction_db: float
+    phase_deg: float
+    rad_s: float
+    closed_loop_stable: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able form (non-finite floats become ``None``)."""
+        return {"alpha": _json_float(self.alpha), "skew": self.skew,
+                "gain_increase_db": _json_float(self.gain_increase_db),
+                "gain_reduction_db": _json_float(self.gain_reduction_db),
+                "phase_deg": _json_float(self.phase_deg), "rad_s": _json_float(self.rad_s),
+                "closed_loop_stable": bool(self.closed_loop_stable)}
+
+
+def disk_gain_phase(alpha: float, skew: float = 0.0) -> tuple[float, float, float]:
+    """Gain range and phase of the disk ``D(alpha, skew)`` (Seiler et al. 2020, Eqs. for
+    ``gamma_min``, ``gamma_max`` and the phase at unit gain).
+
+    ``gamma_min = (1 - alpha (1 - skew)/2) / (1 + alpha (1 + skew)/2)``,
+    ``gamma_max = (1 + alpha (1 - skew)/2) / (1 - alpha (1 + skew)/2)``,
+    ``cos(phi) = (1 + gamma_min gamma_max) / (gamma_min + gamma_max)``.
+
+    Parameters
+    ----------
+    alpha : float
+        Disk size [-] (>= 0).
+    skew : float, optional
+        Disk skew sigma [-] (default 0, balanced).
+
+    Returns
+    -------
+    gain_increase_db, gain_reduction_db, phase_deg : float
+        Positive dB numbers (``inf`` when the disk reaches infinity or 0 or beyond) and
+        the phase [deg] (90 when ``gamma_max`` is infinite).
+    """
+    a, sg = float(alpha), float(skew)
+    if not math.isfinite(a):
+        return math.inf, math.inf, 90.0
+    gmin = (1.0 - 0.5 * a * (1.0 - sg)) / (1.0 + 0.5 * a * (1.0 + sg))
+    den = 1.0 - 0.5 * a * (1.0 + sg)
+    gmax = (1.0 + 0.5 * a * (1.0 - sg)) / den if den > 0.0 else math.inf
+    inc = 20.0 * math.log10(gmax) if math.isfinite(gmax) else math.inf
+    red = -20.0 * math.log10(gmin) if gmin > 0.0 else math.inf
+    if not math.isfinite(gmax):
+        phase = 90.0
+    else:
+        c = (1.0 + gmin * gmax) / (gmin + gmax)
+        phase = math.degrees(math.acos(c)) if abs(c) < 1.0 else math.inf
+    return inc, red, phase
 
 
 @dataclass(frozen=True)
@@ -329,7 +494,15 @@ def _response_z(L: control.LTI) -> Callable[[Any], Any]:
     if modal is not None:
         return modal
 
+    Bc = B.astype(complex)
+
     def ev(s: Any) -> Any:
+        if np.ndim(s) == 0:  # one frequency (brentq): a plain solve, no batching overhead
+            with np.errstate(all="ignore"):
+                try:
+                    return complex(C @ np.linalg.solve(complex(s) * eye - A, Bc) + D)
+                except np.linalg.LinAlgError:
+                    return complex(L(complex(s), warn_infinite=False))
         s_arr = np.atleast_1d(np.asarray(s, dtype=complex))
         out = np.empty(s_arr.shape, dtype=complex)
         flat_s, flat_out = s_arr.ravel(), out.reshape(-1)
@@ -593,6 +766,11 @@ def loop_margins(
     mode cannot shift the result by 360 deg.  Gain crossovers are the roots of
     ``log |L|``.  Crossings above ``omega[-1]`` or below ``omega[0]`` are not found.
     """
+    return _loop_margins(L, omega, include_dc, stability_rtol)[0]
+
+
+def _loop_margins(L: control.LTI, omega: np.ndarray | None, include_dc: bool,
+                  stability_rtol: float) -> tuple[LoopMargins, Any, np.ndarray, np.ndarray]:
     _check_siso(L)
     ev = _response(L)
     w = frequency_grid(L) if omega is None else np.unique(np.asarray(omega, dtype=float))
@@ -650,7 +828,7 @@ def loop_margins(
         if res.fun < sm:
             sm, wsm = float(res.fun), float(res.x)
 
-    return _assemble(L, gms, pms, sm, wsm, stability_rtol, "grid+brentq")
+    return (_assemble(L, gms, pms, sm, wsm, stability_rtol, "grid+brentq"), ev, w, resp)
 
 
 def _assemble(
@@ -680,6 +858,90 @@ def _assemble(
         closed_loop_stable=stable,
         method=method,
     )
+
+
+def disk_margin(L: control.LTI, omega: np.ndarray | None = None, *, skew: float = 0.0,
+                stability_rtol: float = DEFAULT_STABILITY_RTOL) -> DiskMargin:
+    """Disk margin of a SISO loop broken where ``L`` is, by grid and polish (the same exact
+    response and refined grid as :func:`loop_margins`).
+
+    ``alpha = 1 / max_w |S(jw) + (skew - 1)/2|`` with ``S = 1 / (1 + L)`` (Seiler, Packard
+    and Gahinet 2020): the largest disk of simultaneous gain and phase variations the
+    closed loop tolerates. The maximum is bracketed on the grid and polished with a
+    bounded scalar search between the neighbours of the sampled maximum. The disk margin
+    presumes a stable nominal closed loop: for an unstable one ``alpha = 0``.
+
+    Parameters
+    ----------
+    L : control.TransferFunction or control.StateSpace
+        SISO open loop, negative feedback; continuous, or discrete with a numeric sample
+        time (evaluated on the unit circle below the Nyquist frequency).
+    omega : ndarray, optional
+        Frequencies [rad/s]; default :func:`frequency_grid` of ``L``.
+    skew : float, optional
+        Skew sigma of the disk [-] (default 0: balanced; 1: ``S``; -1: ``T``).
+    stability_rtol : float, optional
+        Relative tolerance of the closed-loop pole test (see :class:`LoopMargins`).
+
+    Returns
+    -------
+    DiskMargin
+        The margin, its gain range and phase and the critical frequency.
+    """
+    _check_siso(L)
+    _, stable = _closed_loop(L, stability_rtol)
+    ev = _response(L)
+    w = frequency_grid(L) if omega is None else np.unique(np.asarray(omega, dtype=float))
+    w = w[(w > 0.0) & (w < _nyquist_rad_s(L))]
+    return _disk(ev, w, ev(1j * w), stable, skew, _sample_time(L))
+
+
+def _disk(ev: Callable[[Any], Any], w: np.ndarray, resp: np.ndarray, stable: bool,
+          skew: float, dt: float) -> DiskMargin:
+    """:func:`disk_margin` from the response ``resp = L(j w)`` already on the grid."""
+    if not stable:
+        return DiskMargin(0.0, float(skew), 0.0, 0.0, 0.0, math.nan, False)
+    shift = 0.5 * (float(skew) - 1.0)
+
+    def size(x: np.ndarray | float) -> np.ndarray | float:
+        with np.errstate(all="ignore"):
+            return np.abs(1.0 / (1.0 + ev(1j * np.asarray(x, dtype=float))) + shift)
+
+    with np.errstate(all="ignore"):
+        vals = np.abs(1.0 / (1.0 + resp) + shift)
+    i = int(np.nanargmax(vals))
+    peak, wpk = float(vals[i]), float(w[i])
+    lo, hi = w[max(i - 1, 0)], w[min(i + 1, w.size - 1)]
+    if hi > lo:
+        res = minimize_scalar(lambda x: -float(size(x)), bounds=(lo, hi), method="bounded",
+                              options={"xatol": 1e-12 * hi})
+        if -res.fun > peak:
+            peak, wpk = float(-res.fun), float(res.x)
+    with np.errstate(all="ignore"):
+        s0 = complex(1.0 / (1.0 + complex(ev(0.0))) + shift)
+    if np.isfinite(s0) and abs(s0) > peak:  # the largest |S + shift| at DC
+        peak, wpk = abs(s0), 0.0
+    del dt
+    alpha = 1.0 / peak if peak > 0.0 else math.inf
+    inc, red, ph = disk_gain_phase(alpha, skew)
+    return DiskMargin(alpha=alpha, skew=float(skew), gain_increase_db=inc,
+                      gain_reduction_db=red, phase_deg=ph, rad_s=wpk, closed_loop_stable=True)
+
+
+def loop_and_disk_margins(L: control.LTI, omega: np.ndarray | None = None
+                          ) -> tuple[LoopMargins, DiskMargin]:
+    """:func:`loop_margins` and the balanced :func:`disk_margin` of ``L`` from one
+    evaluation of its response on the grid (the along-trajectory loops use it).
+
+    Parameters
+    ----------
+    L : control.LTI
+        SISO open loop (continuous or discrete), negative feedback.
+    omega : ndarray, optional
+        Frequencies [rad/s]; default :func:`frequency_grid` of ``L``.
+    """
+    m, ev, w, resp = _loop_margins(L, omega, True, DEFAULT_STABILITY_RTOL)
+    return m, _disk(ev, w, resp, m.closed_loop_stable, 0.0, _sample_time(L))
 
 
 def peak_gain(
