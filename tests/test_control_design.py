@@ -14,6 +14,7 @@ delta = F [K_PI (theta_ref - theta_m) - K_P q_m]: no filter -> unstable; notch -
 from __future__ import annotations
 
 import json
+import math
 
 import control
 import numpy as np
@@ -319,7 +320,8 @@ def test_margins_json_has_the_flight_loop_on_top_and_the_paper_convention_beside
     for f, r in rec.items():
         paper = r["paper_convention"]
         assert r["convention"] == "flight" and paper["convention"] == "paper"
-        assert set(paper) == set(r) - {"paper_convention"}
+        assert set(paper) == set(r) - {"paper_convention", "pitch", "yaw", "roll",
+                                       "actuator_loops", "conventions"}
         assert r["loop_elements"]["sample_time_s"] == pytest.approx(0.01)
         assert r["loop_elements"]["actuator_wn_rad_s"] is not None
         assert paper["loop_elements"]["actuator_wn_rad_s"] is None
@@ -411,3 +413,79 @@ def test_analysed_discrete_law_is_the_flight_computer_law_sample_by_sample(name)
                          digital_filter(ctrl.bending_filter, dt))
     ref = -np.ravel(control.forced_response(law, np.arange(n) * dt, np.vstack([th, q])).outputs)
     np.testing.assert_allclose(out, ref, rtol=1e-6, atol=1e-9 * np.abs(ref).max())
+
+
+# --------------------------------------------------------------------------------------
+# The whole loop: pitch, yaw and roll, disk margins, each engine's loop (issue 17)
+# --------------------------------------------------------------------------------------
+
+
+def test_margins_json_has_the_three_axes_and_pitch_and_yaw_agree(falcon9_analyses) -> None:
+    """Falcon 9 is axisymmetric (nine engines, modes in both planes alike): its yaw loop
+    is its pitch loop. Measured at the design point (flight loop, elliptic): gain increase
+    6.58 / 6.58 dB, phase 15.9 / 15.9 deg, disk margin 0.2779 / 0.2780. The gain
+    *reduction* margin (the low-frequency aerodynamic one) differs by 0.18 dB (17.17 vs
+    17.35): the vehicle flies at 4.35 deg of incidence in the pitch plane, where a
+    perturbation in that plane sees the tangent slope C_N'(alpha) of the cross-flow term
+    and one across it the secant C_N / alpha (docs/decisions.md #51); so 0.1 dB / 0.1 deg
+    on the increase, phase and disk margins, 0.3 dB on the reduction margin. Roll (no
+    bending filter, its own gains) is stable with margins on both sides."""
+    for name, la in falcon9_analyses.items():
+        rec = la.margins_record()
+        assert {"pitch", "yaw", "roll", "conventions"} <= set(rec)
+        assert rec["pitch"]["axis"] == "pitch" and rec["yaw"]["axis"] == "yaw"
+        # the top level stays the pitch block (compatibility)
+        assert rec["upper_gain_margin_db"] == rec["pitch"]["upper_gain_margin_db"]
+        for conv in (lambda r: r, lambda r: r["paper_convention"]):
+            p, y = conv(rec["pitch"]), conv(rec["yaw"])
+            assert p["gain_increase_margin_db"] == pytest.approx(
+                y["gain_increase_margin_db"], abs=0.1)
+            assert p["phase_margin_abs_deg"] == pytest.approx(y["phase_margin_abs_deg"],
+                                                              abs=0.1)
+            assert p["gain_reduction_margin_db"] == pytest.approx(
+                y["gain_reduction_margin_db"], abs=0.3)
+        assert rec["pitch"]["disk_margin"]["alpha"] == pytest.approx(
+            rec["yaw"]["disk_margin"]["alpha"], rel=0.01)
+        roll = rec["roll"]
+        assert roll["filter"]["name"] == "none" and roll["flexible_closed_loop_stable"]
+        assert all(p["closed_loop_stable"] for p in roll["along_trajectory"])
+        assert roll["gain_increase_margin_db"] > 6.0 and roll["gain_reduction_margin_db"] > 6.0
+        assert roll["phase_margin_abs_deg"] > 30.0 and roll["phase_margin_direction"] == "lag"
+        assert 0.0 < roll["disk_margin"]["alpha"] < math.inf
+        # readable: positive numbers with a direction, the crossover they belong to
+        for block in (rec["pitch"], rec["yaw"], roll):
+            assert block["gain_increase_margin_db"] > 0 and block["gain_reduction_margin_db"] > 0
+            assert block["phase_margin_abs_deg"] > 0
+            assert block["phase_margin_crossover_rad_s"] > 0
+        json.dumps(rec, allow_nan=False)
+
+
+def test_loop_broken_at_each_engine(falcon9_analyses) -> None:
+    """Nine engines, two gimbal axes each: 18 loops, each broken at one gimbal command with
+    the other 17 and the three channels closed. A check with a known answer: the engine
+    carries 1/9 of a channel's authority, so raising its gain by k raises the channel's
+    loop by (1 + (k - 1)/9): the channel's 6.58-dB increase margin (elliptic, flight loop)
+    is reached at k = 1 + 9 (10^(6.58/20) - 1) = 11.2, i.e. 20.98 dB; and an engine's
+    gain may fall to 0 (the channel loses 1/9, -1.02 dB, well inside its 17-dB reduction
+    margin): no reduction margin, no gain crossover (|L_j| < 1)."""
+    la = falcon9_analyses["elliptic"]
+    loops = la.actuator_loops
+    assert len(loops) == 18 and {a.engine for a in loops} == set(range(1, 10))
+    assert all(a.margins.closed_loop_stable for a in loops)
+    inc = readable_margins_of(la.flexible)["gain_increase_margin_db"]
+    expected = 20 * math.log10(1 + 9 * (10 ** (inc / 20) - 1))
+    centre = [a for a in loops if readable_margins_of(a.margins)["gain_increase_margin_db"]
+              < 30.0]
+    assert centre, "no engine loop limited by the rigid-body crossover"
+    for a in centre:
+        r = readable_margins_of(a.margins)
+        assert r["gain_increase_margin_db"] == pytest.approx(expected, abs=0.3)
+        assert r["gain_reduction_margin_db"] is None
+    rec = la.margins_record()["actuator_loops"]
+    assert len(rec) == 18 and rec[0]["input"] == "mu0_rad"
+
+
+def readable_margins_of(m):
+    from flexlv.analysis.margins import readable_margins
+
+    return readable_margins(m)

@@ -476,9 +476,10 @@ def analyze(
     as_json: JsonOpt = False,
     strict: StrictOpt = False,
 ) -> None:
-    """Pitch-loop analysis at the design point and along the trajectory, of the loop as it
-    flies (TVC servo and the flight computer's hold, discrete) and in the paper's convention
-    (gimbal following the command): margins.json, step / loop-shape comparisons of the
+    """Pitch, yaw and roll loop analysis at the design point and along the trajectory, of
+    the loop as it flies (TVC servo and the flight computer's hold, discrete) and in the
+    paper's convention (gimbal following the command), with disk margins and the loop
+    broken at each engine's gimbal: margins.json, step / loop-shape comparisons of the
     filters, Nichols chart, margins vs time."""
     from flexlv.analysis.control_design import analyze as analyze_loop
     from flexlv.analysis.linearize import linearize_trajectory
@@ -524,8 +525,9 @@ def analyze(
                         str(out / "nominal_flights.png"))
             (out / "nominal_flights.json").write_text(json_text(
                 {n: r.summary() for n, r in flown.items()}))
-    chosen_ok = (record["flexible_closed_loop_stable"]
-                 and all(p["closed_loop_stable"] for p in record["along_trajectory"])
+    chosen_ok = (all(record[a]["flexible_closed_loop_stable"]
+                     and all(p["closed_loop_stable"] for p in record[a]["along_trajectory"])
+                     for a in ("pitch", "yaw", "roll") if a in record)
                  and all(f.status == "ok" for n, f in flown.items() if n == chosen_filter.name))
     if as_json:
         typer.echo(json_text(record | {"out": str(out)}))
@@ -535,23 +537,58 @@ def analyze(
         raise typer.Exit(1)
 
 
-def _print_loops(names: list[str], results: dict, flown: dict, out: Path) -> None:
-    """The human summary of analyze: each filter's loop verdict, margins and flight."""
-    def loop_text(r: dict) -> str:
-        gms = ", ".join(f"{g['db']:.2f} dB at {g['rad_s']:.3g} rad/s" for g in r["gain_margins_db"]
-                        if g["db"] is not None)
-        pm = r["phase_margin_deg"]
-        verdict = "stable" if r["flexible_closed_loop_stable"] else "UNSTABLE"
-        return (f"{verdict}; gain margins {gms or 'none'}; phase margin "
-                f"{'none' if pm is None else f'{pm:.1f} deg'}")
+def _loop_text(r: dict) -> str:
+    """One channel's margins.json block as a line, in the readable convention
+    (flexlv.analysis.control_design.MARGIN_CONVENTIONS)."""
+    parts = []
+    if r.get("gain_increase_margin_db") is not None:
+        parts.append(f"increase {r['gain_increase_margin_db']:.2f} dB at "
+                     f"{r['gain_increase_rad_s']:.3g} rad/s")
+    if r.get("gain_reduction_margin_db") is not None:
+        parts.append(f"reduction {r['gain_reduction_margin_db']:.2f} dB at "
+                     f"{r['gain_reduction_rad_s']:.3g} rad/s")
+    verdict = "stable" if r["flexible_closed_loop_stable"] else "UNSTABLE"
+    text = f"{verdict}; gain margins {', '.join(parts) or 'none'}; phase margin "
+    if r.get("phase_margin_abs_deg") is None:
+        text += "none"
+    else:
+        text += (f"{r['phase_margin_abs_deg']:.1f} deg ({r['phase_margin_direction']}) at "
+                 f"{r['phase_margin_crossover_rad_s']:.3g} rad/s")
+    dm = r.get("disk_margin")
+    if dm and dm.get("alpha") is not None and dm["closed_loop_stable"]:
+        text += (f"; disk margin {dm['alpha']:.3f} (+/-{dm['gain_increase_db']:.2f} dB, "
+                 f"+/-{dm['phase_deg']:.1f} deg)")
+    return text
 
+
+def _print_loops(names: list[str], results: dict, flown: dict, out: Path) -> None:
+    """The human summary of analyze: each filter's loop verdict per channel, margins and
+    flight, in the readable margin convention."""
+    console.print("margins: gain increase / reduction [dB, positive], phase margin [deg, "
+                  "positive; lag or lead] at its crossover, disk margin alpha (balanced); "
+                  "loops broken at the actuator command", highlight=False, markup=False)
     for name in names:
-        r = results[name].margins_record()
-        along = all(p["closed_loop_stable"] for p in r["along_trajectory"])
-        line = (f"{name}: flight loop {loop_text(r)}"
-                + ("" if along else " (UNSTABLE somewhere along the trajectory)"))
-        if r.get("paper_convention"):
-            line += f"\n  paper's convention: {loop_text(r['paper_convention'])}"
+        rec = results[name].margins_record()
+        lines = [f"{name}:"]
+        along_all = True
+        for axis in ("pitch", "yaw", "roll"):
+            r = rec.get(axis) or (rec if axis == "pitch" else None)
+            if r is None:
+                continue
+            along = all(p["closed_loop_stable"] for p in r["along_trajectory"])
+            along_all = along_all and along
+            lines.append(f"  {axis} flight loop: {_loop_text(r)}"
+                         + ("" if along else " (UNSTABLE somewhere along the trajectory)"))
+            if r.get("paper_convention"):
+                lines.append(f"    paper's convention: {_loop_text(r['paper_convention'])}")
+        loops = rec.get("actuator_loops") or []
+        if loops:
+            inc = [a["gain_increase_margin_db"] for a in loops
+                   if a["gain_increase_margin_db"] is not None]
+            ok = all(a["closed_loop_stable"] for a in loops)
+            lines.append(f"  loop broken at each of {len(loops)} gimbal commands: "
+                         f"{'stable' if ok else 'UNSTABLE'}, smallest gain increase margin "
+                         + (f"{min(inc):.2f} dB" if inc else "none"))
         if name in flown:
             f = flown[name]
             s = f.summary()
@@ -559,11 +596,11 @@ def _print_loops(names: list[str], results: dict, flown: dict, out: Path) -> Non
             onset = s.get("onset_s")
             why = (f" ({f.cause}, onset {onset:.2f} s)" if f.cause and onset is not None
                    else (f" ({f.cause})" if f.cause else ""))
-            line += (f"\n  nonlinear flight {f.status}{why}"
-                     + f", max error pitch/yaw {err['pitch']:.3f}/{err['yaw']:.3f} deg")
-            if (f.status == "ok") != (r["flexible_closed_loop_stable"] and along):
-                line += "  [linear and nonlinear verdicts DISAGREE]"
-        console.print(line, highlight=False, markup=False)
+            lines.append(f"  nonlinear flight {f.status}{why}, max error roll/pitch/yaw "
+                         f"{err['roll']:.3f}/{err['pitch']:.3f}/{err['yaw']:.3f} deg")
+            if (f.status == "ok") != (rec["flexible_closed_loop_stable"] and along_all):
+                lines[-1] += "  [linear and nonlinear verdicts DISAGREE]"
+        console.print("\n".join(lines), highlight=False, markup=False)
     console.print(f"-> {out}", highlight=False, markup=False)
 
 

@@ -10,8 +10,11 @@ AXES = ("roll", "pitch", "yaw")
 
 
 def plot_euler_angles(df: pd.DataFrame, title: str = "") -> Figure:
-    """Euler angles with their references, and the attitude errors (paper: "Nominal
-    performance: Euler angles and attitude errors").
+    """Attitude with its reference, and the attitude errors (paper: "Nominal performance:
+    Euler angles and attitude errors"), from the error quaternion
+    (:func:`flexlv.flight.attitude.attitude_display`): the attitude is the reference minus
+    the body-axis error, so no yaw or roll excursion of the yaw-pitch-roll sequence near
+    vertical flight is drawn that did not happen.
 
     Parameters
     ----------
@@ -20,22 +23,29 @@ def plot_euler_angles(df: pd.DataFrame, title: str = "") -> Figure:
     title : str, optional
         Figure title (default empty: no title).
     """
+    from flexlv.flight.attitude import attitude_display
+
+    a = attitude_display(df)
     fig, axes = plt.subplots(3, 2, figsize=(10, 7.5), sharex=True)
-    t = df["time_s"]
+    t = a["time_s"]
     for i, axis in enumerate(AXES):
         ax = axes[i, 0]
-        ax.plot(t, df[f"{axis}_deg"], label="actual")
-        ax.plot(t, df[f"{axis}_ref_deg"], "--", label="reference")
+        ax.plot(t, a[f"{axis}_deg"], label="actual")
+        ax.plot(t, a[f"{axis}_ref_deg"], "--", label="reference")
         ax.set_ylabel(f"{axis} [deg]")
         ax.grid(True, alpha=0.3)
         ax = axes[i, 1]
-        ax.plot(t, df[f"{axis}_error_deg"], color="C3")
+        ax.plot(t, a[f"{axis}_error_deg"], color="C3", label="true (error quaternion)")
+        ax.plot(t, a[f"{axis}_measured_error_deg"], color="C7", lw=0.7, alpha=0.8,
+                label="measured (bending at the sensor)")
         ax.set_ylabel(f"{axis} error [deg]")
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(loc="best")
+    axes[0, 1].legend(loc="best", fontsize="small")
     axes[-1, 0].set_xlabel("time [s]")
     axes[-1, 1].set_xlabel("time [s]")
-    fig.suptitle(title or "Euler angles (yaw-pitch-roll) and attitude errors")
+    fig.suptitle(title or "Attitude (reference minus the error-quaternion error) and "
+                 "attitude errors")
     fig.tight_layout()
     return fig
 
