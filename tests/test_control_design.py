@@ -430,7 +430,7 @@ def test_margins_json_has_the_three_axes_and_pitch_and_yaw_agree(falcon9_analyse
     and one across it the secant C_N / alpha (docs/decisions.md #51); so 0.1 dB / 0.1 deg
     on the increase, phase and disk margins, 0.3 dB on the reduction margin. Roll (no
     bending filter, its own gains) is stable with margins on both sides."""
-    for name, la in falcon9_analyses.items():
+    for la in falcon9_analyses.values():
         rec = la.margins_record()
         assert {"pitch", "yaw", "roll", "conventions"} <= set(rec)
         assert rec["pitch"]["axis"] == "pitch" and rec["yaw"]["axis"] == "yaw"

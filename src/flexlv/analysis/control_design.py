@@ -42,7 +42,6 @@ from flexlv.analysis.linearize import LinearModel, TrajectoryLinearization
 from flexlv.analysis.margins import (
     DiskMargin,
     LoopMargins,
-    disk_margin,
     frequency_grid,
     loop_and_disk_margins,
     loop_margins,
@@ -917,7 +916,7 @@ def _three_channel_controller(ctrls: dict, allocation: np.ndarray, elements: Loo
     """Measured (roll, pitch, yaw, p, q, r) -> gimbal commands ``-G^+ F_c K_c y_c`` of the
     three channels (the flight computer's law; discrete for a discrete ``elements``)."""
     blocks = []
-    for c, axis in enumerate(("roll", "pitch", "yaw")):
+    for axis in ("roll", "pitch", "yaw"):
         ctrl = ctrls[axis]
         if elements.discrete:
             dt = float(elements.sample_time_s)

@@ -9,9 +9,9 @@ linear model, M_alpha and the design point are built from -- jump at each alpha 
 tables are interpolated by a monotone cubic Hermite interpolant (PCHIP, Fritsch-Carlson:
 continuous first derivative, no overshoot between nodes, so a monotone column stays
 monotone and no spurious C_N bump appears), first along alpha and then along Mach (tensor
-product), and sampled on a refined grid (the function's parameters). The bilinear look-up of that dense grid then has slope steps
-of ``C_N'' h`` with ``h`` at most 0.025 deg below 20 deg of incidence (a tenth of the
-file's spacing above): the linear models and the
+product), and sampled on a refined grid (the function's parameters). The bilinear look-up
+of that dense grid then has slope steps of ``C_N'' h`` with ``h`` at most 0.025 deg below
+20 deg of incidence (a tenth of the file's spacing above): the linear models and the
 nonlinear flight see the same smooth tables, and neither depends on where the file's nodes
 are.
 
