@@ -329,8 +329,8 @@ def write_study(res: StudyResult, out: Path) -> Path:
         if name in (*res.filters, "none"):
             label = "unfiltered" if name == "none" else f"{name} filter"
             fig("flights", f"euler_angles_{name}.png", plot_euler_angles(
-                df, f"Nominal performance ({label}): Euler angles and attitude errors"),
-                f"Euler angles and attitude errors, {label}")
+                df, f"Nominal performance ({label}): attitude and attitude errors"),
+                f"Attitude and attitude errors (from the error quaternion), {label}")
             fig("flights", f"controller_commands_{name}.png", plot_controller_commands(
                 df, f"Nominal performance ({label}): controller commands"),
                 f"Controller commands, {label}")
@@ -367,134 +367,249 @@ def write_study(res: StudyResult, out: Path) -> Path:
     return report
 
 
-def _html(res: StudyResult, out: Path, inertial: pd.DataFrame, summaries: dict,
-          figs: list[tuple[str, str, str]]) -> str:
-    import flexlv
+def _margin_cell(value, rad_s, fmt: str = "{:.2f}") -> str:
+    return "none" if value is None else f"{fmt.format(value)} at {rad_s:.3g} rad/s"
 
-    def figures(section: str) -> str:
-        return "".join(_img(out / f, c) for s, f, c in figs if s == section)
+
+def _phase_cell(r: dict) -> str:
+    if r.get("phase_margin_abs_deg") is None:
+        return "none (|L| < 1)"
+    return (f"{r['phase_margin_abs_deg']:.1f} ({r['phase_margin_direction']}) at "
+            f"{r['phase_margin_crossover_rad_s']:.3g} rad/s")
+
+
+def _disk_cell(d: dict | None) -> str:
+    if not d or not d["closed_loop_stable"] or d["alpha"] is None:
+        return "none (closed loop unstable)" if d else ""
+    return (f"{d['alpha']:.3f} (+-{d['gain_increase_db']:.2f} dB, "
+            f"+-{d['phase_deg']:.1f} deg)")
+
+
+def _along_cell(r: dict, key: str) -> str:
+    vals = [p[key] for p in r["along_trajectory"] if p.get(key) is not None]
+    return f"{min(vals):.2f}" if vals else "none"
+
+
+def _gain_rows(vf, design_t_s: float) -> tuple[list[str], list[list], str]:
+    """The file's gains: one row per schedule time per channel (or one for fixed gains),
+    and the values at the design point."""
+    rows = []
+    scheduled = []
+    for label, ch in (("pitch and yaw", vf.control.pitch_yaw), ("roll", vf.control.roll)):
+        ts = ch.times()
+        names = ("attitude_gain_deg_per_rad", "integral_ratio_per_s", "rate_gain_deg_per_rad_s")
+        tables = [ch.table(n) for n in names]
+        if ch.schedule_time_s is not None:
+            scheduled.append(label)
+            for k, t in enumerate(ts):
+                rows.append([label, f"{t:g} s", *(float(tb[k]) for tb in tables)])
+        at = [float(np.interp(design_t_s, ts, tb)) for tb in tables]
+        rows.append([label, f"design point ({design_t_s:g} s)", *at])
+    note = (f"scheduled in time for {' and '.join(scheduled)}, interpolated linearly as the "
+            "flight computer does" if scheduled else "fixed gains")
+    return (["channel", "time", "K_att [deg/rad]", "k_int [1/s]", "K_rate [deg/(rad/s)]"],
+            rows, note)
+
+
+def _loop_rows(res: StudyResult, summaries: dict) -> tuple[list[list], list[str]]:
+    rows, flags = [], []
+    for name, la in res.loops.items():
+        rec = la.margins_record()
+        flight = res.flights.get(name)
+        verdict = flight.status if flight is not None else ""
+        linear_ok = all(rec[a]["flexible_closed_loop_stable"] and all(
+            p["closed_loop_stable"] for p in rec[a]["along_trajectory"])
+            for a in ("pitch", "yaw", "roll") if a in rec)
+        disagree = flight is not None and linear_ok != (flight.status == "ok")
+        if disagree:
+            flags.append(name)
+        for axis in ("pitch", "yaw", "roll"):
+            block = rec.get(axis) or (rec if axis == "pitch" else None)
+            if block is None:
+                continue
+            for label, r in (("flight loop", block), ("paper's convention",
+                                                      block.get("paper_convention"))):
+                if r is None:
+                    continue
+                rows.append([
+                    name, axis, label,
+                    "stable" if r["flexible_closed_loop_stable"] else "UNSTABLE",
+                    _margin_cell(r["gain_increase_margin_db"], r["gain_increase_rad_s"]),
+                    _margin_cell(r["gain_reduction_margin_db"], r["gain_reduction_rad_s"]),
+                    _phase_cell(r), _disk_cell(r.get("disk_margin")),
+                    ", ".join(f"{p:.1f}" for p in r["bending_peaks_db"]) or "-",
+                    _along_cell(r, "gain_increase_margin_db") + " / "
+                    + _along_cell(r, "gain_reduction_margin_db"),
+                    (_Html(_RED.format(html.escape(verdict))) if disagree else verdict)
+                    if label == "flight loop" and axis == "pitch" else ""])
+    return rows, flags
+
+
+def _actuator_rows(res: StudyResult) -> dict | None:
+    rows = []
+    n = 0
+    for name in res.filters:
+        la = res.loops.get(name)
+        if la is None or not la.actuator_loops:
+            continue
+        for a in la.actuator_loops:
+            r = a.to_dict()
+            n = max(n, a.engine)
+            rows.append([name, a.engine, a.input, "stable" if r["closed_loop_stable"]
+                         else "UNSTABLE",
+                         _margin_cell(r["gain_increase_margin_db"], r["gain_increase_rad_s"]),
+                         _margin_cell(r["gain_reduction_margin_db"], r["gain_reduction_rad_s"]),
+                         _phase_cell(r), _disk_cell(r["disk_margin"])])
+    if not rows:
+        return None
+    return {"engines": n, "count": len(rows) // max(1, len(res.filters)), "rows": rows,
+            "header": ["filter", "engine", "gimbal command", "closed loop",
+                       "gain increase margin [dB]", "gain reduction margin [dB]",
+                       "phase margin [deg]", "disk margin alpha (gain, phase)"]}
+
+
+def _environment():
+    import jinja2
+    from markupsafe import Markup
+
+    env = jinja2.Environment(loader=jinja2.PackageLoader("flexlv.report", "templates"),
+                             autoescape=jinja2.select_autoescape(["html", "j2"]),
+                             trim_blocks=True, lstrip_blocks=True,
+                             undefined=jinja2.StrictUndefined)
+
+    def cell(x) -> Markup:
+        return Markup(_cell(x))
+
+    env.filters["cell"] = cell
+    return env
+
+
+_STYLE = ("body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
+          "table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #bbb;"
+          "padding:3px 8px;font-size:90%}th{background:#eee}img{max-width:100%}"
+          "figure{margin:1em 0}figcaption{font-size:90%;color:#444}pre{background:#f6f6f6;"
+          "padding:0.5em;overflow-x:auto}dd{margin-bottom:0.4em}")
+
+
+def report_context(res: StudyResult, out: Path, inertial: pd.DataFrame, summaries: dict,
+                   figs: list[tuple[str, str, str]]) -> dict:
+    """The values the report template (``report/templates/study.html.j2``) shows: every
+    number from the vehicle file and the run (the paper's only in ``paper``).
+
+    Parameters
+    ----------
+    res : StudyResult
+        Result of the study.
+    out : pathlib.Path
+        Folder holding the figures.
+    inertial : pandas.DataFrame
+        The inertial-data table.
+    summaries : dict
+        Flight summaries by name.
+    figs : list of tuple
+        ``(section, file, caption)`` of every figure written.
+    """
+    import flexlv
+    from flexlv.analysis.control_design import MARGIN_CONVENTIONS
 
     vf = res.vehicle_file
     lin = res.linearization
     dp = lin.design_point()
-    parts = [f"<h1>flexlv study: {html.escape(vf.vehicle.name)}</h1>",
-             f"<p>flexlv {html.escape(getattr(flexlv, '__version__', ''))}, "
-             f"{html.escape(platform.machine())} Python {platform.python_version()}; "
-             f"settings: {html.escape(str(res.settings))}. Step times: "
-             + ", ".join(f"{html.escape(k)} {v:.1f} s" for k, v in res.step_times_s.items())
-             + "</p>"]
-    if res.is_paper_vehicle:
-        parts += ["<h2>The paper's numbers beside flexlv's</h2>",
-                  "<p>Paper: Modelling, Simulation, and Control of a Flexible Space Launch "
-                  "Vehicle (arXiv 2309.13032). Differences are relative to the paper's value "
-                  "unless stated.</p>",
-                  _table(comparison_rows(res), ["quantity", "paper", "flexlv", "difference"])]
-    parts += ["<h2>Vehicle data</h2>", "<h3>Inertial data at different fuel conditions</h3>",
-              _table(inertial.values.tolist(), list(inertial.columns))]
+    fig: dict[str, list] = {k: [] for k in ("modes", "linear", "control", "flights", "mc",
+                                            "couplings")}
+    for section, name, caption in figs:
+        fig.setdefault(section, []).append(
+            {"caption": caption,
+             "data": base64.b64encode((out / name).read_bytes()).decode("ascii")})
+    modes = None
     if res.modes is not None:
         em = [m for m in res.modes.elastic_modes() if m["plane"] == "y"]
-        parts += ["<h2>Structural dynamics</h2>", "<h3>Bending mode frequencies</h3>",
-                  _table([[m["bending_order"], m["frequency_hz"], m["damping"],
+        modes = {"header": ["mode", "frequency [Hz]", "damping", "phi nozzle [1/kg^0.5]",
+                            "sigma nozzle [1/(m kg^0.5)]", "phi sensor", "sigma sensor"],
+                 "rows": [[m["bending_order"], m["frequency_hz"], m["damping"],
                            m["phi_nozzle"], m["sigma_nozzle"], m["phi_sensor"],
-                           m["sigma_sensor"]] for m in em],
-                         ["mode", "frequency [Hz]", "damping", "phi nozzle [1/kg^0.5]",
-                          "sigma nozzle [1/(m kg^0.5)]", "phi sensor", "sigma sensor"]),
-                  figures("modes")]
-    parts += ["<h2>Linear models and the design point</h2>",
-              f"<p>{len(lin.times)} frozen-time models in {lin.wall_time_s:.2f} s; design point "
-              f"t = {dp['t_s']:g} s, Mach {dp['mach']:.2f}, dynamic pressure "
-              f"{dp['qbar_pa'] / 1000:.1f} kPa. theta/delta_E [rad/deg]:</p>",
-              "<pre>rigid:    " + html.escape(factored(dp["rigid"]["gain"],
-                                                        _roots(dp["rigid"], "zeros"),
-                                                        _roots(dp["rigid"], "poles")))
-              + "\nflexible: " + html.escape(factored(dp["flexible"]["gain"],
-                                                      _roots(dp["flexible"], "zeros"),
-                                                      _roots(dp["flexible"], "poles")))
-              + "</pre>", figures("linear")]
-    rows = []
-    flags = []
-    for name, la in res.loops.items():
-        for label, a in (("flight loop", la), ("paper's convention", _paper_loop(la))):
-            if label == "paper's convention" and a is la:
-                continue
-            m = a.flexible
-            linear_ok = m.closed_loop_stable and all(p.closed_loop_stable
-                                                     for p in a.along_trajectory)
-            flight = res.flights.get(name)
-            verdict = flight.status if flight is not None else ""
-            disagree = flight is not None and label == "flight loop" and (
-                linear_ok != (flight.status == "ok"))
-            if disagree:
-                flags.append(name)
-            rows.append([name, label, "stable" if m.closed_loop_stable else "UNSTABLE",
-                         "; ".join(f"{g.db:.2f} dB at {g.rad_s:.3g} rad/s"
-                                   for g in m.gain_margins),
-                         m.phase_margin_deg, ", ".join(f"{p:.1f}" for p in a.bending_peaks_db),
-                         min((p.worst_gain_margin_db for p in a.along_trajectory), key=abs),
-                         _Html(_RED.format(html.escape(verdict))) if disagree
-                         else verdict])
-    filter_rows = [[name, "declared in the vehicle file" if name in
-                    res.prepared.declared_filters else "built-in, designed on this vehicle's "
-                    "modes", " ".join(f"{c:.6g}" for c in la.controller.bending_filter.num),
-                    " ".join(f"{c:.6g}" for c in la.controller.bending_filter.den)]
-                   for name, la in res.loops.items()]
-    parts += ["<h2>Control design</h2>", "<h3>Bending filters</h3>",
-              "<p>Continuous F(s) = num / den (descending powers of s, s in rad/s); the "
-              "flight computer runs their prewarped Tustin sections.</p>",
-              _table(filter_rows, ["filter", "origin", "num", "den"]),
-              "<p>delta = F(s) [K_PI(s) (theta_ref - theta_m) - K_P q_m], K_PI = "
-              f"{paper.K_PI} (1 + {paper.K_I_RATIO}/s), K_P = {paper.K_P} (deg per rad) for the "
-              "paper's vehicle; the file's gains otherwise. Loop broken at the actuator.</p>",
-              "<p>Two loops per filter: the <b>flight loop</b> (the vehicle's TVC servo and "
-              "the flight computer's zero-order hold, a discrete-time loop with the digital "
-              "filter and law as flown) and the <b>paper's convention</b> (gimbal following "
-              "the command, continuous), which the paper's margins use.</p>",
-              _table(rows, ["filter", "loop", "at the design point", "gain margins",
-                            "phase margin [deg]", "bending peaks [dB]",
-                            "worst gain margin along the flight [dB]", "nonlinear flight"]),
-              (f"<p style='color:#b00'><b>Linear and nonlinear verdicts disagree</b> for "
-               f"{html.escape(', '.join(flags))}: the flight loop's stability along the "
-               "trajectory and the nonlinear flight of the same filter differ.</p>"
-               if flags else ""),
-              figures("control")]
-    frows = [[n, s["status"], s["cause"], s["t_final_s"],
-              s["max_abs_attitude_error_deg"]["roll"], s["max_abs_attitude_error_deg"]["pitch"],
-              s["max_abs_attitude_error_deg"]["yaw"], s["max_gimbal_deg"],
-              s["final_altitude_m"] / 1000.0, s["final_speed_mps"]]
-             for n, s in summaries.items()]
-    parts += ["<h2>Nonlinear flights with wind</h2>",
-              _table(frows, ["flight", "status", "cause", "end [s]", "max roll error [deg]",
-                             "max pitch error [deg]", "max yaw error [deg]",
-                             "max gimbal [deg]", "altitude [km]", "speed [m/s]"]),
-              figures("flights")]
+                           m["sigma_sensor"]] for m in em]}
+    loop_rows, flags = _loop_rows(res, summaries)
+    gh, gr, gnote = _gain_rows(vf, lin.design_time)
+    a = vf.actuator
     cs = res.campaign.summary()
-    rrows = [[n, 100 * r.threshold_fraction,
-              None if np.isnan(r.first_unstable_fraction) else 100 * r.first_unstable_fraction,
-              None if r.linear is None else 100 * r.linear.threshold_fraction,
-              None if r.linear is None else r.linear.critical_time_s,
-              len(r.levels), r.wall_time_s] for n, r in res.robustness.items()]
-    parts += ["<h2>Monte-Carlo robustness</h2>",
-              f"<p>Campaign: {cs['runs']} runs at +-{100 * res.settings.campaign_spread:.0f} % "
-              f"({html.escape(cs['bending_filter'])}): {cs['stable']} stable, "
-              f"{cs['limit_cycle']} limit cycle, {cs['diverged']} diverged, "
-              f"{cs['wall_time_s']:.1f} s. Outcome classes: docs/decisions.md #36.</p>",
-              _step_check_html({"campaign": cs["step_check"]}
-                               | {f"robustness {n} at +-{k}": c for n, r in
-                                  res.robustness.items()
-                                  for k, c in (r.step_check or {}).items()}),
-              _table(rrows, ["filter", "nonlinear: stable up to [+- %]",
-                             "nonlinear: first unstable level [+- %]",
-                             "linear: stable up to [+- %]", "linear: critical time [s]",
-                             "levels", "wall time [s]"]),
-              figures("mc")]
+    couplings = ""
     if res.couplings is not None:
         from flexlv.report.couplings import couplings_html
 
-        parts += couplings_html(res.couplings, figures("couplings"))
-    style = ("body{font-family:sans-serif;max-width:1100px;margin:auto;padding:1em}"
-             "table{border-collapse:collapse;margin:0.5em 0}td,th{border:1px solid #bbb;"
-             "padding:3px 8px;font-size:90%}th{background:#eee}img{max-width:100%}"
-             "figure{margin:1em 0}figcaption{font-size:90%;color:#444}pre{background:#f6f6f6;"
-             "padding:0.5em;overflow-x:auto}")
-    return ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>flexlv study</title>"
-            f"<style>{style}</style></head><body>" + "\n".join(parts) + "</body></html>\n")
+        couplings = "\n".join(couplings_html(res.couplings, "".join(
+            _img(out / f, c) for s, f, c in figs if s == "couplings")))
+    return {
+        "style": _STYLE, "vehicle_name": vf.vehicle.name,
+        "version": getattr(flexlv, "__version__", ""), "machine": platform.machine(),
+        "python": platform.python_version(), "settings": str(res.settings),
+        "step_times": ", ".join(f"{k} {v:.1f} s" for k, v in res.step_times_s.items()),
+        "paper": {"rows": comparison_rows(res)} if res.is_paper_vehicle else None,
+        "inertial": {"header": list(inertial.columns), "rows": inertial.values.tolist()},
+        "modes": modes, "fig": fig,
+        "linear": {"count": len(lin.times), "wall_s": lin.wall_time_s, "t_s": dp["t_s"],
+                   "mach": dp["mach"], "qbar_kpa": dp["qbar_pa"] / 1000.0,
+                   "aero": ("resampled from their monotone cubic interpolant "
+                            "(continuous slopes)" if vf.aerodynamics.interpolation
+                            == "monotone_cubic" else "bilinear on the file's nodes"),
+                   "rigid": factored(dp["rigid"]["gain"], _roots(dp["rigid"], "zeros"),
+                                     _roots(dp["rigid"], "poles")),
+                   "flexible": factored(dp["flexible"]["gain"], _roots(dp["flexible"], "zeros"),
+                                        _roots(dp["flexible"], "poles"))},
+        "fc": {"rate_hz": vf.control.flight_computer_rate_hz,
+               "engines": len(vf.propulsion.engines),
+               "gimbal_limit_deg": vf.control.gimbal_command_limit_deg,
+               "act_wn": a.natural_frequency_rad_s, "act_zeta": a.damping_ratio,
+               "act_rate": a.rate_limit_deg_s, "act_pos": a.position_limit_deg},
+        "gains": {"header": gh, "rows": gr, "note": gnote},
+        "filters": [[name, "declared in the vehicle file" if name in
+                     res.prepared.declared_filters else "built-in, designed on this "
+                     "vehicle's modes", " ".join(f"{c:.6g}" for c in
+                                                 la.controller.bending_filter.num),
+                     " ".join(f"{c:.6g}" for c in la.controller.bending_filter.den)]
+                    for name, la in res.loops.items()],
+        "loops": {"rows": loop_rows, "flags": flags,
+                  "header": ["filter", "channel", "loop", "at the design point",
+                             "gain increase margin [dB]", "gain reduction margin [dB]",
+                             "phase margin [deg]", "disk margin alpha (gain, phase)",
+                             "bending peaks [dB]",
+                             "smallest increase / reduction margin along the flight [dB]",
+                             "nonlinear flight"]},
+        "actuators": _actuator_rows(res),
+        "flights": {"header": ["flight", "status", "cause", "end [s]", "max roll error [deg]",
+                               "max pitch error [deg]", "max yaw error [deg]",
+                               "max gimbal [deg]", "altitude [km]", "speed [m/s]"],
+                    "rows": [[n, s["status"], s["cause"], s["t_final_s"],
+                              s["max_abs_attitude_error_deg"]["roll"],
+                              s["max_abs_attitude_error_deg"]["pitch"],
+                              s["max_abs_attitude_error_deg"]["yaw"], s["max_gimbal_deg"],
+                              s["final_altitude_m"] / 1000.0, s["final_speed_mps"]]
+                             for n, s in summaries.items()]},
+        "mc": {"runs": cs["runs"], "spread_pct": 100 * res.settings.campaign_spread,
+               "filter": cs["bending_filter"], "stable": cs["stable"],
+               "limit_cycle": cs["limit_cycle"], "diverged": cs["diverged"],
+               "wall_s": cs["wall_time_s"],
+               "step_check": _step_check_html(
+                   {"campaign": cs["step_check"]}
+                   | {f"robustness {n} at +-{k}": c for n, r in res.robustness.items()
+                      for k, c in (r.step_check or {}).items()}),
+               "header": ["filter", "nonlinear: stable up to [+- %]",
+                          "nonlinear: first unstable level [+- %]",
+                          "linear: stable up to [+- %]", "linear: critical time [s]",
+                          "levels", "wall time [s]"],
+               "rows": [[n, 100 * r.threshold_fraction,
+                         None if np.isnan(r.first_unstable_fraction)
+                         else 100 * r.first_unstable_fraction,
+                         None if r.linear is None else 100 * r.linear.threshold_fraction,
+                         None if r.linear is None else r.linear.critical_time_s,
+                         len(r.levels), r.wall_time_s] for n, r in res.robustness.items()]},
+        "couplings": couplings,
+        "glossary": [(k.replace("_", " "), v) for k, v in MARGIN_CONVENTIONS.items()],
+    }
+
+
+def _html(res: StudyResult, out: Path, inertial: pd.DataFrame, summaries: dict,
+          figs: list[tuple[str, str, str]]) -> str:
+    """``report.html``: :func:`report_context` through the jinja2 template."""
+    ctx = report_context(res, out, inertial, summaries, figs)
+    return _environment().get_template("study.html.j2").render(**ctx) + "\n"
