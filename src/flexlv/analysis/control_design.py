@@ -801,7 +801,7 @@ def analyze_loops(lin: TrajectoryLinearization, ctrl: ChannelController,
 
 def analyze(vehicle, bending_filter: BendingFilter | str = "elliptic", *,
             with_actuator: bool = False, linearization: TrajectoryLinearization | None = None,
-            actuator_loops: bool = True) -> LoopAnalysis:
+            actuator_loops: bool = True, axes: tuple[str, ...] = AXES) -> LoopAnalysis:
     """Loop analysis of a vehicle's controller with a bending filter (one entry point): the
     pitch, yaw and roll loops as they fly, with the paper's convention beside each, and the
     loop broken at each engine's gimbal.
@@ -821,6 +821,9 @@ def analyze(vehicle, bending_filter: BendingFilter | str = "elliptic", *,
     actuator_loops : bool, optional
         Also break the loop at each engine's gimbal command, the other loops closed
         (:func:`actuator_loop_margins`, flight loop at the design point; default True).
+    axes : tuple of str, optional
+        The channels analysed besides pitch (default all three, :data:`AXES`; pitch is
+        always analysed).
 
     Returns
     -------
@@ -844,6 +847,8 @@ def analyze(vehicle, bending_filter: BendingFilter | str = "elliptic", *,
     bf = v.filter(bending_filter)
     out = {}
     for axis in AXES:
+        if axis != "pitch" and axis not in axes:
+            continue
         ctrl = vehicle_channel_controller(vf, axis, bf, lin.design_time)
         ch = vf.control.roll if axis == "roll" else vf.control.pitch_yaw
 
@@ -857,7 +862,7 @@ def analyze(vehicle, bending_filter: BendingFilter | str = "elliptic", *,
     loops: tuple = ()
     if actuator_loops and lin.engine_model is not None:
         loops = actuator_loop_margins(v, lin, bf, flight_loop_elements(vf))
-    return replace(out["pitch"], axes={"yaw": out["yaw"], "roll": out["roll"]},
+    return replace(out["pitch"], axes={a: out[a] for a in ("yaw", "roll") if a in out},
                    actuator_loops=loops)
 
 

@@ -174,7 +174,7 @@ def coupling_study(vehicle, filters: tuple[str, ...] = ("elliptic", "notch"),
     for case, switches in CASES.items():
         v = v0.with_couplings(**switches)
         for name in filters:
-            a = analyze(v, name)
+            a = analyze(v, name, axes=("pitch",), actuator_loops=False)  # pitch only
             r = a.margins_record()
             pc = r["paper_convention"]
             margins.append({

@@ -114,7 +114,9 @@ def plot_nichols(analyses: Sequence[LoopAnalysis], title: str = "") -> Figure:
 
 def plot_margins_along_trajectory(analyses: Sequence[LoopAnalysis], title: str = ""
                                   ) -> Figure:
-    """Worst gain margin, phase margin and closed-loop stability versus flight time.
+    """Gain increase and reduction margins, phase margin, disk margin and closed-loop
+    stability versus flight time, in the readable convention (positive numbers; docs/
+    theory.md "Margin conventions").
 
     Parameters
     ----------
@@ -123,21 +125,30 @@ def plot_margins_along_trajectory(analyses: Sequence[LoopAnalysis], title: str =
     title : str, optional
         Figure title (default empty: no title).
     """
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
-    for a in analyses:
+    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    for k, a in enumerate(analyses):
         df = a.to_pandas()
-        axes[0].plot(df["t_s"], df["worst_gain_margin_db"].astype(float), label=_label(a))
-        axes[1].plot(df["t_s"], df["phase_margin_deg"].astype(float), label=_label(a))
-        axes[2].step(df["t_s"], df["closed_loop_stable"].astype(int), where="mid",
+        c = f"C{k}"
+        axes[0].plot(df["t_s"], df["gain_increase_margin_db"].astype(float), color=c,
+                     label=f"{_label(a)}: increase")
+        axes[0].plot(df["t_s"], df["gain_reduction_margin_db"].astype(float), "--", color=c,
+                     label=f"{_label(a)}: reduction")
+        axes[1].plot(df["t_s"], df["phase_margin_abs_deg"].astype(float), color=c,
                      label=_label(a))
-    axes[0].set_ylabel("worst gain margin [dB]")
+        axes[2].plot(df["t_s"], df["disk_margin_alpha"].astype(float), color=c,
+                     label=_label(a))
+        axes[3].step(df["t_s"], df["closed_loop_stable"].astype(int), where="mid", color=c,
+                     label=_label(a))
+    axes[0].set_ylabel("gain margins [dB]")
     axes[1].set_ylabel("phase margin [deg]")
-    axes[2].set_ylabel("stable (1) / unstable (0)")
-    axes[2].set_xlabel("time [s]")
+    axes[2].set_ylabel("disk margin alpha [-]")
+    axes[3].set_ylabel("stable (1) / unstable (0)")
+    axes[3].set_xlabel("time [s]")
     for ax in axes:
         ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="best")
-    fig.suptitle(title or "Flexible pitch loop along the trajectory")
+    axes[0].legend(loc="best", fontsize="small")
+    axis = analyses[0].axis if analyses else "pitch"
+    fig.suptitle(title or f"Flexible {axis} loop along the trajectory")
     fig.tight_layout()
     return fig
 
