@@ -273,7 +273,13 @@ def test_analyze_writes_margins(tmp_path: Path) -> None:
     for png in ("step_comparison.png", "loop_bode_comparison.png", "nichols.png",
                 "margins_along_trajectory.png"):
         assert (tmp_path / png).read_bytes().startswith(b"\x89PNG")
-    assert "notch: flight loop stable" in out and "paper's convention: stable" in out
+    assert "notch:\n  pitch flight loop: stable" in out and "paper's convention: stable" in out
+    # issue 17: the three channels, each engine's loop and the margin conventions
+    assert "  yaw flight loop: stable" in out and "  roll flight loop: stable" in out
+    assert "margins: gain increase / reduction [dB, positive]" in out
+    assert "loop broken at each of 18 gimbal commands: stable" in out
+    assert {"pitch", "yaw", "roll", "actuator_loops", "conventions"} <= set(m)
+    assert m["pitch"]["gain_increase_margin_db"] > 0 and m["roll"]["filter"]["name"] == "none"
 
 
 def test_bad_filter_name_is_a_clear_error(tmp_path: Path) -> None:

@@ -733,7 +733,7 @@ def _rigid_channel(model: LinearModel, axis: str) -> LinearModel:
 def analyze_loops(lin: TrajectoryLinearization, ctrl: ChannelController,
                   elements: LoopElements = LoopElements(), *, step_t_final_s: float = 10.0,
                   schedule: Callable[[float], ChannelController] | None = None,
-                  axis: str = "pitch") -> LoopAnalysis:
+                  axis: str = "pitch", along: bool = True) -> LoopAnalysis:
     """Margins and responses of one channel's loop with ``ctrl`` on every model of ``lin``.
 
     Parameters
@@ -754,6 +754,9 @@ def analyze_loops(lin: TrajectoryLinearization, ctrl: ChannelController,
         The channel (default ``"pitch"``): its models ``lin.pitch`` / ``lin.yaw`` /
         ``lin.roll``; the design point is the pitch channel's (the most unstable rigid
         pitch dynamics), the same time for the three.
+    along : bool, optional
+        Judge the loop at every time of ``lin`` (default True); False: the design point
+        only (``along_trajectory`` empty).
 
     Returns
     -------
@@ -772,15 +775,15 @@ def analyze_loops(lin: TrajectoryLinearization, ctrl: ChannelController,
     omegas = [float(np.sqrt(-flex_model.A[i + 1, i])) for i, name in
               enumerate(flex_model.states) if name.startswith("xi") and "_" not in name]
     peaks = tuple(peak_gain_db(L_f, w) for w in omegas)
-    along = []
-    for k, t in enumerate(lin.times):
+    points = []
+    for k, t in enumerate(lin.times if along else ()):
         c_k = ctrl if schedule is None else schedule(float(t))
         L_k = open_loop(models[k], c_k, elements)
         # a lighter base grid along the flight: the bands around the lightly damped roots
         # keep their refinement, the crossings are still refined by brentq
         grid = frequency_grid(L_k, n=3000)
         m, dk = loop_and_disk_margins(L_k, grid)
-        along.append(TrajectoryPoint(t_s=float(t), closed_loop_stable=bool(m.closed_loop_stable),
+        points.append(TrajectoryPoint(t_s=float(t), closed_loop_stable=bool(m.closed_loop_stable),
                                      worst_gain_margin_db=_worst_gain_margin(m),
                                      phase_margin_deg=float(m.phase_margin_deg),
                                      readable=readable_margins(m), disk_alpha=dk.alpha))
@@ -794,7 +797,7 @@ def analyze_loops(lin: TrajectoryLinearization, ctrl: ChannelController,
     return LoopAnalysis(
         controller=ctrl, elements=elements, design_point_t_s=lin.design_time, rigid=m_r,
         flexible=m_f, bending_frequencies_rad_s=tuple(omegas), bending_peaks_db=peaks,
-        along_trajectory=tuple(along), loop_rigid=L_r, loop_flexible=L_f, step_t_s=t,
+        along_trajectory=tuple(points), loop_rigid=L_r, loop_flexible=L_f, step_t_s=t,
         step_rigid=np.asarray(y_r).ravel(), step_flexible=np.asarray(y_f).ravel(), axis=axis,
         disk=disk)
 
@@ -856,7 +859,10 @@ def analyze(vehicle, bending_filter: BendingFilter | str = "elliptic", *,
             return vehicle_channel_controller(vf, axis, bf, t)
 
         sched = schedule if ch.schedule_time_s is not None else None
-        paper = analyze_loops(lin, ctrl, LoopElements(), schedule=sched, axis=axis)
+        # the paper's convention (the comparison with the paper) along the flight for
+        # pitch; yaw and roll at the design point (the flight loop judges every time)
+        paper = analyze_loops(lin, ctrl, LoopElements(), schedule=sched, axis=axis,
+                              along=axis == "pitch")
         flight = analyze_loops(lin, ctrl, flight_loop_elements(vf), schedule=sched, axis=axis)
         out[axis] = replace(flight, paper=paper)
     loops: tuple = ()

@@ -504,7 +504,12 @@ def analyze(
     results = {}
     for name in names:
         with console.status(f"loop analysis with the {name} filter"):
-            results[name] = analyze_loop(v, name, linearization=lin)
+            # the chosen filter: three channels and each engine's loop (margins.json);
+            # the compared ones: pitch, for the comparison plots
+            chosen_one = name == chosen_filter.name
+            results[name] = analyze_loop(v, name, linearization=lin,
+                                         axes=("pitch", "yaw", "roll") if chosen_one
+                                         else ("pitch",), actuator_loops=chosen_one)
     flown = {}
     if flights:
         for name in names:

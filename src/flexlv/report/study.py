@@ -386,6 +386,8 @@ def _disk_cell(d: dict | None) -> str:
 
 
 def _along_cell(r: dict, key: str) -> str:
+    if not r["along_trajectory"]:
+        return "(design point only)"
     vals = [p[key] for p in r["along_trajectory"] if p.get(key) is not None]
     return f"{min(vals):.2f}" if vals else "none"
 
@@ -438,7 +440,8 @@ def _loop_rows(res: StudyResult, summaries: dict) -> tuple[list[list], list[str]
                     _margin_cell(r["gain_reduction_margin_db"], r["gain_reduction_rad_s"]),
                     _phase_cell(r), _disk_cell(r.get("disk_margin")),
                     ", ".join(f"{p:.1f}" for p in r["bending_peaks_db"]) or "-",
-                    _along_cell(r, "gain_increase_margin_db") + " / "
+                    _along_cell(r, "gain_increase_margin_db") if not r["along_trajectory"]
+                    else _along_cell(r, "gain_increase_margin_db") + " / "
                     + _along_cell(r, "gain_reduction_margin_db"),
                     (_Html(_RED.format(html.escape(verdict))) if disagree else verdict)
                     if label == "flight loop" and axis == "pitch" else ""])
