@@ -242,13 +242,13 @@ def test_no_coefficient_jumps_along_the_trajectory(name, limit) -> None:
 # --------------------------------------------------------------------------------------
 
 
-def test_plotted_attitude_error_is_the_quaternion_error() -> None:
-    """The 30 first seconds of Falcon 9 (notch), where the yaw-pitch-roll angles show a
-    0.1-deg yaw excursion at 23 s (pitch 85.9 deg, near the sequence's singularity)
-    while the attitude error is 0.007 deg: the plotted error (right column) and the
-    plotted attitude minus its reference (left column) are the error quaternion's,
-    recomputed here from the logged quaternions with scipy's rotation algebra, within
-    1e-3 deg."""
+@pytest.mark.parametrize("name", ["falcon9", "titan2"])
+def test_plotted_attitude_error_is_the_quaternion_error(name) -> None:
+    """The 30 first seconds (notch), where Falcon 9's yaw-pitch-roll angles show a 0.1-deg
+    yaw excursion at 23 s (pitch 85.9 deg, near the sequence's singularity) while the
+    attitude error is 0.007 deg: the plotted error (right column) and the plotted
+    attitude minus its reference (left column) are the error quaternion's, recomputed
+    here from the logged quaternions with scipy's rotation algebra, within 1e-3 deg."""
     import matplotlib
 
     matplotlib.use("Agg", force=False)
@@ -259,7 +259,7 @@ def test_plotted_attitude_error_is_the_quaternion_error() -> None:
     from flexlv.core.params import IX_QUAT
     from flexlv.plots.flight import plot_euler_angles
 
-    v = prepare_vehicle("falcon9")
+    v = prepare_vehicle(name)
     r = simulate(v, SimulationOptions(t_final=30.0, bending_filter="notch"))
     df = r.to_pandas()
     fcp = v.flight_computer("notch")
@@ -280,7 +280,8 @@ def test_plotted_attitude_error_is_the_quaternion_error() -> None:
         assert np.max(np.abs((np.asarray(ref) - np.asarray(actual)) - expected[:, i])) < 1e-3
     # the raw yaw-pitch-roll yaw shows what did not happen
     raw = df["yaw_deg"].to_numpy()[k23] - df["yaw_ref_deg"].to_numpy()[k23]
-    assert abs(raw) > 10 * abs(expected[k23, 2])
+    if name == "falcon9":
+        assert abs(raw) > 10 * abs(expected[k23, 2])
     import matplotlib.pyplot as plt
 
     plt.close(fig)
