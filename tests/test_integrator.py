@@ -18,7 +18,11 @@ References
 Non-smooth points of the right-hand side (they lower the observed order locally):
 * the aerodynamic tables are bilinear in total angle of attack and Mach: on the nominal
   flight alpha_total crosses the grid points 60 ... 4 deg at 1.3 ... 24.3 s and Mach 0.5 at
-  about 39 s; the mass table has a node at 41.25 s (75 % fuel);
+  about 39 s; the mass table has a node at 41.25 s (75 % fuel). The smooth tables
+  (``interpolation = "monotone_cubic"``, docs/decisions.md #50) are bilinear on a dense grid
+  (0.025-deg cells) that every window crosses, so the convergence-order test flies the
+  file's tables bilinearly on their own nodes (``interpolation = "linear"``), where its
+  windows lie inside one cell;
 * the actuator rate and position limits (15 deg/s, 6 deg): never reached on the rigid
   flight nor on the flexible one with the default (elliptic) bending filter; flexible
   comparisons stop at 8 s to keep the DOP853 replay short. Every comparison asserts that
@@ -74,9 +78,19 @@ def plant_params(model: str):
     return vehicle_params(vf, modes=modes)
 
 
-def fly(model: str, t_final: float, substeps: int = 2):
-    return simulate("falcon9", SimulationOptions(t_final=t_final, substeps=substeps,
-                                                 rigid=model == "rigid"))
+def fly(model: str, t_final: float, substeps: int = 2, vehicle="falcon9"):
+    return simulate(vehicle, SimulationOptions(t_final=t_final, substeps=substeps,
+                                               rigid=model == "rigid"))
+
+
+def linear_aero_vehicle():
+    """Falcon 9 with its aerodynamic tables looked up bilinearly on the file's nodes."""
+    from flexlv.model.prepared import prepare_vehicle
+
+    vf = load_vehicle("falcon9")
+    aero = vf.aerodynamics.model_copy(update={"interpolation": "linear"})
+    return prepare_vehicle(vf.model_copy(update={"aerodynamics": aero}),
+                           source=str(resolve_vehicle_path("falcon9")))
 
 
 @pytest.fixture(scope="module")
@@ -198,12 +212,14 @@ def test_rk4_convergence_order_is_four(params, model):
     # 2^4 = 16 [HNW]. Measured in a window where the right-hand side is smooth; each run is
     # compared with the DOP853 replay of its own commands from its own state at the start
     # of the window, so only the error accumulated inside the window counts.
-    p = params[model]
+    v = linear_aero_vehicle()
+    p = v.plant(rigid=model == "rigid")
+    del params
     t0, t1 = WINDOW[model]
     k0 = int(round(t0 / DT))
     errs = {}
     for ns in (2, 4):
-        res = fly(model, t1, ns)
+        res = fly(model, t1, ns, v)
         assert res.status == "ok"
         # window preconditions: no kink of the aerodynamic tables or of the mass table
         alpha = res.channel("alpha_total_deg")[k0:]
