@@ -26,8 +26,20 @@ from flexlv.core.params import (
 from flexlv.flight.outcome import Outcome, OutcomeCriteria, classify_flight
 from flexlv.flight.step import MAX_OMEGA_H, plant_substeps
 from flexlv.model.allocation import control_effectiveness
+from flexlv.model.engines import (
+    DETECTION_LATENCY_S,
+    FAILURE_TRANSIENT_S,
+    EngineFailure,
+    allocation_fields,
+    check_failures,
+    engine_set,
+    plant_engine_fields,
+)
 from flexlv.model.prepared import MAX_FLIGHT_SAMPLES, Vehicle, as_vehicle
 from flexlv.model.schema import VehicleFile
+from flexlv.model.turbulence import INTENSITIES
+from flexlv.model.turbulence import MODELS as TURBULENCE_MODELS
+from flexlv.model.wind import Gust
 from flexlv.units import R2D
 from flexlv.validation import is_finite_number, is_integer
 
@@ -71,6 +83,36 @@ class SimulationOptions:
         Trailing-window modal amplitude of the nominal flight [m kg^0.5]; with it a
         sustained bending oscillation far above the nominal is a limit cycle (campaigns
         set it from their nominal flight).
+    engine_out : tuple of EngineFailure
+        Engine failures (``--engine-out K@T``): engine K (0-based) loses its thrust from
+        T s over ``engine_out_transient_s``; the flight computer reallocates
+        ``engine_out_latency_s`` after the failure (:mod:`flexlv.model.engines`).
+    engine_out_transient_s : float
+        Thrust decay of a failed engine [s] (default 0.2, assumption).
+    engine_out_latency_s : float
+        Detection latency of a failure [s] (default 0.1, assumption).
+    wind_profile : str, Path or None
+        Wind-profile file replacing the vehicle file's wind (:mod:`flexlv.model.wind`;
+        ``"design"``: the bundled design profile).
+    wind_profile_scale : float
+        Factor on the speed of the wind (the file's, or ``wind_profile``) [-].
+    gust : Gust or None
+        Discrete 1-cosine gust (:class:`flexlv.model.wind.Gust`).
+    turbulence : str
+        Continuous turbulence: "none" (default) or "dryden" (:mod:`flexlv.model.turbulence`).
+    turbulence_intensity : str
+        "light", "moderate" (default) or "severe" (MIL-F-8785C).
+    turbulence_scale : float
+        Factor on the turbulence intensities [-].
+    sensor_noise : bool or None
+        IMU noise of the vehicle file's ``[sensors]``: None (default) as its ``enabled``
+        says, True on, False off.
+    sensor_noise_scale : float
+        Factor on every sensor noise level [-].
+    seed : int
+        Seed of the random streams (turbulence, sensor noise).
+    member : int
+        Campaign member index: the streams are drawn from ``(seed, member)``.
     """
 
     t_final: float | None = None
@@ -85,6 +127,19 @@ class SimulationOptions:
     max_omega_h: float = MAX_OMEGA_H
     outcome: OutcomeCriteria = OutcomeCriteria()
     reference_modal_amplitude: float | None = None
+    engine_out: tuple[EngineFailure, ...] = ()
+    engine_out_transient_s: float = FAILURE_TRANSIENT_S
+    engine_out_latency_s: float = DETECTION_LATENCY_S
+    wind_profile: str | Path | None = None
+    wind_profile_scale: float = 1.0
+    gust: Gust | None = None
+    turbulence: str = "none"
+    turbulence_intensity: str = "moderate"
+    turbulence_scale: float = 1.0
+    sensor_noise: bool | None = None
+    sensor_noise_scale: float = 1.0
+    seed: int = 0
+    member: int = 0
 
     def __post_init__(self) -> None:
         def number(name: str, *, positive: bool = True, optional: bool = False) -> None:
@@ -110,6 +165,34 @@ class SimulationOptions:
         if not isinstance(self.outcome, OutcomeCriteria):
             raise ValueError("SimulationOptions.outcome must be an OutcomeCriteria, got "
                              f"{self.outcome!r}")
+        if not isinstance(self.engine_out, tuple) or not all(
+                isinstance(f, EngineFailure) for f in self.engine_out):
+            raise ValueError("SimulationOptions.engine_out must be a tuple of EngineFailure, "
+                             f"got {self.engine_out!r}")
+        number("engine_out_transient_s", positive=False)
+        number("engine_out_latency_s", positive=False)
+        if self.engine_out_transient_s < 0 or self.engine_out_latency_s < 0:
+            raise ValueError("SimulationOptions.engine_out_transient_s and "
+                             "engine_out_latency_s must be >= 0")
+        for name in ("wind_profile_scale", "turbulence_scale", "sensor_noise_scale"):
+            number(name, positive=False)
+            if getattr(self, name) < 0:
+                raise ValueError(f"SimulationOptions.{name} must be >= 0")
+        if self.wind_profile is not None and self.wind_knots is not None:
+            raise ValueError("SimulationOptions: give wind_knots or wind_profile, not both")
+        if self.gust is not None and not isinstance(self.gust, Gust):
+            raise ValueError(f"SimulationOptions.gust must be a Gust, got {self.gust!r}")
+        if self.turbulence not in TURBULENCE_MODELS:
+            raise ValueError(f"SimulationOptions.turbulence must be one of "
+                             f"{', '.join(TURBULENCE_MODELS)}, got {self.turbulence!r}")
+        if self.turbulence_intensity not in INTENSITIES:
+            raise ValueError(f"SimulationOptions.turbulence_intensity must be one of "
+                             f"{', '.join(INTENSITIES)}, got {self.turbulence_intensity!r}")
+        for name in ("seed", "member"):
+            v = getattr(self, name)
+            if not is_integer(v) or v < 0:
+                raise ValueError(f"SimulationOptions.{name} must be an integer >= 0, got "
+                                 f"{v!r}")
 
 
 @dataclass(frozen=True)
@@ -149,6 +232,7 @@ class SimulationResult:
     mode_labels: tuple[str, ...] = ()
     outcome: Outcome | None = field(default=None, repr=False)
     plant_step_s: float = float("nan")
+    engines_out: tuple[EngineFailure, ...] = ()
 
     def channel(self, name: str) -> np.ndarray:
         """One derived output channel by its name in ``OUTPUT_NAMES``.
@@ -244,6 +328,7 @@ class SimulationResult:
                 self.channel("nozzle_deflection_y_m"), self.channel("nozzle_deflection_z_m")))),
             "wall_time_s": float(self.wall_time_s),
             "plant_step_s": float(self.plant_step_s),
+            "engines_out": [f.to_dict() for f in self.engines_out],
         }
         if self.outcome is not None:
             out.update({k: _json_number(v) for k, v in self.outcome.to_dict().items()
@@ -310,7 +395,8 @@ def initial_conditions(p: VehicleParams, fcp: FlightComputerParams) -> tuple[np.
 
 
 def fly(p: VehicleParams, fcp: FlightComputerParams, opts: SimulationOptions,
-        name: str = "", mode_labels: tuple[str, ...] = ()) -> SimulationResult:
+        name: str = "", mode_labels: tuple[str, ...] = (),
+        engines_out: tuple[EngineFailure, ...] = ()) -> SimulationResult:
     """Fly prepared parameter records (the form Monte-Carlo workers use).
 
     Parameters
@@ -325,6 +411,9 @@ def fly(p: VehicleParams, fcp: FlightComputerParams, opts: SimulationOptions,
         Name of the run, kept in the result (default empty).
     mode_labels : tuple of str, optional
         Labels of the bending modes ("y1", "z1", ...), kept in the result.
+    engines_out : tuple of EngineFailure, optional
+        The failures already built into ``p`` and ``fcp`` (:func:`disturbed_records`),
+        kept in the result.
     """
     t_final = p.burn_time if opts.t_final is None else float(opts.t_final)
     if t_final / fcp.dt > MAX_FLIGHT_SAMPLES:
@@ -361,6 +450,7 @@ def fly(p: VehicleParams, fcp: FlightComputerParams, opts: SimulationOptions,
         mode_labels=tuple(mode_labels)[:int(p.n_modes)],
         outcome=outcome,
         plant_step_s=fcp.dt / s.substeps,
+        engines_out=tuple(engines_out),
     )
 
 
@@ -387,5 +477,66 @@ def simulate(vehicle: Vehicle | VehicleFile | str | Path,
     opts = options or SimulationOptions()
     v = as_vehicle(vehicle)
     p = v.plant(rigid=opts.rigid, wind_knots=opts.wind_knots)
+    fcp = v.flight_computer(opts.bending_filter)
+    p, fcp = disturbed_records(v.file, p, fcp, opts)
     labels = v.modes.labels if (v.modes is not None and p.n_modes) else ()
-    return fly(p, v.flight_computer(opts.bending_filter), opts, name=v.name, mode_labels=labels)
+    return fly(p, fcp, opts, name=v.name, mode_labels=labels,
+               engines_out=tuple(opts.engine_out))
+
+
+def disturbed_records(vf: VehicleFile, p: VehicleParams, fcp: FlightComputerParams,
+                      opts: SimulationOptions) -> tuple[VehicleParams, FlightComputerParams]:
+    """The records of a flight with the options' faults and disturbances built in (issue
+    15): engine failures (plant thrust schedule, burn clock, the flight computer's
+    reallocation), the wind profile and its scale, the 1-cosine gust, the turbulence and
+    the sensor noise, the random streams drawn from ``(opts.seed, opts.member)``. With
+    none of them asked for, ``p`` and ``fcp`` come back unchanged.
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    p : VehicleParams
+        Plant record (SI) of the vehicle.
+    fcp : FlightComputerParams
+        Flight-computer record.
+    opts : SimulationOptions
+        Simulation options.
+    """
+    from flexlv.model.build import vehicle_effectiveness
+    from flexlv.model.sensors import sensor_noise, sensor_stream
+    from flexlv.model.turbulence import turbulence_profile, turbulence_stream
+    from flexlv.model.wind import load_wind_profile, wind_table
+
+    rep: dict = {}
+    if opts.engine_out:
+        es = engine_set(vf)
+        check_failures(opts.engine_out, es.n)
+        rep.update(plant_engine_fields(es, opts.engine_out, opts.engine_out_transient_s))
+        fcp = fcp._replace(**allocation_fields(es, vehicle_effectiveness(vf), opts.engine_out,
+                                               opts.engine_out_latency_s))
+    alt, ned = p.wind_alt, p.wind_ned
+    if opts.wind_profile is not None:
+        prof = load_wind_profile(opts.wind_profile)
+        alt, ned = prof.altitude_m, prof.ned()
+    if opts.wind_profile_scale != 1.0:
+        ned = ned * opts.wind_profile_scale
+    turb = None
+    if opts.turbulence == "dryden":
+        turb = turbulence_profile(opts.turbulence_intensity,
+                                  turbulence_stream(opts.seed, opts.member),
+                                  opts.turbulence_scale)
+    if (opts.wind_profile is not None or opts.wind_profile_scale != 1.0
+            or opts.gust is not None or turb is not None):
+        alt, ned = wind_table(np.asarray(alt, float), np.asarray(ned, float), gust=opts.gust,
+                              turbulence=turb)
+        rep.update(wind_alt=np.ascontiguousarray(alt, float),
+                   wind_ned=np.ascontiguousarray(ned, float))
+    sensors_on = (vf.sensors is not None and
+                  (vf.sensors.enabled if opts.sensor_noise is None else opts.sensor_noise))
+    if sensors_on:
+        t_final = p.burn_time if opts.t_final is None else float(opts.t_final)
+        n = int(np.round(t_final / fcp.dt)) + 1
+        rep.update(sensor_noise(vf.sensors, n, fcp.dt, sensor_stream(opts.seed, opts.member),
+                                opts.sensor_noise_scale))
+    return (p._replace(**rep) if rep else p), fcp

@@ -16,6 +16,7 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
+from flexlv.cli import disturbances as dist
 from flexlv.errors import FlexlvInputError, one_line
 from flexlv.report.jsonfile import json_text
 
@@ -226,6 +227,15 @@ def simulate(
         "the fastest dynamics (bending modes, servo): omega h <= 0.4.")] = None,
     bending_filter: Annotated[str, typer.Option(
         "--filter", metavar="NAME", help=FILTER_HELP)] = "elliptic",
+    engine_out: dist.EngineOutOpt = None,
+    engine_out_transient: dist.EngineOutTransientOpt = 0.2,
+    engine_out_latency: dist.EngineOutLatencyOpt = 0.1,
+    wind_profile: dist.WindProfileOpt = None,
+    gust: dist.GustOpt = None,
+    turbulence: dist.TurbulenceOpt = "none",
+    turbulence_intensity: dist.TurbulenceIntensityOpt = "moderate",
+    sensor_noise: dist.SensorNoiseOpt = None,
+    seed: dist.SeedOpt = 0,
     as_json: JsonOpt = False,
     strict: StrictOpt = False,
 ) -> None:
@@ -252,7 +262,14 @@ def simulate(
                           highlight=False)
     try:
         opts = SimulationOptions(t_final=t_final, wind_knots=wind_knots, substeps=substeps,
-                                 rigid=rigid, bending_filter=filt)
+                                 rigid=rigid, bending_filter=filt, **dist.disturbance_options(
+                                     engine_out, engine_out_transient, engine_out_latency,
+                                     wind_profile, gust, turbulence, turbulence_intensity,
+                                     sensor_noise, seed))
+        if opts.engine_out:
+            from flexlv.model.engines import check_failures
+
+            check_failures(opts.engine_out, len(vf.propulsion.engines))
     except ValueError as exc:
         _fail(str(exc))
     out = _out_dir(out, "simulate", overwrite)  # every input checked before any work

@@ -28,6 +28,7 @@ from flexlv.core.params import (
     SimulationSettings,
     VehicleParams,
 )
+from flexlv.core.rotations import quat_multiply
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -88,6 +89,66 @@ def project_actuators(x: np.ndarray, n_ax: int, rate_limit: float, position_limi
     for j in range(n_ax):
         x[IX_GIMBAL + j] = min(max(x[IX_GIMBAL + j], -position_limit), position_limit)
         x[IX_GIMBAL + n_ax + j] = min(max(x[IX_GIMBAL + n_ax + j], -rate_limit), rate_limit)
+
+
+@njit(cache=True, inline="always")
+def sensor_errors_on(p: VehicleParams) -> bool:
+    """Whether the record has sensor errors beyond the gyro bias (noise, quantisation, lag)."""
+    return (p.sensor_rate_noise.shape[0] > 0 or p.sensor_attitude_noise.shape[0] > 0
+            or p.gyro_quantum > 0.0 or p.sensor_pole > 0.0)
+
+
+@njit(cache=True)
+def sensor_errors(k: int, q_meas: np.ndarray, omega_meas: np.ndarray, lag: np.ndarray,
+                  p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+    """The sensor outputs of flight-computer sample ``k`` with the IMU's errors.
+
+    Gyro: the first-order bandwidth ``y_k = a y_(k-1) + (1 - a) omega_k`` (``a =
+    p.sensor_pole``; ``lag`` holds ``y`` and is updated in place; it starts on the first
+    sample), then the pre-generated error of sample ``k`` (angle random walk, bias
+    instability: :func:`flexlv.model.sensors.sensor_noise`) is added and the sum is
+    quantised to ``p.gyro_quantum`` [rad/s]. Attitude: the measured quaternion turned by
+    the small rotation of the attitude-sensor error of sample ``k`` [rad].
+
+    Parameters
+    ----------
+    k : int
+        Flight-computer sample number.
+    q_meas : ndarray
+        Measured attitude quaternion (sensor -> inertial).
+    omega_meas : ndarray
+        Measured body rates [rad/s].
+    lag : ndarray
+        State of the gyro bandwidth filter [rad/s] (updated in place).
+    p : VehicleParams
+        Frozen vehicle parameters.
+    """
+    w = omega_meas.copy()
+    a = p.sensor_pole
+    if a > 0.0:
+        if k == 0:
+            lag[:] = w
+        else:
+            for j in range(3):
+                lag[j] = a * lag[j] + (1.0 - a) * w[j]
+        w[:] = lag
+    n = p.sensor_rate_noise.shape[0]
+    if n > 0:
+        kk = min(k, n - 1)
+        for j in range(3):
+            w[j] += p.sensor_rate_noise[kk, j]
+    qs = p.gyro_quantum
+    if qs > 0.0:
+        for j in range(3):
+            w[j] = qs * np.round(w[j] / qs)
+    q = q_meas
+    na = p.sensor_attitude_noise.shape[0]
+    if na > 0:
+        kk = min(k, na - 1)
+        e = p.sensor_attitude_noise[kk]
+        q = quat_multiply(q_meas, np.array([1.0, 0.5 * e[0], 0.5 * e[1], 0.5 * e[2]]))
+        q = q / np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+    return q, w
 
 
 @njit(cache=True)
@@ -219,9 +280,12 @@ def fly_compiled(
     status = STATUS_OK
     saturated_since = -1.0
     k = 0
+    sensor_lag = np.zeros(3)
     while True:
         t = k * fcp.dt
         qm, wm = sensor_measurement(t, x, p)
+        if sensor_errors_on(p):
+            qm, wm = sensor_errors(k, qm, wm, sensor_lag, p)
         u, v, z, err = flight_computer_step(t, qm, wm, z, fcp)
         times[k] = t
         states[k] = x

@@ -30,11 +30,15 @@ def flight_computer_state_size(fcp: FlightComputerParams) -> int:
 
 @njit(cache=True, inline="always")
 def guidance_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
-    """Reference yaw, pitch, roll [rad] at ``t`` [s] (the paper's pitch programme).
+    """Reference yaw, pitch, roll [rad] at ``t`` [s]: the paper's pitch programme, or the
+    vehicle's tabulated one (:func:`programme_euler`).
 
-    Vertical until ``t_vertical``; then the pitch falls linearly from ``pitch_start`` to
-    ``pitch_end`` at ``t_pitch_end`` and is held; yaw (launch azimuth) and roll are held.
+    Paper: vertical until ``t_vertical``; then the pitch falls linearly from
+    ``pitch_start`` to ``pitch_end`` at ``t_pitch_end`` and is held; yaw (launch azimuth)
+    and roll are held.
     """
+    if fcp.program_times.shape[0] > 0:
+        return programme_euler(t, fcp)
     if t <= fcp.t_vertical:
         theta = fcp.pitch_start
     elif t >= fcp.t_pitch_end:
@@ -43,6 +47,38 @@ def guidance_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
         w = (t - fcp.t_vertical) / (fcp.t_pitch_end - fcp.t_vertical)
         theta = fcp.pitch_start + w * (fcp.pitch_end - fcp.pitch_start)
     return np.array([fcp.yaw_ref, theta, fcp.roll_ref])
+
+
+@njit(cache=True, inline="always")
+def programme_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
+    """Reference yaw, pitch, roll [rad] of a tabulated pitch and yaw programme at ``t`` [s].
+
+    The first row (the vertical rise) is held until ``t_vertical``; then yaw and pitch are
+    linear in time between the rows ``program_times`` and held after the last; roll is
+    ``roll_ref``.
+    """
+    tt = fcp.program_times
+    if t <= fcp.t_vertical:
+        return np.array([fcp.program_yaw[0], fcp.program_pitch[0], fcp.roll_ref])
+    i, w = grid_index(tt, t)
+    i1 = min(i + 1, tt.shape[0] - 1)
+    yaw = fcp.program_yaw[i] + w * (fcp.program_yaw[i1] - fcp.program_yaw[i])
+    pitch = fcp.program_pitch[i] + w * (fcp.program_pitch[i1] - fcp.program_pitch[i])
+    return np.array([yaw, pitch, fcp.roll_ref])
+
+
+@njit(cache=True, inline="always")
+def allocation_at(t: float, fcp: FlightComputerParams) -> np.ndarray:
+    """The allocation ``G^+`` (2 n_eng x 3) the flight computer uses at ``t`` [s]: the last
+    entry of its reallocation table that has begun (``alloc_times[j] <= t``), or the
+    nominal ``allocation`` (all gimballed engines) before the first or without a table."""
+    n = fcp.alloc_times.shape[0]
+    if n == 0 or t < fcp.alloc_times[0]:
+        return fcp.allocation
+    j = 0
+    while j + 1 < n and fcp.alloc_times[j + 1] <= t:
+        j += 1
+    return fcp.alloc_table[j]
 
 
 @njit(cache=True, inline="always")
@@ -85,7 +121,9 @@ def flight_computer_step(
     error, P on the rate, bending filter ``F`` in the forward path; the integral is
     trapezoidal, i.e. Tustin); the gains are interpolated in time on ``fcp.gain_times``
     (gain scheduling; one node: fixed gains). The virtual commands (delta_A, delta_E, delta_R) are
-    allocated to the gimbals by ``delta = G^+ v`` (Eq. G-dagger) and limited.
+    allocated to the gimbals by ``delta = G^+ v`` (Eq. G-dagger) and limited; ``G^+`` is
+    that of the engines the computer knows to be gimballed and burning
+    (:func:`allocation_at`: it switches when an engine is cut off or detected failed).
 
     Parameters
     ----------
@@ -123,7 +161,7 @@ def flight_computer_step(
         base = N_FC_FIXED + c * n_sec * 2
         filtered = sos_step(fcp.filter_sos[c], z_next, base, raw)
         v[c] = min(max(filtered, -fcp.virtual_limit), fcp.virtual_limit)
-    alloc = fcp.allocation
+    alloc = allocation_at(t, fcp)
     gimbal = np.empty(alloc.shape[0])
     for j in range(alloc.shape[0]):  # G^+ v, written out (a BLAS call costs more here)
         g = alloc[j, 0] * v[0] + alloc[j, 1] * v[1] + alloc[j, 2] * v[2]

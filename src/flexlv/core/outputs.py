@@ -11,8 +11,8 @@ from numba import njit
 from flexlv.core.dynamics import (
     air_data,
     engine_thrust,
-    fuel_fraction,
     modal_value,
+    vehicle_fuel,
     vehicle_mass_properties,
 )
 from flexlv.core.flight_computer import guidance_euler, guidance_quaternion
@@ -101,7 +101,8 @@ def flight_outputs(times: np.ndarray, states: np.ndarray, p: VehicleParams,
         out[k, 17] = ref[2] * r2d
         out[k, 18] = m
         out[k, 19] = xcg
-        out[k, 20] = engine_thrust(pressure, t, p.thrust_vac, p.exit_area, p.burn_time)
+        f, _, tau = vehicle_fuel(t, p)
+        out[k, 20] = engine_thrust(pressure, tau, p.thrust_vac, p.exit_area, p.burn_time)
         out[k, 21] = np.max(np.abs(gim)) * r2d
         out[k, 22] = achieved[0] * r2d
         out[k, 23] = achieved[1] * r2d
@@ -110,7 +111,6 @@ def flight_outputs(times: np.ndarray, states: np.ndarray, p: VehicleParams,
         out[k, 25] = true_err[0] * r2d
         out[k, 26] = true_err[1] * r2d
         out[k, 27] = true_err[2] * r2d
-        f, _ = fuel_fraction(t, p.burn_time, p.fuel_start, p.fuel_end)
         mi, mw = grid_index(p.mode_fuel_nodes, f)
         ix_xi = IX_GIMBAL + 4 * n_eng
         ny = nz = sy = sz = ry = rz = 0.0
@@ -163,7 +163,7 @@ def run_metrics(times: np.ndarray, states: np.ndarray, errors: np.ndarray, p: Ve
             out[3] = max(out[3], abs(x[IX_GIMBAL + j]) * r2d)
             out[4] = max(out[4], abs(x[ig_rate + j]) * r2d)
         if p.n_modes > 0:
-            f, _ = fuel_fraction(times[k], p.burn_time, p.fuel_start, p.fuel_end)
+            f, _, _ = vehicle_fuel(times[k], p)
             mi, mw = grid_index(p.mode_fuel_nodes, f)
             sy = sz = 0.0
             for j in range(p.n_modes):

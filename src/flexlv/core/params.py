@@ -130,6 +130,26 @@ class VehicleParams(NamedTuple):
     engine_inertia: float = 0.0  # [kg m^2]
     # rotational equation: ROTATION_PAPER or ROTATION_VARIABLE_MASS (jet damping)
     rotational_equation: int = 0
+    # --- per-engine thrust schedule (issue 15; empty arrays: every engine at full thrust
+    # for the whole burn, the paper's propulsion) -----------------------------------------
+    # thrust of engine i = engine_thrust(...) * engine_scale[i] * on_i(t), with on_i = 0
+    # before engine_t_on[i], 1 until engine_t_off[i], then falling linearly to 0 over
+    # engine_decay[i] (a planned cutoff or a failure: flexlv.model.engines)
+    engine_scale: np.ndarray = np.zeros(0)  # (n_eng,) thrust scale [-]
+    engine_t_on: np.ndarray = np.zeros(0)  # (n_eng,) ignition [s]
+    engine_t_off: np.ndarray = np.zeros(0)  # (n_eng,) start of the thrust decay [s]
+    engine_decay: np.ndarray = np.zeros(0)  # (n_eng,) duration of the decay to zero [s]
+    # burn clock: the fuel schedule runs on tau(t), the full-flow burn time elapsed at t
+    # (tau = t when empty); tabulated by flexlv.model.engines from the thrust schedule
+    burn_clock_t: np.ndarray = np.zeros(0)  # (n_c,) time nodes [s]
+    burn_clock_tau: np.ndarray = np.zeros(0)  # (n_c,) tau at the nodes [s]
+    # --- sensor errors (issue 15; empty / zero: perfect sensors apart from gyro_bias) ----
+    # pre-generated per flight-computer sample k (flexlv.model.sensors), indexed by k
+    sensor_rate_noise: np.ndarray = np.zeros((0, 3))  # (n_k, 3) gyro error [rad/s]
+    sensor_attitude_noise: np.ndarray = np.zeros((0, 3))  # (n_k, 3) attitude error [rad]
+    gyro_quantum: float = 0.0  # rate quantisation step [rad/s] (0: none)
+    # first-order sensor bandwidth as the discrete pole a of y_k = a y_(k-1) + (1 - a) x_k
+    sensor_pole: float = 0.0  # [-] (0: no lag)
 
 
 class FlightComputerParams(NamedTuple):
@@ -156,6 +176,16 @@ class FlightComputerParams(NamedTuple):
     # allocation: gimbal angles = G^+ [delta_A, delta_E, delta_R]
     allocation: np.ndarray  # (2 n_eng, 3)
     gimbal_limit: float  # commanded gimbal angle limit [rad]
+    # reallocation (issue 15): from alloc_times[j] on, the flight computer allocates with
+    # alloc_table[j], the G^+ of the engines it knows to be gimballed and burning then
+    # (empty: ``allocation`` throughout)
+    alloc_times: np.ndarray = np.zeros(0)  # (n_a,) ascending [s]
+    alloc_table: np.ndarray = np.zeros((0, 0, 3))  # (n_a, 2 n_eng, 3)
+    # tabulated pitch and yaw programme (issue 15; empty: the paper's linear pitch ramp):
+    # held at the first row until t_vertical, linear in time between rows, held after
+    program_times: np.ndarray = np.zeros(0)  # (n_p,) ascending [s]
+    program_pitch: np.ndarray = np.zeros(0)  # (n_p,) [rad]
+    program_yaw: np.ndarray = np.zeros(0)  # (n_p,) [rad]
 
 
 class SimulationSettings(NamedTuple):

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from flexlv.core.params import FlightComputerParams, VehicleParams
-from flexlv.model.allocation import allocation_matrix, control_effectiveness
+from flexlv.model.allocation import control_effectiveness
+from flexlv.model.engines import allocation_fields, engine_set, plant_engine_fields
 from flexlv.model.schema import VehicleFile
 from flexlv.model.structure import ModeSet, beam_mode_set
 from flexlv.units import DEG, KNOT_MPS
@@ -85,6 +86,7 @@ def vehicle_params(vf: VehicleFile, *, wind_knots: float | None = None,
         gimbal_offset=np.zeros(2 * len(prop.engines)),
         gyro_bias=np.zeros(3),
         **coupling_fields(vf),
+        **plant_engine_fields(engine_set(vf)),
     )
 
 
@@ -194,6 +196,22 @@ def modes_file_path(vf: VehicleFile, source: str = "") -> Path | None:
     return path if path.is_absolute() else base / path
 
 
+def vehicle_effectiveness(vf: VehicleFile) -> np.ndarray:
+    """Normalised control effectiveness ``G`` (3 x 2n) of all the vehicle's engines
+    (:func:`flexlv.model.allocation.control_effectiveness` at the mean CG of the table).
+
+    Parameters
+    ----------
+    vf : VehicleFile
+        Validated vehicle file.
+    """
+    prop = vf.propulsion
+    lam = np.array([e.lambda_deg for e in prop.engines]) * DEG
+    radius = np.array([e.radius_m for e in prop.engines], dtype=float)
+    xcg_mid = float(np.mean(vf.mass_properties.cg_from_nose_mm)) / 1000.0
+    return control_effectiveness(lam, radius, vf.geometry.nozzle_station_m, xcg_mid)
+
+
 def flight_computer_params(vf: VehicleFile, filter_sos: np.ndarray) -> FlightComputerParams:
     """Flight-computer parameters: guidance, gains (deg/rad in the file -> rad/rad),
     allocation ``G^+`` and the discrete bending filters.
@@ -209,11 +227,7 @@ def flight_computer_params(vf: VehicleFile, filter_sos: np.ndarray) -> FlightCom
     """
     g = vf.guidance
     c = vf.control
-    prop = vf.propulsion
-    lam = np.array([e.lambda_deg for e in prop.engines]) * DEG
-    radius = np.array([e.radius_m for e in prop.engines], dtype=float)
-    xcg_mid = float(np.mean(vf.mass_properties.cg_from_nose_mm)) / 1000.0
-    G = control_effectiveness(lam, radius, vf.geometry.nozzle_station_m, xcg_mid)
+    G = vehicle_effectiveness(vf)
     chans = (c.roll, c.pitch_yaw, c.pitch_yaw)
     # one time grid for the three channels: the union of their schedules
     times = np.unique(np.concatenate([ch.times() for ch in chans]))
@@ -222,12 +236,24 @@ def flight_computer_params(vf: VehicleFile, filter_sos: np.ndarray) -> FlightCom
         cols = [np.interp(times, ch.times(), ch.table(name)) for ch in chans]
         return np.ascontiguousarray(np.column_stack(cols))
     sos = np.ascontiguousarray(filter_sos, float)
+    programme: dict = {}
+    if g.program_time_s is not None:
+        n = len(g.program_time_s)
+        yaw = g.program_yaw_deg if g.program_yaw_deg is not None else [g.yaw_deg] * n
+        programme = dict(program_times=np.asarray(g.program_time_s, float),
+                         program_pitch=np.asarray(g.program_pitch_deg, float) * DEG,
+                         program_yaw=np.asarray(yaw, float) * DEG)
+        # the ramp fields of a tabulated programme: its first and last rows
+        ramp = (g.program_pitch_deg[0], g.program_pitch_deg[-1],
+                max(g.program_time_s[-1], g.vertical_time_s + 1.0))
+    else:
+        ramp = (g.pitch_start_deg, g.pitch_end_deg, g.pitch_end_time_s)
     return FlightComputerParams(
         dt=1.0 / c.flight_computer_rate_hz,
         t_vertical=g.vertical_time_s,
-        pitch_start=g.pitch_start_deg * DEG,
-        pitch_end=g.pitch_end_deg * DEG,
-        t_pitch_end=g.pitch_end_time_s,
+        pitch_start=ramp[0] * DEG,
+        pitch_end=ramp[1] * DEG,
+        t_pitch_end=ramp[2],
         yaw_ref=g.yaw_deg * DEG,
         roll_ref=g.roll_deg * DEG,
         gain_times=times,
@@ -236,6 +262,7 @@ def flight_computer_params(vf: VehicleFile, filter_sos: np.ndarray) -> FlightCom
         k_rate=gains("rate_gain_deg_per_rad_s") * DEG,
         virtual_limit=c.virtual_command_limit_deg * DEG,
         filter_sos=sos,
-        allocation=np.ascontiguousarray(allocation_matrix(G)),
         gimbal_limit=c.gimbal_command_limit_deg * DEG,
+        **allocation_fields(engine_set(vf), G),
+        **programme,
     )

@@ -142,6 +142,19 @@ class FuelSchedule(_Section):
 class Engine(_Section):
     radius_m: NonNegative
     lambda_deg: Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)]
+    # per-engine definition (issue 15); the defaults are the paper's engines
+    gimballed: bool = True
+    thrust_scale: Annotated[float, Field(gt=0.0, le=10.0, allow_inf_nan=False)] = 1.0
+    start_s: Annotated[float, Field(ge=0.0, le=3600.0, allow_inf_nan=False)] = 0.0
+    cutoff_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)] | None = None
+    cutoff_transient_s: Annotated[float, Field(ge=0.0, le=10.0, allow_inf_nan=False)] = 0.0
+
+    @model_validator(mode="after")
+    def _burns(self) -> Engine:
+        if self.cutoff_s is not None and self.cutoff_s <= self.start_s:
+            raise FieldError("cutoff_s", f"cutoff_s = {self.cutoff_s:g} must be after "
+                             f"start_s = {self.start_s:g}")
+        return self
 
 
 class Propulsion(_Section):
@@ -255,19 +268,47 @@ class Environment(_Section):
 
 class Guidance(_Section):
     vertical_time_s: NonNegative
-    pitch_start_deg: Annotated[float, Field(ge=-90.0, le=90.0, allow_inf_nan=False)]
-    pitch_end_deg: Annotated[float, Field(ge=-90.0, le=90.0, allow_inf_nan=False)]
+    pitch_start_deg: Annotated[float, Field(ge=-90.0, le=90.0, allow_inf_nan=False)] | None = None
+    pitch_end_deg: Annotated[float, Field(ge=-90.0, le=90.0, allow_inf_nan=False)] | None = None
     # at most an hour, as burn_time_s
-    pitch_end_time_s: Annotated[float, Field(gt=0.0, le=3600.0, allow_inf_nan=False)]
+    pitch_end_time_s: Annotated[float, Field(gt=0.0, le=3600.0,
+                                             allow_inf_nan=False)] | None = None
     yaw_deg: Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)]
     roll_deg: Annotated[float, Field(ge=-360.0, le=360.0, allow_inf_nan=False)] = 0.0
+    # tabulated pitch and yaw programme (issue 15), instead of the linear ramp above: the
+    # first row is held until vertical_time_s (the vertical rise), then linear in time
+    program_time_s: list[Annotated[float, Field(ge=0.0, le=3600.0, allow_inf_nan=False)]] | \
+        None = Field(default=None, min_length=1, max_length=10000)
+    program_pitch_deg: list[Annotated[float, Field(ge=-90.0, le=90.0,
+                                                   allow_inf_nan=False)]] | None = None
+    program_yaw_deg: list[Annotated[float, Field(ge=-360.0, le=360.0,
+                                                 allow_inf_nan=False)]] | None = None
 
     @model_validator(mode="after")
     def _ordered(self) -> Guidance:
+        if self.program_time_s is not None:
+            _strictly_increasing_field("program_time_s", self.program_time_s)
+            n = len(self.program_time_s)
+            if self.program_pitch_deg is None or len(self.program_pitch_deg) != n:
+                raise FieldError("program_pitch_deg", f"program_pitch_deg needs {n} values "
+                                 "(one per program_time_s)")
+            if self.program_yaw_deg is not None and len(self.program_yaw_deg) != n:
+                raise FieldError("program_yaw_deg", f"program_yaw_deg needs {n} values "
+                                 "(one per program_time_s), or leave it out to hold yaw_deg")
+            return self
+        for name in ("pitch_start_deg", "pitch_end_deg", "pitch_end_time_s"):
+            if getattr(self, name) is None:
+                raise FieldError(name, f"{name} is required (or a program_time_s / "
+                                 "program_pitch_deg table)")
         if self.pitch_end_time_s <= self.vertical_time_s:
             raise FieldError("pitch_end_time_s", "pitch_end_time_s must be after "
                              "vertical_time_s")
         return self
+
+
+def _strictly_increasing_field(name: str, values: list[float]) -> None:
+    if len(values) > 1 and not np.all(np.diff(np.asarray(values, dtype=float)) > 0):
+        raise FieldError(name, f"{name} must be strictly increasing")
 
 
 _LoopGain = Annotated[float, Field(ge=-MAX_LOOP_GAIN, le=MAX_LOOP_GAIN, allow_inf_nan=False)]
@@ -540,6 +581,24 @@ class Reference(_Section):
     paper: Annotated[str, Field(min_length=1, max_length=200)] | None = None
 
 
+class Sensors(_Section):
+    """IMU errors (issue 15): gyro angle random walk, bias instability (first-order
+    Gauss-Markov), turn-on bias, quantisation and bandwidth, and the attitude sensor's
+    white error; each stream is drawn from the run's seed (flexlv.model.sensors)."""
+
+    enabled: bool = True
+    gyro_angle_random_walk_deg_rt_h: Annotated[float, Field(ge=0.0, le=100.0,
+                                                            allow_inf_nan=False)] = 0.0
+    gyro_bias_instability_deg_h: Annotated[float, Field(ge=0.0, le=1e5,
+                                                        allow_inf_nan=False)] = 0.0
+    gyro_bias_correlation_time_s: Annotated[float, Field(gt=0.0, le=1e6,
+                                                         allow_inf_nan=False)] = 100.0
+    gyro_turn_on_bias_deg_h: Annotated[float, Field(ge=0.0, le=1e5, allow_inf_nan=False)] = 0.0
+    gyro_quantization_deg_s: Annotated[float, Field(ge=0.0, le=10.0, allow_inf_nan=False)] = 0.0
+    gyro_bandwidth_hz: Annotated[float, Field(ge=0.0, le=1e5, allow_inf_nan=False)] = 0.0
+    attitude_noise_deg: Annotated[float, Field(ge=0.0, le=10.0, allow_inf_nan=False)] = 0.0
+
+
 class VehicleFile(_Section):
     """The whole vehicle file."""
 
@@ -559,6 +618,7 @@ class VehicleFile(_Section):
     filters: list[FilterEntry] = Field(default_factory=list, max_length=32)
     slosh: Slosh | None = None
     dynamics: Dynamics = Dynamics()
+    sensors: Sensors | None = None
 
     @model_validator(mode="after")
     def _cross_checks(self) -> VehicleFile:
@@ -589,6 +649,9 @@ class VehicleFile(_Section):
         if sum(e.radius_m for e in self.propulsion.engines) <= 0.0:
             raise FieldError("propulsion.engines", "no engine off the axis, so no roll "
                              "control")
+        if sum(e.radius_m for e in self.propulsion.engines if e.gimballed) <= 0.0:
+            raise FieldError("propulsion.engines", "no gimballed engine off the axis, so no "
+                             "roll control")
         if self.structure is not None:
             st = self.structure
             items = ([(f"segment[{i}].end_m", x.end_m) for i, x in enumerate(st.segment)]
