@@ -29,7 +29,12 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from flexlv.analysis.filters import BendingFilter
-from flexlv.analysis.simulate import SimulationOptions, initial_conditions, simulation_settings
+from flexlv.analysis.simulate import (
+    SimulationOptions,
+    disturbed_records,
+    initial_conditions,
+    simulation_settings,
+)
 from flexlv.core.engine import run_flight
 from flexlv.core.outputs import METRIC_NAMES, run_metrics
 from flexlv.core.params import FlightComputerParams, SimulationSettings, VehicleParams
@@ -70,7 +75,19 @@ DISPERSIONS: dict[str, tuple[str, str]] = {
     "slosh_mass": ("scale", "sloshing mass of every tank mode"),
     "slosh_damping": ("scale", "slosh damping ratio of every tank mode"),
     "engine_inertia": ("scale", "engine inertia about the gimbal (tail-wags-dog)"),
+    # faults and disturbances (issue 15): each run draws its own streams from (seed, i)
+    "turbulence_intensity": ("scale", "Dryden turbulence (moderate, MIL-F-8785C) "
+                             "intensities; switches turbulence on"),
+    "gust_altitude_m": ("offset", "peak altitude of the campaign's 1-cosine gust [m], "
+                        "from 11,000 m"),
+    "sensor_noise": ("scale", "every IMU noise level of [sensors]; switches them on"),
+    "engine_out": ("offset", "an engine failure: engine drawn uniformly, time |d| [s]"),
 }
+#: The campaign's 1-cosine gust (``gust_altitude_m``): peak 9 m/s, half-length 150 m,
+#: from the west, peak at 11,000 m + d (assumption: the size of the discrete gust that
+#: NASA/TM-2008-215633 embeds in its synthetic design profiles; Falcon 9 meets max q near
+#: 11 km).
+CAMPAIGN_GUST = (9.0, 150.0, 11000.0, 270.0)
 DISTRIBUTIONS = ("uniform", "normal", "list")
 
 
@@ -345,6 +362,8 @@ def dispersion_factors(d: Dispersion, n_modes_per_plane: int, n_engines: int
                 for i in range(n_engines) for j, a in enumerate(("mu", "eta"))]
     if d.name == "gyro_bias_deg_s":
         return [Factor(d.name, j, f"gyro_bias_{a}_deg_s") for j, a in enumerate("pqr")]
+    if d.name == "engine_out":
+        return [Factor(d.name, 0, "engine_out_engine"), Factor(d.name, 1, "engine_out_t_s")]
     column = d.name if DISPERSIONS[d.name][0] == "offset" else f"{d.name}_rel"
     return [Factor(d.name, 0, column)]
 
@@ -410,6 +429,9 @@ def draw_factors(spec: CampaignSpec, index: int, n_modes_per_plane: int, n_engin
     out: dict[Factor, float] = {}
     for d in spec.dispersions:
         for f in dispersion_factors(d, n_modes_per_plane, n_engines):
+            if f.column == "engine_out_engine":  # the failing engine: uniform over all
+                out[f] = float(rng.integers(n_engines))
+                continue
             if d.distribution == "uniform":
                 u = float(rng.uniform(-d.half_width, d.half_width))  # always drawn: stable streams
                 if is_corner and d.corners:
@@ -419,7 +441,7 @@ def draw_factors(spec: CampaignSpec, index: int, n_modes_per_plane: int, n_engin
                 u = float(rng.normal(d.mean, d.sigma))
             else:
                 u = float(d.values[index % len(d.values)])
-            out[f] = u
+            out[f] = abs(u) if f.column == "engine_out_t_s" else u
     return run_seed, out
 
 
@@ -630,10 +652,51 @@ class _Flight(NamedTuple):
     substeps: int
 
 
-def _fly(setup: CampaignSetup, factors: dict[Factor, float]) -> _Flight:
+def disturbance_options(spec: CampaignSpec, factors: dict[Factor, float], index: int,
+                        t_final: float) -> SimulationOptions | None:
+    """The faults and disturbances of run ``index`` as simulation options (turbulence,
+    gust, sensor noise, engine-out: streams from ``(spec.seed, index)``), or None when the
+    campaign disperses none of them.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    factors : dict of Factor -> float
+        The run's factors (:func:`draw_factors`).
+    index : int
+        Run index (the member of the random streams).
+    t_final : float
+        End of the flight [s].
+    """
+    from flexlv.model.engines import EngineFailure
+    from flexlv.model.wind import Gust
+
+    kw: dict = {}
+    for f, value in factors.items():
+        if f.dispersion == "turbulence_intensity":
+            kw.update(turbulence="dryden", turbulence_scale=1.0 + value)
+        elif f.dispersion == "gust_altitude_m":
+            a, d, h, direction = CAMPAIGN_GUST
+            kw["gust"] = Gust(a, d, h + value, direction)
+        elif f.dispersion == "sensor_noise":
+            kw.update(sensor_noise=True, sensor_noise_scale=1.0 + value)
+    eo = {f.column: v for f, v in factors.items() if f.dispersion == "engine_out"}
+    if eo:
+        kw["engine_out"] = (EngineFailure(int(eo["engine_out_engine"]),
+                                          float(eo["engine_out_t_s"])),)
+    if not kw:
+        return None
+    return SimulationOptions(t_final=t_final, seed=int(spec.seed), member=int(index), **kw)
+
+
+def _fly(setup: CampaignSetup, factors: dict[Factor, float], index: int = 0) -> _Flight:
     """One run's flight with its factors, at the step chosen for its dispersed record."""
     p = apply_factors(setup.params, factors, setup.mode_numbers)
     fcp = setup.flight_computer
+    dist = disturbance_options(setup.spec, factors, index, setup.settings.t_final)
+    if dist is not None:
+        p, fcp = disturbed_records(setup.vehicle.file, p, fcp, dist)
     n = (setup.spec.substeps if setup.spec.substeps is not None
          else plant_substeps(p, fcp.dt, setup.options.max_omega_h))
     settings = setup.settings._replace(substeps=int(n) * setup.spec.step_refinement)
@@ -669,7 +732,7 @@ def run_member(spec: dict, index: int) -> dict:
     setup = _setup_of(spec)
     run_seed, factors = draw_factors(setup.spec, index, setup.n_modes_per_plane,
                                      setup.n_engines)
-    fl = _fly(setup, factors)
+    fl = _fly(setup, factors, index)
     outcome = classify_flight(fl.times, fl.states, fl.params, setup.options.outcome,
                               fl.status, setup.reference_modal_amplitude)
     metrics = run_metrics(fl.times, fl.states, fl.errors, fl.params, setup.spec.check_after_s)
@@ -701,7 +764,7 @@ def error_history(spec: CampaignSpec, index: int) -> tuple[np.ndarray, np.ndarra
     """
     setup = _setup_of(spec)
     _, factors = draw_factors(setup.spec, index, setup.n_modes_per_plane, setup.n_engines)
-    fl = _fly(setup, factors)
+    fl = _fly(setup, factors, index)
     return fl.times, fl.errors / DEG
 
 

@@ -218,8 +218,8 @@ def burn_clock_table(scale: np.ndarray, t_on: np.ndarray, t_off: np.ndarray,
     for i in range(scale.shape[0]):
         if 0.0 < t_on[i] < NEVER_S:
             nodes.append(float(t_on[i]))
-        if t_off[i] < NEVER_S:
-            nodes.extend(np.linspace(t_off[i], t_off[i] + max(decay[i], 0.0),
+        if t_off[i] < NEVER_S:  # (an instant cutoff: a 1-ns step)
+            nodes.extend(np.linspace(t_off[i], t_off[i] + max(decay[i], 1e-9),
                                      ramp_points + 1).tolist())
     t = np.unique(np.asarray(nodes, float))
     t = np.append(t, t[-1] + 1.0)

@@ -1,0 +1,333 @@
+"""Faults and disturbances of issue 15 against their textbook definitions: Dryden turbulence
+(MIL-F-8785C spectra), the 1-cosine gust, engine-out reallocation (Eq. G-dagger on the live
+set), fixed engines and a centre-engine cutoff, IMU noise (IEEE Std 952 Allan deviation),
+tabulated guidance, and reproducible seeded streams."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal, stats
+
+from flexlv.analysis.simulate import SimulationOptions, simulate
+from flexlv.core.atmosphere import us1976
+from flexlv.core.dynamics import burn_clock, engine_on_fraction
+from flexlv.core.params import IX_GIMBAL, IX_VEL
+from flexlv.model.allocation import control_effectiveness, engine_torque
+from flexlv.model.engines import (
+    EngineFailure,
+    allocation_fields,
+    burn_clock_table,
+    engine_set,
+    live_allocation,
+    live_engines,
+)
+from flexlv.model.sensors import allan_deviation, arw_noise, gauss_markov, sensor_noise
+from flexlv.model.streams import stream_rng
+from flexlv.model.turbulence import (
+    dryden_longitudinal_psd,
+    dryden_transverse_psd,
+    dryden_unit,
+    scales_and_intensities,
+    turbulence_profile,
+)
+from flexlv.model.vehicle import load_vehicle
+from flexlv.model.wind import Gust, load_wind_profile, one_minus_cosine, wind_table
+
+FALCON9 = Path(__file__).resolve().parents[1] / "src/flexlv/model/vehicles/falcon9.toml"
+
+# --- Dryden turbulence ------------------------------------------------------------------
+
+N_SAMPLES = 2 ** 21
+STEP = 0.05  # dx / L: 20 samples per scale length, Nyquist at Omega L = 62.8
+NPERSEG = 4096  # 204.8 L per segment: resolution 0.031 / L
+
+
+@pytest.mark.parametrize("kind, psd, r2_integral", [
+    # integral of R(xi)^2 / sigma^4 over all lags, in units of L: exp(-|x|) -> 1,
+    # exp(-|x|)(1 - |x|/2) -> 2 * (1/2 - 1/4 + 1/16) = 0.625
+    ("longitudinal", dryden_longitudinal_psd, 1.0),
+    ("transverse", dryden_transverse_psd, 0.625),
+])
+def test_dryden_record_has_the_mil_f_8785c_spectrum_and_variance(kind, psd, r2_integral):
+    x = dryden_unit(kind, np.full(N_SAMPLES - 1, STEP), stream_rng(11, 0, 1))
+    # variance: the sample variance of a Gaussian process over a record of X scale lengths
+    # has relative standard deviation sqrt(2 int R^2 / (sigma^4 X)) (Bendat & Piersol,
+    # Random Data, 4th ed., 8.2.2): 0.0044 / 0.0035 here; 5 of them as tolerance
+    X = N_SAMPLES * STEP
+    rel_sd = np.sqrt(2.0 * r2_integral / X)
+    assert abs(np.var(x) - 1.0) < 5.0 * rel_sd
+    # Welch, Hann window, no overlap: each bin is S chi^2_nu / nu with nu = 2 K (K
+    # segments; Bendat & Piersol 11.5.2); fs = 1 / STEP samples per L -> f per L
+    f, pxx = signal.welch(x, fs=1.0 / STEP, window="hann", nperseg=NPERSEG, noverlap=0,
+                          detrend=False)
+    omega = 2.0 * np.pi * f  # rad per L
+    band = (omega >= 0.1) & (omega <= 5.0)  # aliasing < 0.2 %, window bias < 1 % here
+    ratio = (pxx[band] / (2.0 * np.pi)) / psd(omega[band], 1.0, 1.0)
+    nu = 2 * (N_SAMPLES // NPERSEG)
+    n_bins = int(band.sum())
+    # every bin within the chi-square interval of false-alarm 1e-3 over all bins
+    lo, hi = stats.chi2.ppf([0.5e-3 / n_bins, 1.0 - 0.5e-3 / n_bins], nu) / nu
+    assert np.all((ratio > lo) & (ratio < hi)), (ratio.min(), ratio.max(), lo, hi)
+    # and their mean within 4 standard errors sqrt(2 / nu / n_bins) (bins independent)
+    assert abs(ratio.mean() - 1.0) < 4.0 * np.sqrt(2.0 / nu / n_bins)
+
+
+def test_wrong_spectrum_is_told_apart():
+    # the test above can fail: the transverse record is not longitudinal-Dryden
+    x = dryden_unit("transverse", np.full(N_SAMPLES // 8 - 1, STEP), stream_rng(12, 0, 1))
+    f, pxx = signal.welch(x, fs=1.0 / STEP, window="hann", nperseg=NPERSEG, noverlap=0)
+    omega = 2.0 * np.pi * f
+    band = (omega >= 0.1) & (omega <= 5.0)
+    ratio = (pxx[band] / (2.0 * np.pi)) / dryden_longitudinal_psd(omega[band], 1.0, 1.0)
+    assert ratio.max() > 1.3 or ratio.min() < 0.7
+
+
+def test_mil_f_8785c_scales_and_intensities():
+    # MIL-F-8785C 3.7.2.3: at 1000 ft, L_w = 1000 ft, L_u = 1000 / 0.177+0.823)^1.2 = 1000 ft,
+    # sigma_u = sigma_w = 0.1 W20 (moderate: 30 kt); above 2000 ft L = 1750 ft and sigma
+    # from Figure 7 (moderate, 1e-3: 10.6 ft/s at 3750 ft)
+    Lu, Lw, su, sw = scales_and_intensities(np.array([1000 * 0.3048, 3750 * 0.3048]),
+                                            "moderate")
+    assert Lu[0] == pytest.approx(304.8, rel=1e-9) and Lw[0] == pytest.approx(304.8)
+    assert sw[0] == pytest.approx(0.1 * 30 * 0.514444, rel=1e-4)
+    assert su[0] == pytest.approx(sw[0], rel=1e-9)
+    assert Lu[1] == Lw[1] == pytest.approx(1750 * 0.3048)
+    assert su[1] == pytest.approx(10.6 * 0.3048)
+
+
+def test_turbulence_profile_is_seeded():
+    a = turbulence_profile("severe", stream_rng(3, 0, 1))
+    b = turbulence_profile("severe", stream_rng(3, 0, 1))
+    c = turbulence_profile("severe", stream_rng(3, 1, 1))
+    assert np.array_equal(a[1], b[1]) and not np.allclose(a[1], c[1])
+    assert np.all(a[1][a[0] > 24400.0] == 0.0)  # above the top of MIL-F-8785C Figure 7
+
+
+# --- wind ----------------------------------------------------------------------------
+
+
+def test_one_minus_cosine_gust_shape_is_exact():
+    # MIL-F-8785C 3.7.4: v = Vm/2 (1 - cos(pi x / dm)), 0 <= x <= 2 dm
+    h = np.array([900.0, 1000.0, 1050.0, 1100.0, 1150.0, 1200.0, 1300.0])
+    v = one_minus_cosine(h, 9.0, 100.0, 1100.0)
+    assert v.tolist() == [0.0, 0.0, 4.5 * (1 - np.cos(np.pi / 2)), 9.0,
+                          4.5 * (1 - np.cos(3 * np.pi / 2)), 0.0, 0.0]
+    # in the core's table (from the west: blows toward +east) at its own nodes
+    g = Gust(9.0, 100.0, 1100.0, 270.0)
+    alt, ned = wind_table(np.zeros(1), np.zeros((1, 3)), gust=g)
+    k = np.searchsorted(alt, 1100.0)
+    assert ned[k, 1] == pytest.approx(9.0, abs=1e-12) and abs(ned[k, 0]) < 1e-12
+    assert np.allclose(ned[:, 1], one_minus_cosine(alt, 9.0, 100.0, 1100.0), atol=1e-12)
+
+
+def test_bundled_design_profile_loads():
+    prof = load_wind_profile("design")
+    assert prof.speed_mps.max() == 76.0
+    ned = prof.ned()
+    assert ned[0, 1] == pytest.approx(8.0)  # from the west: toward the east
+
+
+# --- engines -------------------------------------------------------------------------
+
+
+def _falcon9_effectiveness():
+    vf = load_vehicle(FALCON9)
+    from flexlv.model.build import vehicle_effectiveness
+
+    return vf, vehicle_effectiveness(vf)
+
+
+def test_engine_out_allocation_gives_the_commanded_moments():
+    # Eq. G-dagger on the live set: the eight engines left produce exactly the commanded
+    # roll, pitch and yaw moments (tau = T Lambda v), the failed engine gets no command
+    vf, G = _falcon9_effectiveness()
+    es = engine_set(vf)
+    fail = (EngineFailure(1, 70.0),)
+    live = live_engines(es, 80.0, fail)
+    assert live.tolist() == [True, False] + [True] * 7
+    A = live_allocation(G, live)
+    assert np.all(A[2:4] == 0.0)
+    np.testing.assert_allclose(G @ A, np.eye(3), atol=1e-12)
+    lam = np.array([e.lambda_deg for e in vf.propulsion.engines]) * np.pi / 180
+    rad = np.array([e.radius_m for e in vf.propulsion.engines])
+    xcg, L, T = 38.5, vf.geometry.nozzle_station_m, 845e3
+    Lam = np.diag([rad.sum(), -9 * (L - xcg), -9 * (L - xcg)])
+    v = np.array([0.002, -0.01, 0.006])  # rad
+    # the moment of the live engines only (the failed one gives no thrust), less their
+    # moment at zero deflection (the trim moment of the asymmetric thrust, T r = 994 kN m
+    # in pitch for engine 1, which the attitude loop's integrator takes out)
+    keep = live
+    n = int(keep.sum())
+
+    def moment(gimbals):
+        return engine_torque(gimbals.reshape(-1, 2)[keep].ravel(), lam[keep], rad[keep], L,
+                             xcg, T)
+
+    trim = moment(np.zeros(18))
+    assert trim[1] == pytest.approx(-T * rad[1], rel=1e-9)  # r_z F_x of the lost engine, gone
+    tau = moment(A @ v) - trim
+    assert n == 8
+    np.testing.assert_allclose(tau, T * Lam @ v, rtol=2e-4)  # small-angle linearisation
+    # the nominal allocation would have left the moment short
+    tau_old = moment(allocation_fields(es, G)["allocation"] @ v) - trim
+    assert np.max(np.abs(tau_old - T * Lam @ v)) > 1e-2 * np.max(np.abs(T * Lam @ v))
+    # the reallocation table switches at failure + latency
+    f = allocation_fields(es, G, fail, 0.1)
+    assert f["alloc_times"].tolist() == [70.1]
+    np.testing.assert_array_equal(f["alloc_table"][0], A)
+
+
+def test_thrust_schedule_and_burn_clock():
+    assert engine_on_fraction(5.0, 0.0, 10.0, 0.2) == 1.0
+    assert engine_on_fraction(10.1, 0.0, 10.0, 0.2) == pytest.approx(0.5)
+    assert engine_on_fraction(10.3, 0.0, 10.0, 0.2) == 0.0
+    assert engine_on_fraction(-1.0, 0.0, 10.0, 0.2) == 0.0
+    # one of nine engines out at 10 s (instant): the burn clock runs at 8/9 after it
+    s = np.ones(9)
+    t_off = np.full(9, 1e30)
+    t_off[1] = 10.0
+    ct, tau = burn_clock_table(s, np.zeros(9), t_off, np.zeros(9))
+    assert burn_clock(5.0, ct, tau)[0] == pytest.approx(5.0)
+    assert burn_clock(100.0, ct, tau) == pytest.approx((10.0 + 90.0 * 8 / 9, 8 / 9))
+
+
+def _saturn_like(tmp_path: Path, cutoff_s: float = 100.0) -> Path:
+    """Falcon 9's file with five engines of 9/5 the thrust each: a fixed centre engine that
+    cuts off at ``cutoff_s`` and four gimballed outboard engines (Saturn V S-IC layout)."""
+    text = FALCON9.read_text()
+    data = tomllib.loads(text)
+    start = text.index("engines = [")
+    end = text.index("]\n", start) + 2
+    engines = (
+        "engines = [\n"
+        f"  {{ radius_m = 0.0, lambda_deg = 0.0, gimballed = false, cutoff_s = {cutoff_s},"
+        " cutoff_transient_s = 0.5, thrust_scale = 1.8 },\n"
+        + "".join(f"  {{ radius_m = 1.5, lambda_deg = {a}, thrust_scale = 1.8 }},\n"
+                  for a in (45.0, 135.0, 225.0, 315.0))
+        + "]\n")
+    assert data["propulsion"]["engines"]
+    path = tmp_path / "saturn_like.toml"
+    path.write_text(text[:start] + engines + text[end:])
+    return path
+
+
+def test_saturn_like_vehicle_with_fixed_centre_engine_and_cutoff_flies(tmp_path: Path):
+    path = _saturn_like(tmp_path)
+    r = simulate(path, SimulationOptions(rigid=True, t_final=120.0))
+    assert r.status == "ok", r.cause
+    # the fixed centre engine's gimbal never moves (exactly zero, command and state)
+    assert np.all(r.states[:, IX_GIMBAL:IX_GIMBAL + 2] == 0.0)
+    assert np.all(r.commands[:, 0:2] == 0.0)
+    assert np.max(np.abs(r.states[:, IX_GIMBAL + 2:IX_GIMBAL + 10])) > 1e-4  # others steer
+    # thrust drops at cutoff: the axial acceleration falls by one fifth of the thrust over
+    # the mass (T = 9/5 x (914.11 - 0.68 P) kN per engine; P ~ 1 kPa at 100 s)
+    k = np.searchsorted(r.times, [99.0, 99.5, 100.6, 101.1])
+    u = r.states[:, IX_VEL]
+    a_before = (u[k[1]] - u[k[0]]) / 0.5
+    a_after = (u[k[3]] - u[k[2]]) / 0.5
+    m = r.channel("mass_kg")[k[2]]
+    pressure = us1976(float(r.channel("altitude_m")[k[2]]))[1]
+    drop = 1.8 * (914.11e3 - 0.68 * pressure) / m
+    assert a_before - a_after == pytest.approx(drop, rel=0.1)
+
+
+def test_engine_out_at_70_s_reaches_the_end(tmp_path: Path):
+    r = simulate("falcon9", SimulationOptions(engine_out=(EngineFailure(1, 70.0),)))
+    assert r.status == "ok" and r.t_end == pytest.approx(165.0), r.cause
+    assert r.summary()["engines_out"] == [{"engine": 1, "t_s": 70.0}]
+    # engine 1 is commanded to zero once the failure is detected (70.1 s)
+    after = r.times >= 70.1 + 1e-9
+    assert np.all(r.commands[after, 2:4] == 0.0)
+    nominal = simulate("falcon9")
+    assert r.channel("speed_mps")[-1] < nominal.channel("speed_mps")[-1] - 100.0
+
+
+# --- sensors -------------------------------------------------------------------------
+
+
+def test_allan_deviation_of_angle_random_walk_has_slope_minus_half():
+    # IEEE Std 952-1997 Annex C: white rate noise of PSD N^2 has sigma_A(tau) = N / sqrt(tau)
+    dt, N = 0.01, 1e-4  # rad/sqrt(s)
+    w = arw_noise(400_000, dt, N, stream_rng(5, 0, 2))[:, 0]
+    taus = np.array([0.1, 1.0, 10.0])
+    ad = allan_deviation(w, dt, taus)
+    slope = np.polyfit(np.log(taus), np.log(ad), 1)[0]
+    assert slope == pytest.approx(-0.5, abs=0.03)
+    # at tau = 1 s the estimate's relative error is about 1/sqrt(2 (T/tau - 1)) = 0.5 %
+    assert ad[1] == pytest.approx(N, rel=0.03)
+
+
+def test_gauss_markov_bias_has_its_specified_sigma_and_correlation():
+    dt, sigma, tc = 0.01, 2e-6, 1.0
+    b = gauss_markov(500_000, dt, sigma, tc, stream_rng(6, 0, 2))[:, 0]
+    # 5000 s / 1 s: relative sd of the sample variance sqrt(2 tc / T) = 2 %; 4 of them
+    assert np.std(b) == pytest.approx(sigma, rel=0.08 / 2)
+    lag = int(tc / dt)
+    rho = np.corrcoef(b[:-lag], b[lag:])[0, 1]
+    assert rho == pytest.approx(np.exp(-1.0), abs=0.05)
+
+
+def test_vehicle_sensor_noise_fields():
+    vf = load_vehicle(FALCON9)
+    assert vf.sensors is not None and vf.sensors.enabled is False  # off for the paper
+    f = sensor_noise(vf.sensors, 1000, 0.01, stream_rng(1, 0, 2))
+    assert f["sensor_rate_noise"].shape == (1000, 3)
+    # ARW 0.002 deg/sqrt(h) at 100 Hz: 0.002 / 60 deg/sqrt(s) / sqrt(0.01 s)
+    sd = 0.002 / 60.0 * np.pi / 180.0 / np.sqrt(0.01)
+    assert np.std(f["sensor_rate_noise"]) == pytest.approx(sd, rel=0.1)
+
+
+# --- seeded flights --------------------------------------------------------------------
+
+
+def test_turbulent_flight_is_reproducible_by_seed():
+    opts = dict(t_final=30.0, turbulence="dryden", turbulence_intensity="severe",
+                sensor_noise=True)
+    a = simulate("falcon9", SimulationOptions(seed=3, **opts)).to_pandas()
+    b = simulate("falcon9", SimulationOptions(seed=3, **opts)).to_pandas()
+    c = simulate("falcon9", SimulationOptions(seed=4, **opts)).to_pandas()
+    assert a.equals(b)
+    assert not np.allclose(a["pitch_error_deg"], c["pitch_error_deg"])
+
+
+def test_tabulated_programme_is_followed():
+    from flexlv.core.flight_computer import guidance_euler
+    from flexlv.model.build import flight_computer_params
+
+    vf = load_vehicle(FALCON9)
+    g = vf.guidance.model_copy(update=dict(program_time_s=[0.0, 20.0, 100.0],
+                                           program_pitch_deg=[90.0, 80.0, 50.0],
+                                           program_yaw_deg=[135.0, 135.0, 136.0]))
+    vf2 = vf.model_copy(update=dict(guidance=g))
+    fcp = flight_computer_params(vf2, np.zeros((3, 1, 6)) + np.array([1, 0, 0, 1, 0, 0]))
+    d = 180.0 / np.pi
+    assert guidance_euler(5.0, fcp)[1] * d == pytest.approx(90.0)  # vertical rise (10 s)
+    assert guidance_euler(60.0, fcp)[1] * d == pytest.approx(65.0)
+    assert guidance_euler(60.0, fcp)[0] * d == pytest.approx(135.5)
+    assert guidance_euler(200.0, fcp)[1] * d == pytest.approx(50.0)
+
+
+def test_engine_out_cli_option_is_checked():
+    with pytest.raises(ValueError, match="K@T"):
+        EngineFailure.parse("1-70")
+    opts = SimulationOptions(engine_out=(EngineFailure(12, 70.0),))
+    with pytest.raises(ValueError, match="9 engines"):
+        simulate("falcon9", opts)
+
+
+def test_control_effectiveness_is_unchanged_for_all_engines():
+    # the nominal allocation (all gimballed) is the paper's G^+ to the last bit
+    vf, G = _falcon9_effectiveness()
+    from flexlv.model.allocation import allocation_matrix
+
+    A = allocation_fields(engine_set(vf), G)["allocation"]
+    assert np.array_equal(A, allocation_matrix(G))
+    lam = np.array([e.lambda_deg for e in vf.propulsion.engines]) * np.pi / 180
+    assert np.array_equal(G, control_effectiveness(
+        lam, np.array([e.radius_m for e in vf.propulsion.engines]),
+        vf.geometry.nozzle_station_m,
+        float(np.mean(vf.mass_properties.cg_from_nose_mm)) / 1000.0))
