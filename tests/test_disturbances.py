@@ -331,3 +331,63 @@ def test_control_effectiveness_is_unchanged_for_all_engines():
         lam, np.array([e.radius_m for e in vf.propulsion.engines]),
         vf.geometry.nozzle_station_m,
         float(np.mean(vf.mass_properties.cg_from_nose_mm)) / 1000.0))
+
+
+# --- CLI and campaigns ----------------------------------------------------------------
+
+
+def test_cli_turbulence_seed_gives_identical_timeseries(tmp_path: Path):
+    from test_cli import run_in_process
+
+    def fly(seed: int, name: str) -> bytes:
+        code, _, err = run_in_process("simulate", "--turbulence", "dryden", "--seed", str(seed),
+                                      "--t-final", "15", "--out", str(tmp_path / name))
+        assert code == 0, err
+        return (tmp_path / name / "timeseries.csv").read_bytes()
+
+    first = fly(3, "a")
+    assert first == fly(3, "b")
+    assert fly(4, "c") != first
+    code, _, err = run_in_process("simulate", "--engine-out", "9@70", "--t-final", "1",
+                                  "--out", str(tmp_path / "bad"))
+    assert code == 2 and "9 engines" in err and "Traceback" not in err
+    code, _, err = run_in_process("simulate", "--gust", "9,150", "--t-final", "1",
+                                  "--out", str(tmp_path / "bad2"))
+    assert code == 2 and "--gust" in err
+
+
+@pytest.mark.slow
+def test_turbulence_campaign_is_identical_on_1_2_workers_and_dask(tmp_path: Path):
+    distributed = pytest.importorskip("distributed")
+    import logging
+
+    from flexlv.analysis.campaign import CampaignSpec, Dispersion, run_campaign
+    from flexlv.analysis.store import CampaignStore
+
+    spec = CampaignSpec(runs=24, seed=7, t_final_s=12.0, dispersions=(
+        Dispersion("turbulence_intensity", "uniform", half_width=0.5),
+        Dispersion("sensor_noise", "uniform", half_width=0.5),
+        Dispersion("engine_out", "uniform", half_width=10.0)))
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address=":0",
+                                       silence_logs=logging.ERROR)
+    texts = []
+    try:
+        for name, kw in (("w1", {"workers": 1}), ("w2", {"workers": 2}),
+                         ("dask", {"scheduler": cluster.scheduler_address})):
+            store = tmp_path / f"{name}.sqlite"
+            run_campaign(spec, store, **kw)
+            with CampaignStore.open(store, spec.to_dict()) as st:
+                texts.append(st.export_csv(tmp_path / f"{name}.csv").read_text())
+    finally:
+        cluster.close()
+    assert texts[0] == texts[1] == texts[2]
+    import io
+
+    import pandas as pd
+
+    df = pd.read_csv(io.StringIO(texts[0]))
+    assert len(df) == 24 and df["engine_out_engine"].between(0, 8).all()
+    assert df["engine_out_t_s"].between(0.0, 10.0).all()
+    # each member flies its own turbulence: no two runs alike
+    assert df["max_pitch_error_deg"].nunique() == 24
