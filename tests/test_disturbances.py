@@ -190,9 +190,9 @@ def test_thrust_schedule_and_burn_clock():
     s = np.ones(9)
     t_off = np.full(9, 1e30)
     t_off[1] = 10.0
-    ct, tau = burn_clock_table(s, np.zeros(9), t_off, np.zeros(9))
-    assert burn_clock(5.0, ct, tau)[0] == pytest.approx(5.0)
-    assert burn_clock(100.0, ct, tau) == pytest.approx((10.0 + 90.0 * 8 / 9, 8 / 9))
+    clock = np.vstack(burn_clock_table(s, np.zeros(9), t_off, np.zeros(9)))
+    assert burn_clock(5.0, clock)[0] == pytest.approx(5.0)
+    assert burn_clock(100.0, clock) == pytest.approx((10.0 + 90.0 * 8 / 9, 8 / 9))
 
 
 def _saturn_like(tmp_path: Path, cutoff_s: float = 100.0) -> Path:
@@ -275,10 +275,12 @@ def test_vehicle_sensor_noise_fields():
     vf = load_vehicle(FALCON9)
     assert vf.sensors is not None and vf.sensors.enabled is False  # off for the paper
     f = sensor_noise(vf.sensors, 1000, 0.01, stream_rng(1, 0, 2))
-    assert f["sensor_rate_noise"].shape == (1000, 3)
+    assert f["sensor_noise"].shape == (1000, 6) and f["sensor_errors_on"] == 1
     # ARW 0.002 deg/sqrt(h) at 100 Hz: 0.002 / 60 deg/sqrt(s) / sqrt(0.01 s)
     sd = 0.002 / 60.0 * np.pi / 180.0 / np.sqrt(0.01)
-    assert np.std(f["sensor_rate_noise"]) == pytest.approx(sd, rel=0.1)
+    # (plus the bias instability and turn-on bias, 0.003 deg/h: 1e-8 rad/s, negligible)
+    assert np.std(f["sensor_noise"][:, 0:3]) == pytest.approx(sd, rel=0.1)
+    assert np.all(f["sensor_noise"][:, 3:6] == 0.0)  # no attitude-sensor noise declared
 
 
 # --- seeded flights --------------------------------------------------------------------

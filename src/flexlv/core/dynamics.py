@@ -41,40 +41,39 @@ def fuel_fraction(t: float, burn_time: float, fuel_start: float, fuel_end: float
 
 
 @njit(cache=True, inline="always")
-def burn_clock(t: float, clock_t: np.ndarray, clock_tau: np.ndarray) -> tuple[float, float]:
+def burn_clock(t: float, clock: np.ndarray) -> tuple[float, float]:
     """Full-flow burn time elapsed at ``t`` [s] and its rate [-] (the burn clock).
 
     ``tau(t) = int_0^t sum_i s_i on_i(t') dt' / sum_i s_i``: the fuel schedule of the file
     is written for every engine burning; with an engine out (or cut off) the propellant
     flow falls with the thrust, so the schedule runs on ``tau``. Tabulated by
-    :func:`flexlv.model.engines.burn_clock_table` (nodes ``clock_t`` [s], values
-    ``clock_tau`` [s]); empty tables give ``tau = t`` (all engines burning).
+    :func:`flexlv.model.engines.burn_clock_table`: ``clock[0]`` time nodes [s],
+    ``clock[1]`` tau at the nodes [s]; linear between nodes, the last rate continued.
 
     Parameters
     ----------
     t : float
         Time [s].
-    clock_t, clock_tau : ndarray
+    clock : ndarray (2, n_c)
         Time nodes [s] and the burn clock at the nodes [s].
     """
-    n = clock_t.shape[0]
-    if n == 0:
-        return t, 1.0
-    i, w = grid_index(clock_t, t)
-    slope = (clock_tau[i + 1] - clock_tau[i]) / (clock_t[i + 1] - clock_t[i])
-    if t > clock_t[n - 1]:  # beyond the table: the last rate continues
-        return clock_tau[n - 1] + slope * (t - clock_t[n - 1]), slope
-    return clock_tau[i] + w * (clock_tau[i + 1] - clock_tau[i]), slope
+    ct = clock[0]
+    n = ct.shape[0]
+    i, w = grid_index(ct, t)
+    slope = (clock[1, i + 1] - clock[1, i]) / (ct[i + 1] - ct[i])
+    if t > ct[n - 1]:  # beyond the table: the last rate continues
+        return clock[1, n - 1] + slope * (t - ct[n - 1]), slope
+    return clock[1, i] + w * (clock[1, i + 1] - clock[1, i]), slope
 
 
 @njit(cache=True, inline="always")
 def vehicle_fuel(t: float, p: VehicleParams) -> tuple[float, float, float]:
     """Fuel fraction [-], its rate [1/s] and the burn clock tau [s] of the vehicle at ``t``
-    [s]: :func:`fuel_fraction` on :func:`burn_clock`."""
-    if p.burn_clock_t.shape[0] == 0:
-        f, fdot = fuel_fraction(t, p.burn_time, p.fuel_start, p.fuel_end)
-        return f, fdot, t
-    tau, rate = burn_clock(t, p.burn_clock_t, p.burn_clock_tau)
+    [s]: :func:`fuel_fraction` on :func:`burn_clock` (``tau = t`` when the record has no
+    clock: the paper's schedule, the same operations)."""
+    tau, rate = t, 1.0
+    if p.burn_clock_on:
+        tau, rate = burn_clock(t, p.burn_clock)
     f, fdot = fuel_fraction(tau, p.burn_time, p.fuel_start, p.fuel_end)
     return f, fdot * rate, tau
 
@@ -241,8 +240,7 @@ def propulsion_loads(gimbals: np.ndarray, xi: np.ndarray, thrust: float, xcg: fl
                      cos_lam: np.ndarray, sin_lam: np.ndarray, radius: np.ndarray,
                      gimbal_station: float, phi_nozzle: np.ndarray, sigma_nozzle: np.ndarray,
                      mode_node: int, mode_weight: float, gimbal_offset: np.ndarray,
-                     t: float, scale: np.ndarray, t_on: np.ndarray, t_off: np.ndarray,
-                     decay: np.ndarray):
+                     t: float, scheduled: int, schedule: np.ndarray):
     """Total engine force and moment about the CG in body axes, with bending.
 
     Eq. ContForces for the rigid vehicle; with bending modes, the flexible forms
@@ -271,10 +269,11 @@ def propulsion_loads(gimbals: np.ndarray, xi: np.ndarray, thrust: float, xcg: fl
         Thrust misalignment added to each gimbal angle [rad] (zero when nominal).
     t : float
         Time [s] (for the thrust schedule).
-    scale, t_on, t_off, decay : ndarray
-        Per-engine thrust schedule (:func:`engine_on_fraction`): thrust scale [-],
-        ignition [s], start [s] and duration [s] of the thrust decay; empty: every engine
-        gives ``thrust``.
+    scheduled : int
+        Whether the engines follow ``schedule`` (0: every engine gives ``thrust``).
+    schedule : ndarray (4, n_eng)
+        Per-engine thrust schedule (:func:`engine_on_fraction`): rows thrust scale [-],
+        ignition [s], start [s] and duration [s] of the thrust decay.
 
     Returns
     -------
@@ -296,12 +295,12 @@ def propulsion_loads(gimbals: np.ndarray, xi: np.ndarray, thrust: float, xcg: fl
     Fx = Fy = Fz = 0.0
     Mx = My = Mz = 0.0
     Ux = Uy = Uz = 0.0
-    scheduled = scale.shape[0] > 0
     for i in range(cos_lam.shape[0]):
         cl, sl = cos_lam[i], sin_lam[i]
         th = thrust
         if scheduled:
-            th = thrust * scale[i] * engine_on_fraction(t, t_on[i], t_off[i], decay[i])
+            th = thrust * schedule[0, i] * engine_on_fraction(t, schedule[1, i], schedule[2, i],
+                                                              schedule[3, i])
         fx, fy, fz = engine_force_cs(cl, sl, gimbals[2 * i] + gimbal_offset[2 * i],
                                      gimbals[2 * i + 1] + gimbal_offset[2 * i + 1], th)
         Ux += fx
@@ -803,7 +802,13 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
     u_, v_, w_ = x[IX_VEL], x[IX_VEL + 1], x[IX_VEL + 2]
     pr, qr, rr = x[IX_OMEGA], x[IX_OMEGA + 1], x[IX_OMEGA + 2]
     C = dcm_tuple(q[0], q[1], q[2], q[3])
-    f, fdot, tau = vehicle_fuel(t, p)
+    # vehicle_fuel written out: an inlined function taking the record costs the reference
+    # counts of all its arrays on every call
+    tau, rate = t, 1.0
+    if p.burn_clock_on:
+        tau, rate = burn_clock(t, p.burn_clock)
+    f, fdot = fuel_fraction(tau, p.burn_time, p.fuel_start, p.fuel_end)
+    fdot = fdot * rate
     m, xcg, J, Jdot = mass_properties(f, fdot, p.fuel_nodes, p.mass_nodes, p.xcg_nodes,
                                       p.inertia_nodes)
     (vx, vy, vz), _, pressure, rho, a = air_data_t(x, C, p.wind_alt, p.wind_ned)
@@ -815,8 +820,8 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
     Ft, Mt, Fu = propulsion_loads(x[IX_GIMBAL:ig_rate], x[ix_xi : ix_xi + nf], thrust, xcg,
                                   p.engine_cos_lambda, p.engine_sin_lambda, p.engine_radius,
                                   p.gimbal_station, p.phi_nozzle, p.sigma_nozzle, mi, mw,
-                                  p.gimbal_offset, t, p.engine_scale, p.engine_t_on,
-                                  p.engine_t_off, p.engine_decay)
+                                  p.gimbal_offset, t, p.engine_schedule_on,
+                                  p.engine_schedule)
 
     wn, zeta, rl, pl = p.act_wn, p.act_zeta, p.act_rate_limit, p.act_pos_limit
     for j in range(2 * n_eng):
@@ -917,7 +922,10 @@ def sensor_measurement(t: float, x: np.ndarray, p: VehicleParams
     omega = x[IX_OMEGA : IX_OMEGA + 3] + p.gyro_bias
     if nf == 0:
         return q, omega
-    f, _, _ = vehicle_fuel(t, p)
+    tau = t
+    if p.burn_clock_on:
+        tau, _ = burn_clock(t, p.burn_clock)
+    f, _ = fuel_fraction(tau, p.burn_time, p.fuel_start, p.fuel_end)
     mi, mw = grid_index(p.mode_fuel_nodes, f)
     theta = np.zeros(3)
     rate = np.zeros(3)

@@ -91,13 +91,6 @@ def project_actuators(x: np.ndarray, n_ax: int, rate_limit: float, position_limi
         x[IX_GIMBAL + n_ax + j] = min(max(x[IX_GIMBAL + n_ax + j], -rate_limit), rate_limit)
 
 
-@njit(cache=True, inline="always")
-def sensor_errors_on(p: VehicleParams) -> bool:
-    """Whether the record has sensor errors beyond the gyro bias (noise, quantisation, lag)."""
-    return (p.sensor_rate_noise.shape[0] > 0 or p.sensor_attitude_noise.shape[0] > 0
-            or p.gyro_quantum > 0.0 or p.sensor_pole > 0.0)
-
-
 @njit(cache=True)
 def sensor_errors(k: int, q_meas: np.ndarray, omega_meas: np.ndarray, lag: np.ndarray,
                   p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
@@ -105,10 +98,12 @@ def sensor_errors(k: int, q_meas: np.ndarray, omega_meas: np.ndarray, lag: np.nd
 
     Gyro: the first-order bandwidth ``y_k = a y_(k-1) + (1 - a) omega_k`` (``a =
     p.sensor_pole``; ``lag`` holds ``y`` and is updated in place; it starts on the first
-    sample), then the pre-generated error of sample ``k`` (angle random walk, bias
-    instability: :func:`flexlv.model.sensors.sensor_noise`) is added and the sum is
-    quantised to ``p.gyro_quantum`` [rad/s]. Attitude: the measured quaternion turned by
-    the small rotation of the attitude-sensor error of sample ``k`` [rad].
+    sample), then the pre-generated error of sample ``k`` (``p.sensor_noise[k, 0:3]``:
+    angle random walk, bias instability, turn-on bias,
+    :func:`flexlv.model.sensors.sensor_noise`) is added and the sum is quantised to
+    ``p.gyro_quantum`` [rad/s]. Attitude: the measured quaternion turned by the small
+    rotation of the attitude-sensor error of sample ``k`` (``p.sensor_noise[k, 3:6]``)
+    [rad].
 
     Parameters
     ----------
@@ -132,20 +127,20 @@ def sensor_errors(k: int, q_meas: np.ndarray, omega_meas: np.ndarray, lag: np.nd
             for j in range(3):
                 lag[j] = a * lag[j] + (1.0 - a) * w[j]
         w[:] = lag
-    n = p.sensor_rate_noise.shape[0]
+    noise = p.sensor_noise
+    n = noise.shape[0]
     if n > 0:
         kk = min(k, n - 1)
         for j in range(3):
-            w[j] += p.sensor_rate_noise[kk, j]
+            w[j] += noise[kk, j]
     qs = p.gyro_quantum
     if qs > 0.0:
         for j in range(3):
             w[j] = qs * np.round(w[j] / qs)
     q = q_meas
-    na = p.sensor_attitude_noise.shape[0]
-    if na > 0:
-        kk = min(k, na - 1)
-        e = p.sensor_attitude_noise[kk]
+    if n > 0:
+        kk = min(k, n - 1)
+        e = noise[kk, 3:6]
         q = quat_multiply(q_meas, np.array([1.0, 0.5 * e[0], 0.5 * e[1], 0.5 * e[2]]))
         q = q / np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
     return q, w
@@ -284,7 +279,7 @@ def fly_compiled(
     while True:
         t = k * fcp.dt
         qm, wm = sensor_measurement(t, x, p)
-        if sensor_errors_on(p):
+        if p.sensor_errors_on:
             qm, wm = sensor_errors(k, qm, wm, sensor_lag, p)
         u, v, z, err = flight_computer_step(t, qm, wm, z, fcp)
         times[k] = t

@@ -37,7 +37,7 @@ def guidance_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
     ``pitch_start`` to ``pitch_end`` at ``t_pitch_end`` and is held; yaw (launch azimuth)
     and roll are held.
     """
-    if fcp.program_times.shape[0] > 0:
+    if fcp.n_program > 0:
         return programme_euler(t, fcp)
     if t <= fcp.t_vertical:
         theta = fcp.pitch_start
@@ -54,16 +54,16 @@ def programme_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
     """Reference yaw, pitch, roll [rad] of a tabulated pitch and yaw programme at ``t`` [s].
 
     The first row (the vertical rise) is held until ``t_vertical``; then yaw and pitch are
-    linear in time between the rows ``program_times`` and held after the last; roll is
-    ``roll_ref``.
+    linear in time between the rows' times ``program[0]`` and held after the last; roll
+    is ``roll_ref``.
     """
-    tt = fcp.program_times
+    pr = fcp.program
     if t <= fcp.t_vertical:
-        return np.array([fcp.program_yaw[0], fcp.program_pitch[0], fcp.roll_ref])
-    i, w = grid_index(tt, t)
-    i1 = min(i + 1, tt.shape[0] - 1)
-    yaw = fcp.program_yaw[i] + w * (fcp.program_yaw[i1] - fcp.program_yaw[i])
-    pitch = fcp.program_pitch[i] + w * (fcp.program_pitch[i1] - fcp.program_pitch[i])
+        return np.array([pr[2, 0], pr[1, 0], fcp.roll_ref])
+    i, w = grid_index(pr[0], t)
+    i1 = min(i + 1, pr.shape[1] - 1)
+    yaw = pr[2, i] + w * (pr[2, i1] - pr[2, i])
+    pitch = pr[1, i] + w * (pr[1, i1] - pr[1, i])
     return np.array([yaw, pitch, fcp.roll_ref])
 
 
@@ -72,11 +72,14 @@ def allocation_at(t: float, fcp: FlightComputerParams) -> np.ndarray:
     """The allocation ``G^+`` (2 n_eng x 3) the flight computer uses at ``t`` [s]: the last
     entry of its reallocation table that has begun (``alloc_times[j] <= t``), or the
     nominal ``allocation`` (all gimballed engines) before the first or without a table."""
-    n = fcp.alloc_times.shape[0]
-    if n == 0 or t < fcp.alloc_times[0]:
+    n = fcp.n_alloc
+    if n == 0:
+        return fcp.allocation
+    times = fcp.alloc_times
+    if t < times[0]:
         return fcp.allocation
     j = 0
-    while j + 1 < n and fcp.alloc_times[j + 1] <= t:
+    while j + 1 < n and times[j + 1] <= t:
         j += 1
     return fcp.alloc_table[j]
 
@@ -161,7 +164,9 @@ def flight_computer_step(
         base = N_FC_FIXED + c * n_sec * 2
         filtered = sos_step(fcp.filter_sos[c], z_next, base, raw)
         v[c] = min(max(filtered, -fcp.virtual_limit), fcp.virtual_limit)
-    alloc = allocation_at(t, fcp)
+    alloc = fcp.allocation
+    if fcp.n_alloc > 0:
+        alloc = allocation_at(t, fcp)
     gimbal = np.empty(alloc.shape[0])
     for j in range(alloc.shape[0]):  # G^+ v, written out (a BLAS call costs more here)
         g = alloc[j, 0] * v[0] + alloc[j, 1] * v[1] + alloc[j, 2] * v[2]

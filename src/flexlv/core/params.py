@@ -130,23 +130,23 @@ class VehicleParams(NamedTuple):
     engine_inertia: float = 0.0  # [kg m^2]
     # rotational equation: ROTATION_PAPER or ROTATION_VARIABLE_MASS (jet damping)
     rotational_equation: int = 0
-    # --- per-engine thrust schedule (issue 15; empty arrays: every engine at full thrust
-    # for the whole burn, the paper's propulsion) -----------------------------------------
-    # thrust of engine i = engine_thrust(...) * engine_scale[i] * on_i(t), with on_i = 0
-    # before engine_t_on[i], 1 until engine_t_off[i], then falling linearly to 0 over
-    # engine_decay[i] (a planned cutoff or a failure: flexlv.model.engines)
-    engine_scale: np.ndarray = np.zeros(0)  # (n_eng,) thrust scale [-]
-    engine_t_on: np.ndarray = np.zeros(0)  # (n_eng,) ignition [s]
-    engine_t_off: np.ndarray = np.zeros(0)  # (n_eng,) start of the thrust decay [s]
-    engine_decay: np.ndarray = np.zeros(0)  # (n_eng,) duration of the decay to zero [s]
-    # burn clock: the fuel schedule runs on tau(t), the full-flow burn time elapsed at t
-    # (tau = t when empty); tabulated by flexlv.model.engines from the thrust schedule
-    burn_clock_t: np.ndarray = np.zeros(0)  # (n_c,) time nodes [s]
-    burn_clock_tau: np.ndarray = np.zeros(0)  # (n_c,) tau at the nodes [s]
-    # --- sensor errors (issue 15; empty / zero: perfect sensors apart from gyro_bias) ----
-    # pre-generated per flight-computer sample k (flexlv.model.sensors), indexed by k
-    sensor_rate_noise: np.ndarray = np.zeros((0, 3))  # (n_k, 3) gyro error [rad/s]
-    sensor_attitude_noise: np.ndarray = np.zeros((0, 3))  # (n_k, 3) attitude error [rad]
+    # --- per-engine thrust schedule (issue 15): off (0) = every engine at full thrust for
+    # the whole burn, the paper's propulsion. Rows of engine_schedule (4, n_eng): thrust
+    # scale [-], ignition [s], start of the thrust decay (cutoff or failure) [s], duration
+    # of the decay to zero [s]; thrust of engine i = engine_thrust(...) * scale_i * on_i(t)
+    # (flexlv.core.dynamics.engine_on_fraction, flexlv.model.engines). (Packed arrays and
+    # integer switches: every array field costs reference counting on each compiled call.)
+    engine_schedule_on: int = 0
+    engine_schedule: np.ndarray = np.zeros((4, 0))
+    # burn clock: the fuel schedule runs on tau(t), the full-flow burn time elapsed at t;
+    # rows of burn_clock (2, n_c): time nodes [s], tau at the nodes [s] (off: tau = t)
+    burn_clock_on: int = 0
+    burn_clock: np.ndarray = np.zeros((2, 0))
+    # --- sensor errors (issue 15; off: perfect sensors apart from gyro_bias) -------------
+    # sensor_noise (n_k, 6) pre-generated per flight-computer sample k (flexlv.model.sensors):
+    # gyro error (3) [rad/s], attitude error (3) [rad]
+    sensor_errors_on: int = 0
+    sensor_noise: np.ndarray = np.zeros((0, 6))
     gyro_quantum: float = 0.0  # rate quantisation step [rad/s] (0: none)
     # first-order sensor bandwidth as the discrete pole a of y_k = a y_(k-1) + (1 - a) x_k
     sensor_pole: float = 0.0  # [-] (0: no lag)
@@ -178,14 +178,15 @@ class FlightComputerParams(NamedTuple):
     gimbal_limit: float  # commanded gimbal angle limit [rad]
     # reallocation (issue 15): from alloc_times[j] on, the flight computer allocates with
     # alloc_table[j], the G^+ of the engines it knows to be gimballed and burning then
-    # (empty: ``allocation`` throughout)
+    # (n_alloc = 0: ``allocation`` throughout)
+    n_alloc: int = 0
     alloc_times: np.ndarray = np.zeros(0)  # (n_a,) ascending [s]
     alloc_table: np.ndarray = np.zeros((0, 0, 3))  # (n_a, 2 n_eng, 3)
-    # tabulated pitch and yaw programme (issue 15; empty: the paper's linear pitch ramp):
-    # held at the first row until t_vertical, linear in time between rows, held after
-    program_times: np.ndarray = np.zeros(0)  # (n_p,) ascending [s]
-    program_pitch: np.ndarray = np.zeros(0)  # (n_p,) [rad]
-    program_yaw: np.ndarray = np.zeros(0)  # (n_p,) [rad]
+    # tabulated pitch and yaw programme (issue 15; n_program = 0: the paper's linear ramp):
+    # rows of program (3, n_p): times [s] (ascending), pitch [rad], yaw [rad]; held at the
+    # first row until t_vertical, linear in time between rows, held after the last
+    n_program: int = 0
+    program: np.ndarray = np.zeros((3, 0))
 
 
 class SimulationSettings(NamedTuple):

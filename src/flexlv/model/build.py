@@ -240,9 +240,9 @@ def flight_computer_params(vf: VehicleFile, filter_sos: np.ndarray) -> FlightCom
     if g.program_time_s is not None:
         n = len(g.program_time_s)
         yaw = g.program_yaw_deg if g.program_yaw_deg is not None else [g.yaw_deg] * n
-        programme = dict(program_times=np.asarray(g.program_time_s, float),
-                         program_pitch=np.asarray(g.program_pitch_deg, float) * DEG,
-                         program_yaw=np.asarray(yaw, float) * DEG)
+        programme = dict(n_program=n, program=np.ascontiguousarray(np.vstack([
+            np.asarray(g.program_time_s, float), np.asarray(g.program_pitch_deg, float) * DEG,
+            np.asarray(yaw, float) * DEG])))
         # the ramp fields of a tabulated programme: its first and last rows
         ramp = (g.program_pitch_deg[0], g.program_pitch_deg[-1],
                 max(g.program_time_s[-1], g.vertical_time_s + 1.0))

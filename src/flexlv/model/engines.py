@@ -248,10 +248,11 @@ def plant_engine_fields(es: EngineSet, failures: Sequence[EngineFailure] = (),
     if es.nominal and not failures:
         return {}
     scale, t_on, t_off, decay = thrust_schedule(es, failures, transient_s)
-    out = dict(engine_scale=scale, engine_t_on=t_on, engine_t_off=t_off, engine_decay=decay)
+    out = dict(engine_schedule_on=1,
+               engine_schedule=np.ascontiguousarray(np.vstack([scale, t_on, t_off, decay])))
     if np.any(t_on > 0.0) or np.any(t_off < NEVER_S):
         ct, tau = burn_clock_table(scale, t_on, t_off, decay)
-        out.update(burn_clock_t=ct, burn_clock_tau=tau)
+        out.update(burn_clock_on=1, burn_clock=np.ascontiguousarray(np.vstack([ct, tau])))
     return out
 
 
@@ -339,6 +340,6 @@ def allocation_fields(es: EngineSet, G: np.ndarray, failures: Sequence[EngineFai
     if events:
         table = [live_allocation(G, live_engines(es, te, failures, latency_s), es.scale)
                  for te in events]
-        out.update(alloc_times=np.asarray(events, float),
+        out.update(n_alloc=len(events), alloc_times=np.asarray(events, float),
                    alloc_table=np.ascontiguousarray(np.stack(table)))
     return out

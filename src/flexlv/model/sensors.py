@@ -103,10 +103,9 @@ def sensor_noise(sensors, n: int, dt: float, rng: np.random.Generator,
     out = dict(gyro_quantum=s.gyro_quantization_deg_s * DEG,
                sensor_pole=(float(np.exp(-2.0 * np.pi * s.gyro_bandwidth_hz * dt))
                             if s.gyro_bandwidth_hz > 0.0 else 0.0))
-    if arw > 0.0 or bi > 0.0 or b0 > 0.0:
-        out["sensor_rate_noise"] = np.ascontiguousarray(rate)
-    if s.attitude_noise_deg * scale > 0.0:
-        out["sensor_attitude_noise"] = np.ascontiguousarray(att)
+    out["sensor_noise"] = np.ascontiguousarray(np.hstack([rate, att]))
+    out["sensor_errors_on"] = int(bool(np.any(out["sensor_noise"] != 0.0)
+                                       or out["gyro_quantum"] > 0.0 or out["sensor_pole"] > 0.0))
     return out
 
 
