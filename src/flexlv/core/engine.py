@@ -93,8 +93,9 @@ def project_actuators(x: np.ndarray, n_ax: int, rate_limit: float, position_limi
 
 @njit(cache=True)
 def sensor_errors(k: int, q_meas: np.ndarray, omega_meas: np.ndarray, lag: np.ndarray,
-                  p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
-    """The sensor outputs of flight-computer sample ``k`` with the IMU's errors.
+                  p: VehicleParams) -> None:
+    """The sensor outputs of flight-computer sample ``k`` with the IMU's errors, written
+    into ``q_meas`` and ``omega_meas`` (in place: no second array type in the flight loop).
 
     Gyro: the first-order bandwidth ``y_k = a y_(k-1) + (1 - a) omega_k`` (``a =
     p.sensor_pole``; ``lag`` holds ``y`` and is updated in place; it starts on the first
@@ -118,7 +119,7 @@ def sensor_errors(k: int, q_meas: np.ndarray, omega_meas: np.ndarray, lag: np.nd
     p : VehicleParams
         Frozen vehicle parameters.
     """
-    w = omega_meas.copy()
+    w = omega_meas
     a = p.sensor_pole
     if a > 0.0:
         if k == 0:
@@ -137,13 +138,13 @@ def sensor_errors(k: int, q_meas: np.ndarray, omega_meas: np.ndarray, lag: np.nd
     if qs > 0.0:
         for j in range(3):
             w[j] = qs * np.round(w[j] / qs)
-    q = q_meas
     if n > 0:
         kk = min(k, n - 1)
-        e = noise[kk, 3:6]
-        q = quat_multiply(q_meas, np.array([1.0, 0.5 * e[0], 0.5 * e[1], 0.5 * e[2]]))
-        q = q / np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
-    return q, w
+        q = quat_multiply(q_meas, np.array([1.0, 0.5 * noise[kk, 3], 0.5 * noise[kk, 4],
+                                            0.5 * noise[kk, 5]]))
+        norm = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+        for j in range(4):
+            q_meas[j] = q[j] / norm
 
 
 @njit(cache=True)
@@ -280,7 +281,7 @@ def fly_compiled(
         t = k * fcp.dt
         qm, wm = sensor_measurement(t, x, p)
         if p.sensor_errors_on:
-            qm, wm = sensor_errors(k, qm, wm, sensor_lag, p)
+            sensor_errors(k, qm, wm, sensor_lag, p)
         u, v, z, err = flight_computer_step(t, qm, wm, z, fcp)
         times[k] = t
         states[k] = x

@@ -165,9 +165,13 @@ def flight_computer_step(
         filtered = sos_step(fcp.filter_sos[c], z_next, base, raw)
         v[c] = min(max(filtered, -fcp.virtual_limit), fcp.virtual_limit)
     alloc = fcp.allocation
-    if fcp.n_alloc > 0:
-        alloc = allocation_at(t, fcp)
     gimbal = np.empty(alloc.shape[0])
+    if fcp.n_alloc > 0:  # reallocated (an engine cut off or failed): its own loop
+        realloc = allocation_at(t, fcp)
+        for j in range(realloc.shape[0]):
+            g = realloc[j, 0] * v[0] + realloc[j, 1] * v[1] + realloc[j, 2] * v[2]
+            gimbal[j] = min(max(g, -fcp.gimbal_limit), fcp.gimbal_limit)
+        return gimbal, v, z_next, err
     for j in range(alloc.shape[0]):  # G^+ v, written out (a BLAS call costs more here)
         g = alloc[j, 0] * v[0] + alloc[j, 1] * v[1] + alloc[j, 2] * v[2]
         gimbal[j] = min(max(g, -fcp.gimbal_limit), fcp.gimbal_limit)
