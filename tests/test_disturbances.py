@@ -393,3 +393,26 @@ def test_turbulence_campaign_is_identical_on_1_2_workers_and_dask(tmp_path: Path
     assert df["engine_out_t_s"].between(0.0, 10.0).all()
     # each member flies its own turbulence: no two runs alike
     assert df["max_pitch_error_deg"].nunique() == 24
+
+
+def test_gyro_bandwidth_and_quantisation():
+    # first-order lag y_k = a y_(k-1) + (1 - a) x_k with a = exp(-2 pi f_c dt), then the
+    # quantiser q round(y / q): a unit step after the first sample rises as 1 - a^k
+    from flexlv.core.engine import sensor_errors
+    from flexlv.model.prepared import prepare_vehicle
+
+    dt, fc, q = 0.01, 5.0, 1e-3
+    a = float(np.exp(-2.0 * np.pi * fc * dt))
+    p = prepare_vehicle("falcon9").plant(rigid=True)._replace(
+        sensor_errors_on=1, sensor_pole=a, gyro_quantum=q, sensor_noise=np.zeros((0, 6)))
+    lag = np.zeros(3)
+    out = []
+    for k in range(6):
+        w = np.full(3, 0.0 if k == 0 else 1.0)
+        qm = np.array([1.0, 0.0, 0.0, 0.0])
+        sensor_errors(k, qm, w, lag, p)
+        out.append(w[0])
+        assert qm.tolist() == [1.0, 0.0, 0.0, 0.0]
+    expect = [q * np.round((1.0 - a ** k) / q) for k in range(6)]
+    assert out == pytest.approx(expect, abs=1e-15)
+    assert all(abs(v / q - round(v / q)) < 1e-9 for v in out)
