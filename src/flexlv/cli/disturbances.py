@@ -11,12 +11,12 @@ import typer
 EngineOutOpt = Annotated[list[str] | None, typer.Option(
     "--engine-out", metavar="K@T",
     help="Engine K (0-based, the vehicle file's order) fails at T s: thrust to zero over "
-    "--engine-out-transient, reallocation --engine-out-latency later. Repeatable.")]
+    "--eo-transient, reallocation --eo-latency later. Repeatable.")]
 EngineOutTransientOpt = Annotated[float, typer.Option(
-    "--engine-out-transient", metavar="S",
+    "--eo-transient", "--engine-out-transient", metavar="S",
     help="Thrust decay of a failed engine \\[s] (assumption).")]
 EngineOutLatencyOpt = Annotated[float, typer.Option(
-    "--engine-out-latency", metavar="S",
+    "--eo-latency", "--engine-out-latency", metavar="S",
     help="Time from a failure to the flight computer's reallocation \\[s] (assumption).")]
 WindProfileOpt = Annotated[str | None, typer.Option(
     "--wind-profile", metavar="FILE",
@@ -30,7 +30,8 @@ TurbulenceOpt = Annotated[str, typer.Option(
     "--turbulence", metavar="MODEL", help="Continuous turbulence: none or dryden "
     "(MIL-F-8785C, along altitude).")]
 TurbulenceIntensityOpt = Annotated[str, typer.Option(
-    "--turbulence-intensity", metavar="LEVEL", help="light, moderate or severe.")]
+    "--intensity", "--turbulence-intensity", metavar="LEVEL",
+    help="Turbulence level: light, moderate or severe.")]
 SensorNoiseOpt = Annotated[bool | None, typer.Option(
     "--sensor-noise/--no-sensor-noise",
     help="IMU noise of the vehicle file's [sensors] on or off (default: its 'enabled').")]
