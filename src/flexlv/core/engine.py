@@ -28,6 +28,7 @@ from flexlv.core.params import (
     SimulationSettings,
     VehicleParams,
 )
+from flexlv.core.rotations import quat_multiply
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -88,6 +89,62 @@ def project_actuators(x: np.ndarray, n_ax: int, rate_limit: float, position_limi
     for j in range(n_ax):
         x[IX_GIMBAL + j] = min(max(x[IX_GIMBAL + j], -position_limit), position_limit)
         x[IX_GIMBAL + n_ax + j] = min(max(x[IX_GIMBAL + n_ax + j], -rate_limit), rate_limit)
+
+
+@njit(cache=True)
+def sensor_errors(k: int, q_meas: np.ndarray, omega_meas: np.ndarray, lag: np.ndarray,
+                  p: VehicleParams) -> None:
+    """The sensor outputs of flight-computer sample ``k`` with the IMU's errors, written
+    into ``q_meas`` and ``omega_meas`` (in place: no second array type in the flight loop).
+
+    Gyro: the first-order bandwidth ``y_k = a y_(k-1) + (1 - a) omega_k`` (``a =
+    p.sensor_pole``; ``lag`` holds ``y`` and is updated in place; it starts on the first
+    sample), then the pre-generated error of sample ``k`` (``p.sensor_noise[k, 0:3]``:
+    angle random walk, bias instability, turn-on bias,
+    :func:`flexlv.model.sensors.sensor_noise`) is added and the sum is quantised to
+    ``p.gyro_quantum`` [rad/s]. Attitude: the measured quaternion turned by the small
+    rotation of the attitude-sensor error of sample ``k`` (``p.sensor_noise[k, 3:6]``)
+    [rad].
+
+    Parameters
+    ----------
+    k : int
+        Flight-computer sample number.
+    q_meas : ndarray
+        Measured attitude quaternion (sensor -> inertial).
+    omega_meas : ndarray
+        Measured body rates [rad/s].
+    lag : ndarray
+        State of the gyro bandwidth filter [rad/s] (updated in place).
+    p : VehicleParams
+        Frozen vehicle parameters.
+    """
+    w = omega_meas
+    a = p.sensor_pole
+    if a > 0.0:
+        if k == 0:
+            lag[:] = w
+        else:
+            for j in range(3):
+                lag[j] = a * lag[j] + (1.0 - a) * w[j]
+        w[:] = lag
+    noise = p.sensor_noise
+    n = noise.shape[0]
+    if n > 0:
+        kk = min(k, n - 1)
+        for j in range(3):
+            w[j] += noise[kk, j]
+    qs = p.gyro_quantum
+    if qs > 0.0:
+        for j in range(3):
+            w[j] = qs * np.round(w[j] / qs)
+    if n > 0:
+        kk = min(k, n - 1)
+        q = quat_multiply(q_meas, np.array([1.0, 0.5 * noise[kk, 3], 0.5 * noise[kk, 4],
+                                            0.5 * noise[kk, 5]]))
+        norm = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+        for j in range(4):
+            q_meas[j] = q[j] / norm
 
 
 @njit(cache=True)
@@ -219,9 +276,12 @@ def fly_compiled(
     status = STATUS_OK
     saturated_since = -1.0
     k = 0
+    sensor_lag = np.zeros(3)
     while True:
         t = k * fcp.dt
         qm, wm = sensor_measurement(t, x, p)
+        if p.sensor_errors_on:
+            sensor_errors(k, qm, wm, sensor_lag, p)
         u, v, z, err = flight_computer_step(t, qm, wm, z, fcp)
         times[k] = t
         states[k] = x

@@ -30,11 +30,15 @@ def flight_computer_state_size(fcp: FlightComputerParams) -> int:
 
 @njit(cache=True, inline="always")
 def guidance_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
-    """Reference yaw, pitch, roll [rad] at ``t`` [s] (the paper's pitch programme).
+    """Reference yaw, pitch, roll [rad] at ``t`` [s]: the paper's pitch programme, or the
+    vehicle's tabulated one (:func:`programme_euler`).
 
-    Vertical until ``t_vertical``; then the pitch falls linearly from ``pitch_start`` to
-    ``pitch_end`` at ``t_pitch_end`` and is held; yaw (launch azimuth) and roll are held.
+    Paper: vertical until ``t_vertical``; then the pitch falls linearly from
+    ``pitch_start`` to ``pitch_end`` at ``t_pitch_end`` and is held; yaw (launch azimuth)
+    and roll are held.
     """
+    if fcp.n_program > 0:
+        return programme_euler(t, fcp)
     if t <= fcp.t_vertical:
         theta = fcp.pitch_start
     elif t >= fcp.t_pitch_end:
@@ -43,6 +47,41 @@ def guidance_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
         w = (t - fcp.t_vertical) / (fcp.t_pitch_end - fcp.t_vertical)
         theta = fcp.pitch_start + w * (fcp.pitch_end - fcp.pitch_start)
     return np.array([fcp.yaw_ref, theta, fcp.roll_ref])
+
+
+@njit(cache=True, inline="always")
+def programme_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
+    """Reference yaw, pitch, roll [rad] of a tabulated pitch and yaw programme at ``t`` [s].
+
+    The first row (the vertical rise) is held until ``t_vertical``; then yaw and pitch are
+    linear in time between the rows' times ``program[0]`` and held after the last; roll
+    is ``roll_ref``.
+    """
+    pr = fcp.program
+    if t <= fcp.t_vertical:
+        return np.array([pr[2, 0], pr[1, 0], fcp.roll_ref])
+    i, w = grid_index(pr[0], t)
+    i1 = min(i + 1, pr.shape[1] - 1)
+    yaw = pr[2, i] + w * (pr[2, i1] - pr[2, i])
+    pitch = pr[1, i] + w * (pr[1, i1] - pr[1, i])
+    return np.array([yaw, pitch, fcp.roll_ref])
+
+
+@njit(cache=True, inline="always")
+def allocation_at(t: float, fcp: FlightComputerParams) -> np.ndarray:
+    """The allocation ``G^+`` (2 n_eng x 3) the flight computer uses at ``t`` [s]: the last
+    entry of its reallocation table that has begun (``alloc_times[j] <= t``), or the
+    nominal ``allocation`` (all gimballed engines) before the first or without a table."""
+    n = fcp.n_alloc
+    if n == 0:
+        return fcp.allocation
+    times = fcp.alloc_times
+    if t < times[0]:
+        return fcp.allocation
+    j = 0
+    while j + 1 < n and times[j + 1] <= t:
+        j += 1
+    return fcp.alloc_table[j]
 
 
 @njit(cache=True, inline="always")
@@ -85,7 +124,9 @@ def flight_computer_step(
     error, P on the rate, bending filter ``F`` in the forward path; the integral is
     trapezoidal, i.e. Tustin); the gains are interpolated in time on ``fcp.gain_times``
     (gain scheduling; one node: fixed gains). The virtual commands (delta_A, delta_E, delta_R) are
-    allocated to the gimbals by ``delta = G^+ v`` (Eq. G-dagger) and limited.
+    allocated to the gimbals by ``delta = G^+ v`` (Eq. G-dagger) and limited; ``G^+`` is
+    that of the engines the computer knows to be gimballed and burning
+    (:func:`allocation_at`: it switches when an engine is cut off or detected failed).
 
     Parameters
     ----------
@@ -125,6 +166,12 @@ def flight_computer_step(
         v[c] = min(max(filtered, -fcp.virtual_limit), fcp.virtual_limit)
     alloc = fcp.allocation
     gimbal = np.empty(alloc.shape[0])
+    if fcp.n_alloc > 0:  # reallocated (an engine cut off or failed): its own loop
+        realloc = allocation_at(t, fcp)
+        for j in range(realloc.shape[0]):
+            g = realloc[j, 0] * v[0] + realloc[j, 1] * v[1] + realloc[j, 2] * v[2]
+            gimbal[j] = min(max(g, -fcp.gimbal_limit), fcp.gimbal_limit)
+        return gimbal, v, z_next, err
     for j in range(alloc.shape[0]):  # G^+ v, written out (a BLAS call costs more here)
         g = alloc[j, 0] * v[0] + alloc[j, 1] * v[1] + alloc[j, 2] * v[2]
         gimbal[j] = min(max(g, -fcp.gimbal_limit), fcp.gimbal_limit)
