@@ -158,17 +158,26 @@ def rk4_step_into(xn: np.ndarray, work: np.ndarray, t: float, x: np.ndarray, u: 
     8 % slower with the projection compiled in here, and free with it in the loop.
     """
     n = x.shape[0]
-    k1, k2, k3, k4, xs = work[0], work[1], work[2], work[3], work[4]
-    derivatives_into(k1, t, x, u, p)
+    xs = work[4]
     for i in range(n):
-        xs[i] = x[i] + 0.5 * h * k1[i]
-    derivatives_into(k2, t + 0.5 * h, xs, u, p)
-    for i in range(n):
-        xs[i] = x[i] + 0.5 * h * k2[i]
-    derivatives_into(k3, t + 0.5 * h, xs, u, p)
-    for i in range(n):
-        xs[i] = x[i] + h * k3[i]
-    derivatives_into(k4, t + h, xs, u, p)
+        xs[i] = x[i]
+    # One call site of the (inlined) right-hand side in a loop over the four stages: the
+    # compiled body exists once, not four times, which cuts the first-run compile time
+    # (decision #64); the arithmetic, and so every result, is the same.
+    for stage in range(4):
+        if stage == 0:
+            ts = t
+        elif stage == 3:
+            ts = t + h
+        else:
+            ts = t + 0.5 * h
+        k = work[stage]
+        derivatives_into(k, ts, xs, u, p)
+        if stage < 3:
+            c = h if stage == 2 else 0.5 * h
+            for i in range(n):
+                xs[i] = x[i] + c * k[i]
+    k1, k2, k3, k4 = work[0], work[1], work[2], work[3]
     for i in range(n):
         xn[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     norm = np.sqrt(xn[IX_QUAT] ** 2 + xn[IX_QUAT + 1] ** 2 + xn[IX_QUAT + 2] ** 2
