@@ -174,6 +174,7 @@ def test_runs_csv_is_identical_for_one_two_workers_and_dask(tmp_path: Path,
     assert texts[0].count("\n") == 11  # header + 10 rows
 
 
+@pytest.mark.slow
 def test_killed_campaign_resumes_without_losing_or_repeating_runs(tmp_path: Path) -> None:
     # issue "Done when": kill a campaign mid-way (SIGKILL of the driver), resume it, and get
     # the same runs.csv as an uninterrupted campaign, no run lost or repeated

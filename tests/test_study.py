@@ -78,6 +78,7 @@ def test_quick_falcon9_study_report(tmp_path: Path) -> None:
         assert f"<td>mu{k}_rad</td>" in text and f"<td>eta{k}_rad</td>" in text
 
 
+@pytest.mark.slow
 def test_second_vehicle_runs_through_reproduce_quick(tmp_path: Path) -> None:
     # issue (reproduce) "Done when": the second bundled vehicle runs through
     # `flexlv reproduce --quick` (through the CLI, as a user runs it)

@@ -221,7 +221,11 @@ def reproduce_study(vehicle: Vehicle | str = "falcon9", settings: StudySettings 
     step("linear models")
     lin = linearize_trajectory(v)
     step("loop analysis")
-    loops = {name: analyze(v, name, linearization=lin) for name in (*names, "none")}
+    loops = {name: analyze(v, name, linearization=lin) for name in names}
+    # the unfiltered loop is the paper's counter-example (unstable in pitch): its yaw, roll
+    # and engine loops add nothing to the study and cost a third of the loop analysis
+    loops["none"] = analyze(v, "none", linearization=lin, axes=("pitch",),
+                            actuator_loops=False)
     step("Monte-Carlo campaign")
     spec = CampaignSpec(vehicle=v, bending_filter=v.filter(campaign_filter),
                         runs=st.campaign_runs, seed=1,
