@@ -13,16 +13,20 @@ if os.environ.get("CI"):
     settings.load_profile("ci")
 
 
+#: The longest test files, longest first (worker time measured 2026-12-18 on 2 cores:
+#: about 240, 180, 150, 150, 115, 90 and 60 s); any other file follows in its usual order.
+LONG_FILES = ("tests/test_own_filter_vehicle.py", "tests/test_verdicts.py",
+              "tests/test_study.py", "tests/test_campaign.py", "tests/test_study_titan2.py",
+              "tests/test_network_security.py", "tests/test_disturbances.py")
+
+
 def pytest_collection_modifyitems(config, items) -> None:  # noqa: ANN001
-    """Files holding slow-marked tests first (most slow tests first, otherwise in their
-    usual order), so that the two ``make test`` workers (``--dist loadfile``, which hands
-    out files in collection order) start on the long acceptance tests and finish on the
-    short ones, instead of one worker starting a several-minute file near the end."""
-    weight: dict[str, int] = {}
-    for item in items:
-        weight.setdefault(item.nodeid.split("::")[0], 0)
-        if item.get_closest_marker("slow") is not None:
-            weight[item.nodeid.split("::")[0]] += 1
-    order = {f: i for i, f in enumerate(weight)}
-    items.sort(key=lambda it: (-weight[it.nodeid.split("::")[0]],
-                               order[it.nodeid.split("::")[0]]))
+    """The long files first, longest first, so that the two ``make test`` workers
+    (``--dist loadfile``, which hands out files in collection order) start on them and
+    finish on the short ones, instead of one worker starting a several-minute file near
+    the end while the other waits (longest-processing-time-first scheduling)."""
+    def rank(item) -> int:  # noqa: ANN001
+        path = item.nodeid.split("::")[0]
+        return LONG_FILES.index(path) if path in LONG_FILES else len(LONG_FILES)
+
+    items.sort(key=rank)  # stable: each file keeps its order, the rest theirs

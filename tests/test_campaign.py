@@ -178,7 +178,8 @@ def test_runs_csv_is_identical_for_one_two_workers_and_dask(tmp_path: Path,
 def test_killed_campaign_resumes_without_losing_or_repeating_runs(tmp_path: Path) -> None:
     # issue "Done when": kill a campaign mid-way (SIGKILL of the driver), resume it, and get
     # the same runs.csv as an uninterrupted campaign, no run lost or repeated
-    args = ["montecarlo", "--runs", "40", "--spread", "0.3", "--seed", "2", "--workers", "2",
+    # 24 runs: enough that the kill (after >= 6 stored) lands mid-campaign with work left
+    args = ["montecarlo", "--runs", "24", "--spread", "0.3", "--seed", "2", "--workers", "2",
             "--envelope-runs", "0"]
     env = dict(os.environ, MPLBACKEND="Agg")
     killed = tmp_path / "killed"
@@ -195,12 +196,12 @@ def test_killed_campaign_resumes_without_losing_or_repeating_runs(tmp_path: Path
                     rows = con.execute("SELECT COUNT(*) FROM runs").fetchone()[0]
             except sqlite3.Error:
                 rows = 0
-            if rows >= 8:
+            if rows >= 6:
                 break
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)  # the driver and its workers
     proc.wait()
-    assert 8 <= rows < 40, rows
+    assert 6 <= rows < 24, rows
     resumed = subprocess.run([*COMMAND, *args, "--resume", "--out", str(killed)], env=env,
                              capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr
@@ -211,4 +212,4 @@ def test_killed_campaign_resumes_without_losing_or_repeating_runs(tmp_path: Path
     a = (killed / "runs.csv").read_text()
     assert a == (fresh / "runs.csv").read_text()
     index = [int(line.split(",")[0]) for line in a.splitlines()[1:]]
-    assert index == list(range(40))
+    assert index == list(range(24))
