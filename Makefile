@@ -30,7 +30,7 @@ run: $(STAMP)
 # Two pytest workers, one test file each at a time (module fixtures stay in one process):
 # 8 min instead of 13 on 2 cores (measured 2026-12-17).
 test: $(TEST_STAMP)
-	CI=1 $(BIN)/python -m pytest -q -n 2 --dist loadfile
+	CI=1 $(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 lint: $(TEST_STAMP)
 	$(BIN)/ruff check src tests benchmarks

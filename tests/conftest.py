@@ -9,6 +9,22 @@ import os
 from hypothesis import settings
 
 settings.register_profile("ci", derandomize=True)
+
+
+def pytest_sessionstart(session) -> None:  # noqa: ANN001
+    """Compile the numerical core once, in the controlling process, before any worker
+    starts: on a fresh clone numba's cache is empty, and every test process and every
+    campaign worker it spawns before the cache exists would compile it again (about a
+    minute each). Workers (``workerinput``) skip this; so does a run with ``-p no:xdist``
+    that only collects."""
+    if hasattr(session.config, "workerinput") or session.config.option.collectonly:
+        return
+    from flexlv.analysis.simulate import SimulationOptions, simulate
+    from flexlv.model.prepared import prepare_vehicle
+
+    vehicle = prepare_vehicle("falcon9")
+    for rigid in (False, True):  # the flexible and the rigid specialisations
+        simulate(vehicle, SimulationOptions(t_final=0.5, rigid=rigid))
 if os.environ.get("CI"):
     settings.load_profile("ci")
 
