@@ -698,7 +698,8 @@ def _fly(setup: CampaignSetup, factors: dict[Factor, float], index: int = 0) -> 
     if dist is not None:
         p, fcp = disturbed_records(setup.vehicle.file, p, fcp, dist)
     n = (setup.spec.substeps if setup.spec.substeps is not None
-         else plant_substeps(p, fcp.dt, setup.options.max_omega_h))
+         else plant_substeps(p, fcp.dt, setup.options.max_omega_h,
+                             setup.options.integrator))
     settings = setup.settings._replace(substeps=int(n) * setup.spec.step_refinement)
     x0, z0 = initial_conditions(p, fcp)
     log = run_flight(x0, z0, p, fcp, settings)

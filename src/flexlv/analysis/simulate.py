@@ -24,7 +24,7 @@ from flexlv.core.params import (
     state_size,
 )
 from flexlv.flight.outcome import Outcome, OutcomeCriteria, classify_flight
-from flexlv.flight.step import MAX_OMEGA_H, plant_substeps
+from flexlv.flight.step import INTEGRATORS, MAX_OMEGA_H, plant_substeps
 from flexlv.model.allocation import control_effectiveness
 from flexlv.model.engines import (
     DETECTION_LATENCY_S,
@@ -58,6 +58,10 @@ class SimulationOptions:
         :func:`flexlv.flight.step.plant_substeps` (``omega_max h <= max_omega_h``).
     max_omega_h : float
         Accuracy bound of the automatic step [rad] (docs/decisions.md #35).
+    integrator : {"exponential", "rk4"}
+        Plant integrator: ``"exponential"`` (default) advances the bending modes on their
+        exact flow and RK4 the rest (:func:`flexlv.core.engine.plant_step_into`,
+        decision #65); ``"rk4"`` is classical RK4 on the whole state.
     wind_knots : float or None
         Constant wind [knots] along north and along east replacing the file's wind.
     max_attitude_error_deg : float
@@ -125,6 +129,7 @@ class SimulationOptions:
     max_saturation_s: float = 5.0
     bending_filter: BendingFilter | str = "elliptic"
     max_omega_h: float = MAX_OMEGA_H
+    integrator: str = "exponential"
     outcome: OutcomeCriteria = OutcomeCriteria()
     reference_modal_amplitude: float | None = None
     engine_out: tuple[EngineFailure, ...] = ()
@@ -159,6 +164,9 @@ class SimulationOptions:
         if self.substeps is not None and (not is_integer(self.substeps) or self.substeps < 1):
             raise ValueError(f"SimulationOptions.substeps must be an integer >= 1 or None, "
                              f"got {self.substeps!r}")
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"SimulationOptions.integrator must be one of "
+                             f"{sorted(INTEGRATORS)}, got {self.integrator!r}")
         if not isinstance(self.bending_filter, BendingFilter | str):
             raise ValueError("SimulationOptions.bending_filter must be a BendingFilter or a "
                              f"filter name, got {self.bending_filter!r}")
@@ -365,13 +373,14 @@ def simulation_settings(opts: SimulationOptions, t_final: float, p: VehicleParam
     max_modal = opts.max_deflection_m / peak if peak > 0.0 else np.inf
     return SimulationSettings(
         t_final=t_final,
-        substeps=(plant_substeps(p, dt_fc, opts.max_omega_h) if opts.substeps is None
-                  else int(opts.substeps)),
+        substeps=(plant_substeps(p, dt_fc, opts.max_omega_h, opts.integrator)
+                  if opts.substeps is None else int(opts.substeps)),
         max_attitude_error=opts.max_attitude_error_deg / R2D,
         max_rate=opts.max_rate_deg_s / R2D,
         max_modal=max_modal,
         check_after=0.0,
         max_saturation_time=opts.max_saturation_s,
+        integrator=INTEGRATORS[opts.integrator],
     )
 
 

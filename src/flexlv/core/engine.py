@@ -1,7 +1,9 @@
 """Fixed-step simulation engine (compiled): RK4 plant under a zero-order-hold flight computer.
 
-The plant is integrated with the classical fourth-order Runge-Kutta method at
-``dt_fc / substeps``; the flight computer samples the sensors at each of its periods and
+The plant is integrated at ``h = dt_fc / substeps`` with a fourth-order Runge-Kutta method:
+by default the integrating-factor (Lawson) form that advances each bending mode on its
+exact flow and leaves classical RK4 the rest (:func:`plant_step_into`,
+``SimulationSettings.integrator``), or classical RK4 on the whole state; the flight computer samples the sensors at each of its periods and
 holds its gimbal commands until the next one (zero-order hold). The run stops early, with
 a status code, on a hard failure only: non-finite state, attitude or angular-rate runaway,
 modal amplitude runaway, ground impact, gimbal command saturation held. A loop that rides
@@ -17,9 +19,17 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from flexlv.core.dynamics import derivatives_into, sensor_measurement
+from flexlv.core.dynamics import (
+    burn_clock,
+    derivatives_into,
+    fuel_fraction,
+    modal_frequency,
+    sensor_measurement,
+)
+from flexlv.core.interpolation import grid_index
 from flexlv.core.flight_computer import flight_computer_step
 from flexlv.core.params import (
+    INTEGRATOR_EXPONENTIAL,
     IX_GIMBAL,
     IX_OMEGA,
     IX_POS,
@@ -147,17 +157,101 @@ def sensor_errors(k: int, q_meas: np.ndarray, omega_meas: np.ndarray, lag: np.nd
             q_meas[j] = q[j] / norm
 
 
+@njit(cache=True, inline="always")
+def oscillator_propagator(omega: float, zeta: float, tau: float
+                          ) -> tuple[float, float, float, float]:
+    """The exact flow over ``tau`` of one bending mode, ``exp(A tau)`` with
+    ``A = [[0, 1], [-omega^2, -2 zeta omega]]`` (Eq. FlexDyn without its forcing).
+
+    With ``s = zeta omega`` and ``d = omega^2 (zeta^2 - 1)``,
+    ``exp(A tau) = exp(-s tau) [C(tau) I + S(tau) (A + s I)]``, where ``C = cos(w tau)``,
+    ``S = sin(w tau) / w`` and ``w = sqrt(-d)`` for an underdamped mode, ``cosh``/``sinh``
+    with ``w = sqrt(d)`` for an overdamped one and ``C = 1, S = tau`` at ``d = 0`` (also a
+    mode of zero frequency). Cayley-Hamilton for a 2 x 2 matrix: the closed form of the
+    matrix exponential, exact to rounding.
+
+    Parameters
+    ----------
+    omega : float
+        Natural frequency [rad/s], >= 0.
+    zeta : float
+        Damping ratio [-], >= 0.
+    tau : float
+        Time span [s].
+
+    Returns
+    -------
+    a, b, c, d : float
+        ``exp(A tau) = [[a, b], [c, d]]`` (``b`` [s], ``c`` [1/s]).
+    """
+    s = zeta * omega
+    e = np.exp(-s * tau)
+    disc = omega * omega * (zeta * zeta - 1.0)
+    if disc < 0.0:
+        w = np.sqrt(-disc)
+        cw, sw = np.cos(w * tau), np.sin(w * tau) / w
+    elif disc > 0.0:
+        w = np.sqrt(disc)
+        cw, sw = np.cosh(w * tau), np.sinh(w * tau) / w
+    else:
+        cw, sw = 1.0, tau
+    return e * (cw + sw * s), e * sw, -e * sw * omega * omega, e * (cw - sw * s)
+
+
 @njit(cache=True)
-def rk4_step_into(xn: np.ndarray, work: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
-                  h: float, p: VehicleParams) -> None:
-    """One classical Runge-Kutta step of ``xdot = f(t, x, u, p)`` with ``u`` held, written
-    into ``xn`` (``work``: (5, n) scratch); the attitude quaternion is renormalised.
+def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray, t: float,
+                    x: np.ndarray, u: np.ndarray, h: float, p: VehicleParams,
+                    exact_modes: bool) -> None:
+    """One plant step of ``xdot = f(t, x, u, p)`` with ``u`` held, written into ``xn``
+    (``work``: (5, n) scratch; ``modal``: (max(n_f, 1), 14) scratch); the attitude
+    quaternion is renormalised.
+
+    ``exact_modes`` False: the classical fourth-order Runge-Kutta step on the whole state.
+    ``exact_modes`` True: the integrating-factor (Lawson) fourth-order Runge-Kutta step
+    (Lawson 1967, SIAM J. Numer. Anal. 4(3); Hochbruck & Ostermann 2010, Acta Numerica
+    19, Sec. 2.5): each bending mode's linear part
+    ``L = [[0, 1], [-omega^2, -2 zeta omega]]`` (frequency at the step's midpoint) is
+    advanced by its exact flow ``E(tau) = exp(L tau)`` (:func:`oscillator_propagator`) and
+    classical RK4 integrates only the rest, ``N = f - L x`` (the modal forcing, the
+    change of the frequency within the step, and every other state):
+
+    ``k1 = N(t, x)``, ``X2 = E(h/2) (x + h/2 k1)``, ``k2 = N(t + h/2, X2)``,
+    ``X3 = E(h/2) x + h/2 k2``, ``k3 = N(t + h/2, X3)``, ``X4 = E(h) x + h E(h/2) k3``,
+    ``k4 = N(t + h, X4)``,
+    ``x_new = E(h) x + h/6 [E(h) k1 + 2 E(h/2) (k2 + k3) + k4]``.
+
+    On the rows that are not modal ``E`` is the identity, so those rows take exactly the
+    arithmetic of classical RK4 (a vehicle without modes flies bit for bit the RK4
+    flight). A free mode is advanced without numerical damping or frequency error at any
+    ``omega h``; the forced response carries the quadrature error of the step, ~``(omega
+    h)^4 / 2880`` relative for a constant force (docs/decisions.md #65).
 
     The caller then applies :func:`project_actuators` (as :func:`rk4_step` and
     :func:`run_flight` do): kept out of this function because the flight loop measured
     8 % slower with the projection compiled in here, and free with it in the loop.
     """
     n = x.shape[0]
+    nf = p.n_modes if exact_modes else 0
+    ix = IX_GIMBAL + 4 * p.engine_lambda.shape[0]  # first modal displacement
+    iv = ix + p.n_modes  # first modal rate
+    if nf > 0:
+        tau = t + 0.5 * h
+        if p.burn_clock_on:
+            tau, _ = burn_clock(t + 0.5 * h, p.burn_clock)
+        f, _ = fuel_fraction(tau, p.burn_time, p.fuel_start, p.fuel_end)
+        mi, mw = grid_index(p.mode_fuel_nodes, f)
+        for m in range(nf):
+            om = modal_frequency(p.mode_omega, mi, mw, m)
+            a, b, c, d = oscillator_propagator(om, p.mode_zeta[m], 0.5 * h)
+            xi, eta = x[ix + m], x[iv + m]
+            modal[m, 0], modal[m, 1], modal[m, 2], modal[m, 3] = a, b, c, d
+            # E(h) = E(h/2)^2
+            modal[m, 4], modal[m, 5] = a * a + b * c, a * b + b * d
+            modal[m, 6], modal[m, 7] = c * a + d * c, c * b + d * d
+            modal[m, 8], modal[m, 9] = om * om, 2.0 * p.mode_zeta[m] * om
+            modal[m, 10], modal[m, 11] = a * xi + b * eta, c * xi + d * eta  # E(h/2) x
+            modal[m, 12] = modal[m, 4] * xi + modal[m, 5] * eta  # E(h) x
+            modal[m, 13] = modal[m, 6] * xi + modal[m, 7] * eta
     xs = work[4]
     for i in range(n):
         xs[i] = x[i]
@@ -173,13 +267,33 @@ def rk4_step_into(xn: np.ndarray, work: np.ndarray, t: float, x: np.ndarray, u: 
             ts = t + 0.5 * h
         k = work[stage]
         derivatives_into(k, ts, xs, u, p)
+        for m in range(nf):  # N = f - L x on the modal rows (the displacement row is 0)
+            k[iv + m] += modal[m, 8] * xs[ix + m] + modal[m, 9] * xs[iv + m]
+            k[ix + m] = 0.0
         if stage < 3:
             c = h if stage == 2 else 0.5 * h
             for i in range(n):
                 xs[i] = x[i] + c * k[i]
+            for m in range(nf):
+                g = c * k[iv + m]
+                if stage == 0:  # X2 = E(h/2) (x + h/2 k1)
+                    xi, eta = x[ix + m], x[iv + m] + g
+                    xs[ix + m] = modal[m, 0] * xi + modal[m, 1] * eta
+                    xs[iv + m] = modal[m, 2] * xi + modal[m, 3] * eta
+                elif stage == 1:  # X3 = E(h/2) x + h/2 k2
+                    xs[ix + m] = modal[m, 10]
+                    xs[iv + m] = modal[m, 11] + g
+                else:  # X4 = E(h) x + h E(h/2) k3
+                    xs[ix + m] = modal[m, 12] + modal[m, 1] * g
+                    xs[iv + m] = modal[m, 13] + modal[m, 3] * g
     k1, k2, k3, k4 = work[0], work[1], work[2], work[3]
     for i in range(n):
         xn[i] = x[i] + (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    for m in range(nf):  # E(h) x + h/6 [E(h) k1 + 2 E(h/2) (k2 + k3) + k4]
+        g1, g23, g4 = k1[iv + m], k2[iv + m] + k3[iv + m], k4[iv + m]
+        xn[ix + m] = modal[m, 12] + (h / 6.0) * (modal[m, 5] * g1 + 2.0 * modal[m, 1] * g23)
+        xn[iv + m] = modal[m, 13] + (h / 6.0) * (modal[m, 7] * g1 + 2.0 * modal[m, 3] * g23
+                                                 + g4)
     norm = np.sqrt(xn[IX_QUAT] ** 2 + xn[IX_QUAT + 1] ** 2 + xn[IX_QUAT + 2] ** 2
                    + xn[IX_QUAT + 3] ** 2)
     for i in range(4):
@@ -187,14 +301,40 @@ def rk4_step_into(xn: np.ndarray, work: np.ndarray, t: float, x: np.ndarray, u: 
 
 
 @njit(cache=True)
-def rk4_step(t: float, x: np.ndarray, u: np.ndarray, h: float, p: VehicleParams) -> np.ndarray:
-    """One plant step as :func:`run_flight` takes it (returns the new state): classical
-    Runge-Kutta with ``u`` held, the quaternion renormalised and the actuator states
-    projected onto their limits (:func:`project_actuators`)."""
+def rk4_step_into(xn: np.ndarray, work: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
+                  h: float, p: VehicleParams) -> None:
+    """One classical Runge-Kutta step of ``xdot = f(t, x, u, p)`` with ``u`` held, written
+    into ``xn`` (``work``: (5, n) scratch): :func:`plant_step_into` without exact modes."""
+    plant_step_into(xn, work, np.empty((1, 14)), t, x, u, h, p, False)
+
+
+@njit(cache=True)
+def plant_step(t: float, x: np.ndarray, u: np.ndarray, h: float, p: VehicleParams,
+               exact_modes: bool) -> np.ndarray:
+    """One plant step as :func:`run_flight` takes it (returns the new state):
+    :func:`plant_step_into` (classical RK4, or exact modes), the quaternion renormalised
+    and the actuator states projected onto their limits (:func:`project_actuators`)."""
     xn = np.empty(x.shape[0])
-    rk4_step_into(xn, np.empty((5, x.shape[0])), t, x, u, h, p)
+    plant_step_into(xn, np.empty((5, x.shape[0])), np.empty((max(p.n_modes, 1), 14)), t, x,
+                    u, h, p, exact_modes)
     project_actuators(xn, 2 * p.engine_lambda.shape[0], p.act_rate_limit, p.act_pos_limit)
     return xn
+
+
+@njit(cache=True)
+def rk4_step(t: float, x: np.ndarray, u: np.ndarray, h: float, p: VehicleParams) -> np.ndarray:
+    """One classical RK4 plant step as :func:`run_flight` takes it with
+    ``s.integrator == INTEGRATOR_RK4`` (:func:`plant_step` without exact modes)."""
+    return plant_step(t, x, u, h, p, False)
+
+
+@njit(cache=True)
+def exponential_step(t: float, x: np.ndarray, u: np.ndarray, h: float, p: VehicleParams
+                     ) -> np.ndarray:
+    """One plant step as :func:`run_flight` takes it with the default
+    ``s.integrator == INTEGRATOR_EXPONENTIAL``: the bending modes on their exact flow
+    (:func:`plant_step` with exact modes)."""
+    return plant_step(t, x, u, h, p, True)
 
 
 class FlightLog(NamedTuple):
@@ -281,6 +421,8 @@ def fly_compiled(
     x = x0.copy()
     x_next = np.empty(n_x)
     work = np.empty((5, n_x))
+    modal = np.empty((max(p.n_modes, 1), 14))
+    exact_modes = s.integrator == INTEGRATOR_EXPONENTIAL
     z = z0.copy()
     status = STATUS_OK
     saturated_since = -1.0
@@ -321,7 +463,7 @@ def fly_compiled(
         if status != STATUS_OK or k >= n_steps:
             break
         for j in range(s.substeps):
-            rk4_step_into(x_next, work, t + j * h, x, u, h, p)
+            plant_step_into(x_next, work, modal, t + j * h, x, u, h, p, exact_modes)
             project_actuators(x_next, n_u, p.act_rate_limit, p.act_pos_limit)
             x, x_next = x_next, x
         k += 1

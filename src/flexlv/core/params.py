@@ -189,6 +189,11 @@ class FlightComputerParams(NamedTuple):
     program: np.ndarray = np.zeros((3, 0))
 
 
+INTEGRATOR_RK4 = 0  # classical fourth-order Runge-Kutta on the whole state
+# (default) integrating-factor RK4: the bending modes advanced on their exact flow
+INTEGRATOR_EXPONENTIAL = 1
+
+
 class SimulationSettings(NamedTuple):
     """Integration and termination settings of one run."""
 
@@ -199,3 +204,5 @@ class SimulationSettings(NamedTuple):
     max_modal: float  # modal-amplitude runaway threshold (|xi|) [m kg^0.5]
     check_after: float  # time after which attitude-runaway is checked [s]
     max_saturation_time: float  # longest continuous gimbal saturation accepted [s]
+    # plant integrator: INTEGRATOR_EXPONENTIAL (modes on their exact flow) or INTEGRATOR_RK4
+    integrator: int = INTEGRATOR_EXPONENTIAL

@@ -1,10 +1,13 @@
 """The plant step chosen for accuracy: RK4 substeps per flight-computer period.
 
-The plant is integrated with classical RK4 at ``h = dt_fc / substeps``
-(:func:`flexlv.core.engine.run_flight`). :func:`plant_substeps` picks the smallest
-``substeps`` that keeps ``omega_max h <= max_omega_h`` for the fastest dynamics of the
-record it is given; :func:`rk4_oscillator_error` gives the exact discretisation error of
-RK4 on a damped oscillator, from which the bound :data:`MAX_OMEGA_H` is chosen.
+The plant is integrated at ``h = dt_fc / substeps`` (:func:`flexlv.core.engine.run_flight`)
+by a fourth-order Runge-Kutta scheme: by default the integrating-factor form that advances
+the bending modes on their exact flow (:func:`flexlv.core.engine.plant_step_into`), or
+classical RK4 on the whole state (``integrator="rk4"``). :func:`plant_substeps` picks the
+smallest ``substeps`` that keeps ``omega h`` within its bound for every dynamic that RK4
+integrates; :func:`rk4_oscillator_error` gives the exact discretisation error of RK4 on a
+damped oscillator, from which the bounds :data:`MAX_OMEGA_H` (lightly damped) and
+:data:`SERVO_OMEGA_H` (well-damped servo) are chosen.
 
 Derivation
 ----------
@@ -44,8 +47,19 @@ below 1.5 % of the smallest structural damping accepted (``zeta = 0.005``; 0.4 %
 Falcon 9's 0.0145) and the frequency error at 0.02 %, 150 times below the 3 % that the
 notch filter tolerates. At ``omega h = 0.4`` the actuator (``zeta = 0.7``) is reproduced to
 better than 0.04 % in frequency and damping. For Falcon 9 (second bending mode 72.6 rad/s,
-actuator 50 rad/s, flight computer 100 Hz) it gives 2 substeps (``omega h = 0.36``), the
-step its flights have always used; a +39.4 % frequency dispersion gives 3.
+actuator 50 rad/s, flight computer 100 Hz) classical RK4 needs 2 substeps (``omega h =
+0.36``); a +39.4 % frequency dispersion 3.
+
+With exact modes (the default) no bending frequency bounds the step: the modes are
+advanced by their matrix exponential, free of numerical damping at any ``omega h``. The
+fastest dynamic left to RK4 is then the TVC servo, a well-damped second-order system
+(``zeta >= 0.5``). What matters for it is its response, not a fraction of a small
+damping: at ``omega h = 0.5`` RK4 reproduces its damped frequency to 0.09 % and its
+damping ratio to 0.02 % (``zeta = 0.7``; 0.05 % and 0.11 % at ``zeta = 0.5``), a phase
+error at the attitude loop's crossover of a few thousandths of a degree. So a servo with
+``zeta >= 0.5`` is held to ``omega h <= 0.5`` (:data:`SERVO_OMEGA_H`, scaled with
+``max_omega_h``), a lighter one to ``max_omega_h``. Falcon 9's 50-rad/s servo at 100 Hz:
+one substep (``omega h = 0.5``), whatever the modal dispersion (decision #65).
 """
 
 from __future__ import annotations
@@ -54,10 +68,17 @@ import math
 
 import numpy as np
 
-from flexlv.core.params import VehicleParams
+from flexlv.core.params import INTEGRATOR_EXPONENTIAL, INTEGRATOR_RK4, VehicleParams
 
 #: Default accuracy bound on ``omega_max * h`` [rad] (see the module docstring).
 MAX_OMEGA_H = 0.4
+#: Bound on ``omega h`` of a well-damped servo (``zeta >= SERVO_MIN_ZETA``) at the default
+#: ``max_omega_h`` [rad] (module docstring); scaled by ``max_omega_h / MAX_OMEGA_H``.
+SERVO_OMEGA_H = 0.5
+#: Smallest servo damping ratio held to :data:`SERVO_OMEGA_H` rather than ``max_omega_h``.
+SERVO_MIN_ZETA = 0.5
+#: The plant integrators (``SimulationOptions.integrator``) and their codes in the core.
+INTEGRATORS = {"rk4": INTEGRATOR_RK4, "exponential": INTEGRATOR_EXPONENTIAL}
 
 
 def fastest_frequency(p: VehicleParams) -> float:
@@ -82,16 +103,19 @@ def fastest_frequency(p: VehicleParams) -> float:
     return omega
 
 
-def plant_substeps(p: VehicleParams, dt_fc: float, max_omega_h: float = MAX_OMEGA_H) -> int:
-    """Smallest number of RK4 substeps per flight-computer period that keeps the plant
-    step accurate on the fastest dynamics present.
+def plant_substeps(p: VehicleParams, dt_fc: float, max_omega_h: float = MAX_OMEGA_H,
+                   integrator: str = "exponential") -> int:
+    """Smallest number of plant substeps per flight-computer period that keeps the step
+    accurate on the fastest dynamics that RK4 integrates.
 
-    ``substeps = max(1, ceil(omega_max dt_fc / max_omega_h))`` so that
-    ``omega_max h <= max_omega_h`` with ``h = dt_fc / substeps``; ``omega_max`` is
-    :func:`fastest_frequency` (highest bending frequency after dispersion, actuator
-    natural frequency). The default bound 0.4 keeps RK4's numerical damping below 1.5 %
-    of a 0.005 structural damping and its frequency error at 0.02 % (derivation in the
-    module docstring).
+    ``substeps = max(1, ceil(omega dt_fc / bound))`` over those dynamics, so that
+    ``omega h <= bound`` with ``h = dt_fc / substeps``. Classical RK4 (``"rk4"``): the
+    highest bending frequency after dispersion and the servo, bound ``max_omega_h`` (0.4
+    keeps RK4's numerical damping below 1.5 % of a 0.005 structural damping and its
+    frequency error at 0.02 %). Exact modes (``"exponential"``, the default): the servo
+    alone (the modes are on their exact flow), bound ``max_omega_h * SERVO_OMEGA_H /
+    MAX_OMEGA_H`` for a servo damped ``zeta >= 0.5``, else ``max_omega_h`` (module
+    docstring).
 
     Parameters
     ----------
@@ -101,6 +125,8 @@ def plant_substeps(p: VehicleParams, dt_fc: float, max_omega_h: float = MAX_OMEG
         Flight-computer period [s].
     max_omega_h : float, optional
         Accuracy bound on ``omega_max h`` [rad], > 0.
+    integrator : {"exponential", "rk4"}, optional
+        The plant integrator the step is for.
 
     Returns
     -------
@@ -111,7 +137,16 @@ def plant_substeps(p: VehicleParams, dt_fc: float, max_omega_h: float = MAX_OMEG
         raise ValueError(f"dt_fc must be a positive finite period, got {dt_fc!r}")
     if not (max_omega_h > 0.0 and math.isfinite(max_omega_h)):
         raise ValueError(f"max_omega_h must be positive and finite, got {max_omega_h!r}")
-    ratio = fastest_frequency(p) * dt_fc / max_omega_h
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got "
+                         f"{integrator!r}")
+    if integrator == "rk4":
+        ratio = fastest_frequency(p) * dt_fc / max_omega_h
+    else:
+        bound = max_omega_h
+        if p.act_zeta >= SERVO_MIN_ZETA:
+            bound = max_omega_h * SERVO_OMEGA_H / MAX_OMEGA_H
+        ratio = float(p.act_wn) * dt_fc / bound
     # a hair of slack so that an exact ratio (e.g. 2.0000000000000004) is not rounded up
     return max(1, math.ceil(ratio * (1.0 - 1e-12)))
 
