@@ -21,7 +21,7 @@ from flexlv.core.params import (
     ROTATION_VARIABLE_MASS,
     VehicleParams,
 )
-from flexlv.core.rotations import dcm_tuple, quat_multiply
+from flexlv.core.rotations import dcm_tuple, quat_product
 
 
 @njit(cache=True, inline="always")
@@ -458,11 +458,56 @@ def _table_value(table: np.ndarray, i: int, w: float, k: int) -> float:
     return table[i, k] + w * (table[i + 1, k] - table[i, k])
 
 
-@njit(cache=True)
+def derivative_scratch(p: VehicleParams) -> np.ndarray:
+    """Scratch array that :func:`derivatives_into` needs for the record ``p``: the slosh
+    mass matrix, right-hand side and solution (:func:`slosh_coupled_accelerations`),
+    shape ``(n + 3, max(n, 9))`` with ``n = 6 + 2 n_s`` ((1, 1) without slosh).
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Vehicle record.
+    """
+    if p.n_slosh == 0:
+        return np.zeros((1, 1))
+    nn = 6 + 2 * p.n_slosh
+    return np.zeros((nn + 3, max(nn, 9)))
+
+
+@njit(cache=True, inline="always")
+def solve_in_place(a: np.ndarray, b: np.ndarray, n: int) -> None:
+    """Solve ``a[:n, :n] y = b[:n]`` in place (``b`` becomes ``y``; ``a`` is overwritten):
+    Gaussian elimination with partial pivoting (Golub & Van Loan, *Matrix Computations*,
+    4th ed., Alg. 3.4.1), for the small dense slosh mass matrix of
+    :func:`slosh_coupled_accelerations` inside the flight loop, which allocates nothing
+    (LAPACK's ``gesv`` through ``np.linalg.solve`` needs new arrays)."""
+    for k in range(n):
+        piv, big = k, abs(a[k, k])
+        for i in range(k + 1, n):
+            if abs(a[i, k]) > big:
+                piv, big = i, abs(a[i, k])
+        if piv != k:
+            for j in range(n):
+                a[k, j], a[piv, j] = a[piv, j], a[k, j]
+            b[k], b[piv] = b[piv], b[k]
+        for i in range(k + 1, n):
+            f = a[i, k] / a[k, k]
+            if f != 0.0:
+                for j in range(k + 1, n):
+                    a[i, j] -= f * a[k, j]
+                b[i] -= f * b[k]
+    for k in range(n - 1, -1, -1):
+        acc = b[k]
+        for j in range(k + 1, n):
+            acc -= a[k, j] * b[j]
+        b[k] = acc / a[k, k]
+
+
+@njit(cache=True, inline="always")
 def slosh_coupled_accelerations(x: np.ndarray, ix_s: int, ns: int, m: float, J: tuple,
                                 Jdot: tuple, xcg: float, g_body: tuple, force: tuple,
                                 moment: tuple, axial_specific_force: float, fuel: float,
-                                p: VehicleParams) -> np.ndarray:
+                                p: VehicleParams, scratch: np.ndarray) -> None:
     """Accelerations of the vehicle carrying spring-mass slosh elements (Eq. RigidDyn with
     slosh).
 
@@ -508,21 +553,27 @@ def slosh_coupled_accelerations(x: np.ndarray, ix_s: int, ns: int, m: float, J: 
         Fuel fraction [-] (the slosh tables' abscissa).
     p : VehicleParams
         Slosh tables and damping.
-
-    Returns
-    -------
-    ndarray (6 + 2 ns,)
-        ``A`` (3) [m/s^2], ``omega'`` (3) [rad/s^2], ``y_n''`` (ns), ``z_n''`` (ns) [m/s^2].
+    scratch : ndarray
+        Work array of :func:`derivative_scratch`; the result is written into its row
+        ``6 + 2 ns``: ``A`` (3) [m/s^2], ``omega'`` (3) [rad/s^2], ``y_n''`` (ns),
+        ``z_n''`` (ns) [m/s^2].
     """
     nn = 6 + 2 * ns
-    M = np.zeros((nn, nn))
-    r = np.zeros(nn)
+    M = scratch  # rows 0..nn-1: the mass matrix; row nn: right-hand side, then solution
+    r = scratch[nn]
+    Jf = scratch[nn + 1:nn + 4]  # (3, 3) in the first three columns
+    for i in range(nn):
+        r[i] = 0.0
+        for j in range(nn):
+            M[i, j] = 0.0
+    for i in range(3):
+        for j in range(3):
+            Jf[i, j] = 0.0
     w0, w1, w2 = x[IX_OMEGA], x[IX_OMEGA + 1], x[IX_OMEGA + 2]
     si, sw = grid_index(p.slosh_fuel_nodes, fuel)
     Jxr, Jyr, Jzr = J[0], J[1], J[2]
     Sy = Sz = 0.0
     Py = Pz = 0.0
-    Jf = np.zeros((3, 3))
     for n in range(ns):
         mn = _table_value(p.slosh_mass, si, sw, n)
         if mn <= 1e-12 * m:
@@ -600,7 +651,7 @@ def slosh_coupled_accelerations(x: np.ndarray, ix_s: int, ns: int, m: float, J: 
     r[3] += moment[0] + Sg[0] - Jdot[0] * w0 - w1 * w2 * (Jzr - Jyr)
     r[4] += moment[1] + Sg[1] - Jdot[1] * w1 - w2 * w0 * (Jxr - Jzr)
     r[5] += moment[2] + Sg[2] - Jdot[2] * w2 - w0 * w1 * (Jyr - Jxr)
-    return np.linalg.solve(M, r)
+    solve_in_place(M, r, nn)
 
 
 @njit(cache=True, inline="always")
@@ -762,17 +813,19 @@ def derivatives(t: float, x: np.ndarray, u: np.ndarray, p: VehicleParams) -> np.
     """State derivative ``xdot = f(t, x, u, p)`` of the flexible 6-DOF vehicle (pure; see
     :func:`derivatives_into` for the equations)."""
     xdot = np.empty_like(x)
-    derivatives_into(xdot, t, x, u, p)
+    nn = 6 + 2 * p.n_slosh
+    scratch = np.zeros((nn + 3, max(nn, 9))) if p.n_slosh > 0 else np.zeros((1, 1))
+    derivatives_into(xdot, t, x, u, p, scratch)
     return xdot
 
 
 @njit(cache=True, inline="always")
 def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
-                     p: VehicleParams) -> None:
+                     p: VehicleParams, scratch: np.ndarray) -> None:
     """Write ``f(t, x, u, p)`` of the flexible 6-DOF vehicle into ``xdot``.
 
     The same function as :func:`derivatives` without allocating (the integrator calls it
-    four times per step into work arrays).
+    four times per step into work arrays; ``scratch`` from :func:`derivative_scratch`).
 
     Translational and rotational dynamics of Eq. RigidDyn (with the ``Jdot omega`` term),
     quaternion kinematics, position kinematics, the TVC actuators, and the bending modes
@@ -793,6 +846,8 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
         Commanded gimbal angles [rad].
     p : VehicleParams
         Frozen vehicle parameters.
+    scratch : ndarray
+        Work array of :func:`derivative_scratch` (the slosh mass matrix).
     """
     n_eng = p.engine_lambda.shape[0]
     ig_rate = IX_GIMBAL + 2 * n_eng
@@ -865,9 +920,10 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
     else:
         ix_s = ix_xi + 2 * nf
         force = (Fa[0] + Ft[0], Fa[1] + Ft[1], Fa[2] + Ft[2])
-        acc = slosh_coupled_accelerations(
+        slosh_coupled_accelerations(
             x, ix_s, ns, m, J, Jdot, xcg, (g * C[6], g * C[7], g * C[8]), force,
-            (Ma[0] + Mt[0], Ma[1] + Mt[1], Ma[2] + Mt[2]), force[0] / m, f, p)
+            (Ma[0] + Mt[0], Ma[1] + Mt[1], Ma[2] + Mt[2]), force[0] / m, f, p, scratch)
+        acc = scratch[6 + 2 * ns]
         xdot[IX_VEL] = acc[0] - (qr * w_ - rr * v_)
         xdot[IX_VEL + 1] = acc[1] - (rr * u_ - pr * w_)
         xdot[IX_VEL + 2] = acc[2] - (pr * v_ - qr * u_)
@@ -901,12 +957,8 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
 @njit(cache=True)
 def sensor_measurement(t: float, x: np.ndarray, p: VehicleParams
                        ) -> tuple[np.ndarray, np.ndarray]:
-    """Attitude quaternion and body rates seen by the IMU at the sensor station.
-
-    Eqs. R_Bf and omega_m: the sensor frame is the body frame turned by the local bending
-    rotation ``theta_G = sigma_G^T xi`` (small angles), and the gyros measure
-    ``omega_m = omega + sigma_G^T xi_dot + b`` with ``b`` the gyro bias (a campaign
-    dispersion, zero when nominal). Without modes and bias both equal the rigid values.
+    """Attitude quaternion and body rates seen by the IMU at the sensor station
+    (:func:`sensor_measurement_into`, returning new arrays).
 
     Returns
     -------
@@ -915,26 +967,66 @@ def sensor_measurement(t: float, x: np.ndarray, p: VehicleParams
     omega_measured : ndarray
         Measured body rates [rad/s].
     """
+    qm = np.empty(4)
+    wm = np.empty(3)
+    sensor_measurement_into(qm, wm, t, x, p)
+    return qm, wm
+
+
+@njit(cache=True, inline="always")
+def sensor_measurement_into(qm: np.ndarray, wm: np.ndarray, t: float, x: np.ndarray,
+                            p: VehicleParams) -> None:
+    """Attitude quaternion and body rates seen by the IMU at the sensor station, written
+    into ``qm`` (sensor -> inertial) and ``wm`` [rad/s] (allocates nothing).
+
+    Eqs. R_Bf and omega_m: the sensor frame is the body frame turned by the local bending
+    rotation ``theta_G = sigma_G^T xi`` (small angles), and the gyros measure
+    ``omega_m = omega + sigma_G^T xi_dot + b`` with ``b`` the gyro bias (a campaign
+    dispersion, zero when nominal). Without modes and bias both equal the rigid values.
+
+    Parameters
+    ----------
+    qm, wm : ndarray
+        Outputs: measured quaternion (4) and body rates (3) [rad/s].
+    t : float
+        Time [s].
+    x : ndarray
+        Plant state (SI).
+    p : VehicleParams
+        Frozen vehicle parameters.
+    """
     n_eng = p.engine_lambda.shape[0]
     ix_xi = IX_GIMBAL + 4 * n_eng
     nf = p.n_modes
-    q = x[IX_QUAT : IX_QUAT + 4].copy()
-    omega = x[IX_OMEGA : IX_OMEGA + 3] + p.gyro_bias
+    for j in range(3):
+        wm[j] = x[IX_OMEGA + j] + p.gyro_bias[j]
     if nf == 0:
-        return q, omega
+        for j in range(4):
+            qm[j] = x[IX_QUAT + j]
+        return
     tau = t
     if p.burn_clock_on:
         tau, _ = burn_clock(t, p.burn_clock)
     f, _ = fuel_fraction(tau, p.burn_time, p.fuel_start, p.fuel_end)
     mi, mw = grid_index(p.mode_fuel_nodes, f)
-    theta = np.zeros(3)
-    rate = np.zeros(3)
+    th0 = th1 = th2 = 0.0
+    r0 = r1 = r2 = 0.0
     for k in range(nf):
-        for j in range(3):
-            sig = modal_value(p.sigma_sensor, mi, mw, k, j)
-            theta[j] += sig * x[ix_xi + k]
-            rate[j] += sig * x[ix_xi + nf + k]
-    dq = np.array([1.0, 0.5 * theta[0], 0.5 * theta[1], 0.5 * theta[2]])
-    qm = quat_multiply(q, dq)
-    qm = qm / np.sqrt(qm[0] ** 2 + qm[1] ** 2 + qm[2] ** 2 + qm[3] ** 2)
-    return qm, omega + rate
+        s0 = modal_value(p.sigma_sensor, mi, mw, k, 0)
+        s1 = modal_value(p.sigma_sensor, mi, mw, k, 1)
+        s2 = modal_value(p.sigma_sensor, mi, mw, k, 2)
+        xi, xd = x[ix_xi + k], x[ix_xi + nf + k]
+        th0 += s0 * xi
+        th1 += s1 * xi
+        th2 += s2 * xi
+        r0 += s0 * xd
+        r1 += s1 * xd
+        r2 += s2 * xd
+    q = quat_product((x[IX_QUAT], x[IX_QUAT + 1], x[IX_QUAT + 2], x[IX_QUAT + 3]),
+                     (1.0, 0.5 * th0, 0.5 * th1, 0.5 * th2))
+    norm = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
+    for j in range(4):
+        qm[j] = q[j] / norm
+    wm[0] += r0
+    wm[1] += r1
+    wm[2] += r2

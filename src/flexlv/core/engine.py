@@ -3,8 +3,9 @@
 The plant is integrated at ``h = dt_fc / substeps`` with a fourth-order Runge-Kutta method:
 by default the integrating-factor (Lawson) form that advances each bending mode on its
 exact flow and leaves classical RK4 the rest (:func:`plant_step_into`,
-``SimulationSettings.integrator``), or classical RK4 on the whole state; the flight computer samples the sensors at each of its periods and
-holds its gimbal commands until the next one (zero-order hold). The run stops early, with
+``SimulationSettings.integrator``), or classical RK4 on the whole state. The flight
+computer samples the sensors at each of its periods and holds its gimbal commands until
+the next one (zero-order hold). The run stops early, with
 a status code, on a hard failure only: non-finite state, attitude or angular-rate runaway,
 modal amplitude runaway, ground impact, gimbal command saturation held. A loop that rides
 its actuator rate limit (a bending limit cycle) is *not* stopped: the flight goes on so
@@ -24,10 +25,10 @@ from flexlv.core.dynamics import (
     derivatives_into,
     fuel_fraction,
     modal_frequency,
-    sensor_measurement,
+    sensor_measurement_into,
 )
+from flexlv.core.flight_computer import flight_computer_step_into
 from flexlv.core.interpolation import grid_index
-from flexlv.core.flight_computer import flight_computer_step
 from flexlv.core.params import (
     INTEGRATOR_EXPONENTIAL,
     IX_GIMBAL,
@@ -38,7 +39,7 @@ from flexlv.core.params import (
     SimulationSettings,
     VehicleParams,
 )
-from flexlv.core.rotations import quat_multiply
+from flexlv.core.rotations import quat_product
 
 STATUS_OK = 0
 STATUS_NONFINITE = 1
@@ -101,7 +102,7 @@ def project_actuators(x: np.ndarray, n_ax: int, rate_limit: float, position_limi
         x[IX_GIMBAL + n_ax + j] = min(max(x[IX_GIMBAL + n_ax + j], -rate_limit), rate_limit)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sensor_errors(k: int, q_meas: np.ndarray, omega_meas: np.ndarray, lag: np.ndarray,
                   p: VehicleParams) -> None:
     """The sensor outputs of flight-computer sample ``k`` with the IMU's errors, written
@@ -132,12 +133,9 @@ def sensor_errors(k: int, q_meas: np.ndarray, omega_meas: np.ndarray, lag: np.nd
     w = omega_meas
     a = p.sensor_pole
     if a > 0.0:
-        if k == 0:
-            lag[:] = w
-        else:
-            for j in range(3):
-                lag[j] = a * lag[j] + (1.0 - a) * w[j]
-        w[:] = lag
+        for j in range(3):
+            lag[j] = w[j] if k == 0 else a * lag[j] + (1.0 - a) * w[j]
+            w[j] = lag[j]
     noise = p.sensor_noise
     n = noise.shape[0]
     if n > 0:
@@ -150,8 +148,8 @@ def sensor_errors(k: int, q_meas: np.ndarray, omega_meas: np.ndarray, lag: np.nd
             w[j] = qs * np.round(w[j] / qs)
     if n > 0:
         kk = min(k, n - 1)
-        q = quat_multiply(q_meas, np.array([1.0, 0.5 * noise[kk, 3], 0.5 * noise[kk, 4],
-                                            0.5 * noise[kk, 5]]))
+        q = quat_product(q_meas, (1.0, 0.5 * noise[kk, 3], 0.5 * noise[kk, 4],
+                                  0.5 * noise[kk, 5]))
         norm = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2 + q[3] ** 2)
         for j in range(4):
             q_meas[j] = q[j] / norm
@@ -198,13 +196,14 @@ def oscillator_propagator(omega: float, zeta: float, tau: float
     return e * (cw + sw * s), e * sw, -e * sw * omega * omega, e * (cw - sw * s)
 
 
-@njit(cache=True)
-def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray, t: float,
-                    x: np.ndarray, u: np.ndarray, h: float, p: VehicleParams,
-                    exact_modes: bool) -> None:
+@njit(cache=True, inline="always")
+def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray,
+                    scratch: np.ndarray, t: float, x: np.ndarray, u: np.ndarray, h: float,
+                    p: VehicleParams, exact_modes: bool) -> None:
     """One plant step of ``xdot = f(t, x, u, p)`` with ``u`` held, written into ``xn``
-    (``work``: (5, n) scratch; ``modal``: (max(n_f, 1), 14) scratch); the attitude
-    quaternion is renormalised.
+    (``work``: (5, n) scratch; ``modal``: (max(n_f, 1), 14) scratch; ``scratch``: that of
+    :func:`flexlv.core.dynamics.derivative_scratch`); the attitude quaternion is
+    renormalised. Allocates nothing.
 
     ``exact_modes`` False: the classical fourth-order Runge-Kutta step on the whole state.
     ``exact_modes`` True: the integrating-factor (Lawson) fourth-order Runge-Kutta step
@@ -266,7 +265,7 @@ def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray, t: floa
         else:
             ts = t + 0.5 * h
         k = work[stage]
-        derivatives_into(k, ts, xs, u, p)
+        derivatives_into(k, ts, xs, u, p, scratch)
         for m in range(nf):  # N = f - L x on the modal rows (the displacement row is 0)
             k[iv + m] += modal[m, 8] * xs[ix + m] + modal[m, 9] * xs[iv + m]
             k[ix + m] = 0.0
@@ -300,12 +299,19 @@ def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray, t: floa
         xn[IX_QUAT + i] = xn[IX_QUAT + i] / norm
 
 
+@njit(cache=True, inline="always")
+def _scratch(p: VehicleParams) -> np.ndarray:
+    """:func:`flexlv.core.dynamics.derivative_scratch`, compiled."""
+    nn = 6 + 2 * p.n_slosh
+    return np.zeros((nn + 3, max(nn, 9))) if p.n_slosh > 0 else np.zeros((1, 1))
+
+
 @njit(cache=True)
 def rk4_step_into(xn: np.ndarray, work: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
                   h: float, p: VehicleParams) -> None:
     """One classical Runge-Kutta step of ``xdot = f(t, x, u, p)`` with ``u`` held, written
     into ``xn`` (``work``: (5, n) scratch): :func:`plant_step_into` without exact modes."""
-    plant_step_into(xn, work, np.empty((1, 14)), t, x, u, h, p, False)
+    plant_step_into(xn, work, np.empty((1, 14)), _scratch(p), t, x, u, h, p, False)
 
 
 @njit(cache=True)
@@ -315,8 +321,8 @@ def plant_step(t: float, x: np.ndarray, u: np.ndarray, h: float, p: VehicleParam
     :func:`plant_step_into` (classical RK4, or exact modes), the quaternion renormalised
     and the actuator states projected onto their limits (:func:`project_actuators`)."""
     xn = np.empty(x.shape[0])
-    plant_step_into(xn, np.empty((5, x.shape[0])), np.empty((max(p.n_modes, 1), 14)), t, x,
-                    u, h, p, exact_modes)
+    plant_step_into(xn, np.empty((5, x.shape[0])), np.empty((max(p.n_modes, 1), 14)),
+                    _scratch(p), t, x, u, h, p, exact_modes)
     project_actuators(xn, 2 * p.engine_lambda.shape[0], p.act_rate_limit, p.act_pos_limit)
     return xn
 
@@ -395,7 +401,8 @@ def fly_compiled(
     s: SimulationSettings,
 ):
     """Fly from ``t = 0`` to ``s.t_final`` (or divergence), logging at the flight-computer rate
-    (compiled; :func:`run_flight` wraps its tuple in a :class:`FlightLog`).
+    (compiled; :func:`run_flight` wraps its tuple in a :class:`FlightLog`): the logs and
+    every work array allocated here, the flight itself flown by :func:`fly_kernel`.
 
     Only the hard failures of the module docstring stop the flight; a flight that rides
     its rate limit in a limit cycle flies on to ``t_final`` with ``STATUS_OK`` and is
@@ -409,38 +416,73 @@ def fly_compiled(
     n_steps = int(np.round(s.t_final / fcp.dt))
     n_x = x0.shape[0]
     n_u = fcp.allocation.shape[0]
-    n_eng = n_u // 2
-    ix_xi = IX_GIMBAL + 4 * n_eng
     times = np.empty(n_steps + 1)
     states = np.empty((n_steps + 1, n_x))
     commands = np.empty((n_steps + 1, n_u))
     virtual = np.empty((n_steps + 1, 3))
     errors = np.empty((n_steps + 1, 3))
     meas = np.empty((n_steps + 1, 7))
+    nn = 6 + 2 * p.n_slosh
+    scratch = np.zeros((nn + 3, max(nn, 9))) if p.n_slosh > 0 else np.zeros((1, 1))
+    status, n = fly_kernel(
+        x0.copy(), np.empty(n_x), np.empty((5, n_x)), np.empty((max(p.n_modes, 1), 14)),
+        scratch, z0.copy(), np.empty(z0.shape[0]), np.empty(n_u), np.empty(3), np.empty(3),
+        np.empty(4), np.empty(3), np.zeros(3), p, fcp, s, n_steps, times, states, commands,
+        virtual, errors, meas)
+    return times[:n], states[:n], commands[:n], virtual[:n], errors[:n], meas[:n], status, n
+
+
+@njit(cache=True, _nrt=False)
+def fly_kernel(
+    x: np.ndarray, x_next: np.ndarray, work: np.ndarray, modal: np.ndarray,
+    scratch: np.ndarray, z: np.ndarray, z_next: np.ndarray, u: np.ndarray, v: np.ndarray,
+    err: np.ndarray, qm: np.ndarray, wm: np.ndarray, sensor_lag: np.ndarray,
+    p: VehicleParams, fcp: FlightComputerParams, s: SimulationSettings, n_steps: int,
+    times: np.ndarray, states: np.ndarray, commands: np.ndarray, virtual: np.ndarray,
+    errors: np.ndarray, meas: np.ndarray,
+) -> tuple[int, int]:
+    """The flight loop of :func:`fly_compiled`: sensors, flight computer, plant steps and
+    divergence checks at each flight-computer sample, every array given (the state ``x``
+    and flight-computer state ``z`` are advanced in place with ``x_next`` and ``z_next``;
+    the logs are written row by row).
+
+    Compiled without numba's reference counting (``_nrt=False``): the loop allocates
+    nothing, and the reference counts that passing the parameter records to each inlined
+    function cost (an atomic increment and decrement per array field, some 70 per
+    right-hand side) are gone. Measured: 25 % of the flight's time (decision #65).
+
+    Returns
+    -------
+    status, n : int
+        Status code (``STATUS_*``) and the number of logged samples.
+    """
+    n_x = x.shape[0]
+    n_u = u.shape[0]
+    n_eng = n_u // 2
+    ix_xi = IX_GIMBAL + 4 * n_eng
     h = fcp.dt / s.substeps
-    x = x0.copy()
-    x_next = np.empty(n_x)
-    work = np.empty((5, n_x))
-    modal = np.empty((max(p.n_modes, 1), 14))
     exact_modes = s.integrator == INTEGRATOR_EXPONENTIAL
-    z = z0.copy()
     status = STATUS_OK
     saturated_since = -1.0
     k = 0
-    sensor_lag = np.zeros(3)
     while True:
         t = k * fcp.dt
-        qm, wm = sensor_measurement(t, x, p)
+        sensor_measurement_into(qm, wm, t, x, p)
         if p.sensor_errors_on:
             sensor_errors(k, qm, wm, sensor_lag, p)
-        u, v, z, err = flight_computer_step(t, qm, wm, z, fcp)
+        flight_computer_step_into(u, v, z_next, err, t, qm, wm, z, fcp)
+        z, z_next = z_next, z
         times[k] = t
-        states[k] = x
-        commands[k] = u
-        virtual[k] = v
-        errors[k] = err
-        meas[k, 0:4] = qm
-        meas[k, 4:7] = wm
+        for i in range(n_x):
+            states[k, i] = x[i]
+        for i in range(n_u):
+            commands[k, i] = u[i]
+        for i in range(3):
+            virtual[k, i] = v[i]
+            errors[k, i] = err[i]
+            meas[k, 4 + i] = wm[i]
+        for i in range(4):
+            meas[k, i] = qm[i]
         # divergence checks on the sample just logged
         if not _all_finite(x):
             status = STATUS_NONFINITE
@@ -463,9 +505,8 @@ def fly_compiled(
         if status != STATUS_OK or k >= n_steps:
             break
         for j in range(s.substeps):
-            plant_step_into(x_next, work, modal, t + j * h, x, u, h, p, exact_modes)
+            plant_step_into(x_next, work, modal, scratch, t + j * h, x, u, h, p, exact_modes)
             project_actuators(x_next, n_u, p.act_rate_limit, p.act_pos_limit)
             x, x_next = x_next, x
         k += 1
-    n = k + 1
-    return times[:n], states[:n], commands[:n], virtual[:n], errors[:n], meas[:n], status, n
+    return status, k + 1

@@ -12,7 +12,7 @@ from numba import njit
 
 from flexlv.core.interpolation import grid_index
 from flexlv.core.params import FlightComputerParams
-from flexlv.core.rotations import attitude_error, quat_from_euler_zyx
+from flexlv.core.rotations import attitude_error_t, quat_from_euler_zyx, quat_from_euler_zyx_t
 
 N_FC_FIXED = 6  # integral (3) + previous error (3)
 
@@ -30,8 +30,15 @@ def flight_computer_state_size(fcp: FlightComputerParams) -> int:
 
 @njit(cache=True, inline="always")
 def guidance_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
-    """Reference yaw, pitch, roll [rad] at ``t`` [s]: the paper's pitch programme, or the
-    vehicle's tabulated one (:func:`programme_euler`).
+    """Reference yaw, pitch, roll [rad] at ``t`` [s] (:func:`guidance_euler_t`)."""
+    e = guidance_euler_t(t, fcp)
+    return np.array([e[0], e[1], e[2]])
+
+
+@njit(cache=True, inline="always")
+def guidance_euler_t(t: float, fcp: FlightComputerParams) -> tuple[float, float, float]:
+    """Reference yaw, pitch, roll [rad] at ``t`` [s], as a 3-tuple: the paper's pitch
+    programme, or the vehicle's tabulated one (:func:`programme_euler`).
 
     Paper: vertical until ``t_vertical``; then the pitch falls linearly from
     ``pitch_start`` to ``pitch_end`` at ``t_pitch_end`` and is held; yaw (launch azimuth)
@@ -46,11 +53,11 @@ def guidance_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
     else:
         w = (t - fcp.t_vertical) / (fcp.t_pitch_end - fcp.t_vertical)
         theta = fcp.pitch_start + w * (fcp.pitch_end - fcp.pitch_start)
-    return np.array([fcp.yaw_ref, theta, fcp.roll_ref])
+    return fcp.yaw_ref, theta, fcp.roll_ref
 
 
 @njit(cache=True, inline="always")
-def programme_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
+def programme_euler(t: float, fcp: FlightComputerParams) -> tuple[float, float, float]:
     """Reference yaw, pitch, roll [rad] of a tabulated pitch and yaw programme at ``t`` [s].
 
     The first row (the vertical rise) is held until ``t_vertical``; then yaw and pitch are
@@ -59,12 +66,12 @@ def programme_euler(t: float, fcp: FlightComputerParams) -> np.ndarray:
     """
     pr = fcp.program
     if t <= fcp.t_vertical:
-        return np.array([pr[2, 0], pr[1, 0], fcp.roll_ref])
+        return pr[2, 0], pr[1, 0], fcp.roll_ref
     i, w = grid_index(pr[0], t)
     i1 = min(i + 1, pr.shape[1] - 1)
     yaw = pr[2, i] + w * (pr[2, i1] - pr[2, i])
     pitch = pr[1, i] + w * (pr[1, i1] - pr[1, i])
-    return np.array([yaw, pitch, fcp.roll_ref])
+    return yaw, pitch, fcp.roll_ref
 
 
 @njit(cache=True, inline="always")
@@ -87,7 +94,7 @@ def allocation_at(t: float, fcp: FlightComputerParams) -> np.ndarray:
 @njit(cache=True, inline="always")
 def guidance_quaternion(t: float, fcp: FlightComputerParams) -> np.ndarray:
     """Reference attitude quaternion (body -> inertial) at ``t`` [s]."""
-    e = guidance_euler(t, fcp)
+    e = guidance_euler_t(t, fcp)
     return quat_from_euler_zyx(e[0], e[1], e[2])
 
 
@@ -116,17 +123,8 @@ def flight_computer_step(
     t: float, q_meas: np.ndarray, omega_meas: np.ndarray, z: np.ndarray,
     fcp: FlightComputerParams,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """One flight-computer cycle at time ``t`` [s].
-
-    Per channel (roll, pitch, yaw), with ``e`` the quaternion attitude error (reference
-    minus measured, body axes) and ``omega_m`` the measured rate:
-    ``v = F(z) [ k_att (e + k_int * integral(e)) - k_rate omega_m ]`` (PI on the attitude
-    error, P on the rate, bending filter ``F`` in the forward path; the integral is
-    trapezoidal, i.e. Tustin); the gains are interpolated in time on ``fcp.gain_times``
-    (gain scheduling; one node: fixed gains). The virtual commands (delta_A, delta_E, delta_R) are
-    allocated to the gimbals by ``delta = G^+ v`` (Eq. G-dagger) and limited; ``G^+`` is
-    that of the engines the computer knows to be gimballed and burning
-    (:func:`allocation_at`: it switches when an engine is cut off or detected failed).
+    """One flight-computer cycle at time ``t`` [s] (:func:`flight_computer_step_into`,
+    returning new arrays).
 
     Parameters
     ----------
@@ -146,11 +144,55 @@ def flight_computer_step(
     gimbal_cmd, virtual_cmd, z_next, error : ndarray
         Gimbal commands [rad], virtual commands [rad], next state, attitude error [rad].
     """
-    z_next = z.copy()
-    q_ref = guidance_quaternion(t, fcp)
-    err = attitude_error(q_ref, q_meas)
-    n_sec = fcp.filter_sos.shape[1]
+    gimbal = np.empty(fcp.allocation.shape[0])
     v = np.empty(3)
+    z_next = np.empty(z.shape[0])
+    err = np.empty(3)
+    flight_computer_step_into(gimbal, v, z_next, err, t, q_meas, omega_meas, z, fcp)
+    return gimbal, v, z_next, err
+
+
+@njit(cache=True, inline="always")
+def flight_computer_step_into(
+    gimbal: np.ndarray, v: np.ndarray, z_next: np.ndarray, err: np.ndarray, t: float,
+    q_meas: np.ndarray, omega_meas: np.ndarray, z: np.ndarray, fcp: FlightComputerParams,
+) -> None:
+    """One flight-computer cycle at time ``t`` [s], written into ``gimbal``, ``v``,
+    ``z_next`` and ``err`` (allocates nothing: the compiled flight loop runs without
+    reference counting, :func:`flexlv.core.engine.fly_kernel`).
+
+    Per channel (roll, pitch, yaw), with ``e`` the quaternion attitude error (reference
+    minus measured, body axes) and ``omega_m`` the measured rate:
+    ``v = F(z) [ k_att (e + k_int * integral(e)) - k_rate omega_m ]`` (PI on the attitude
+    error, P on the rate, bending filter ``F`` in the forward path; the integral is
+    trapezoidal, i.e. Tustin); the gains are interpolated in time on ``fcp.gain_times``
+    (gain scheduling; one node: fixed gains). The virtual commands (delta_A, delta_E, delta_R) are
+    allocated to the gimbals by ``delta = G^+ v`` (Eq. G-dagger) and limited; ``G^+`` is
+    that of the engines the computer knows to be gimballed and burning
+    (:func:`allocation_at`: it switches when an engine is cut off or detected failed).
+
+    Parameters
+    ----------
+    gimbal, v, z_next, err : ndarray
+        Outputs: gimbal commands [rad] (2 n_eng), virtual commands [rad] (3), next
+        flight-computer state (as ``z``), attitude error [rad] (3).
+    t : float
+        Time [s].
+    q_meas : ndarray
+        Measured attitude quaternion.
+    omega_meas : ndarray
+        Measured body rates [rad/s].
+    z : ndarray
+        Flight-computer state (not modified; not the same array as ``z_next``).
+    fcp : FlightComputerParams
+        Frozen flight-computer parameters.
+    """
+    for i in range(z.shape[0]):
+        z_next[i] = z[i]
+    e = guidance_euler_t(t, fcp)
+    q_ref = quat_from_euler_zyx_t(e[0], e[1], e[2])
+    err[0], err[1], err[2] = attitude_error_t(q_ref, q_meas)
+    n_sec = fcp.filter_sos.shape[1]
     gi, gw = grid_index(fcp.gain_times, t)
     g1 = min(gi + 1, fcp.gain_times.shape[0] - 1)
     for c in range(3):
@@ -165,14 +207,8 @@ def flight_computer_step(
         filtered = sos_step(fcp.filter_sos[c], z_next, base, raw)
         v[c] = min(max(filtered, -fcp.virtual_limit), fcp.virtual_limit)
     alloc = fcp.allocation
-    gimbal = np.empty(alloc.shape[0])
     if fcp.n_alloc > 0:  # reallocated (an engine cut off or failed): its own loop
-        realloc = allocation_at(t, fcp)
-        for j in range(realloc.shape[0]):
-            g = realloc[j, 0] * v[0] + realloc[j, 1] * v[1] + realloc[j, 2] * v[2]
-            gimbal[j] = min(max(g, -fcp.gimbal_limit), fcp.gimbal_limit)
-        return gimbal, v, z_next, err
+        alloc = allocation_at(t, fcp)
     for j in range(alloc.shape[0]):  # G^+ v, written out (a BLAS call costs more here)
         g = alloc[j, 0] * v[0] + alloc[j, 1] * v[1] + alloc[j, 2] * v[2]
         gimbal[j] = min(max(g, -fcp.gimbal_limit), fcp.gimbal_limit)
-    return gimbal, v, z_next, err

@@ -16,13 +16,20 @@ from numba import njit
 
 
 @njit(cache=True, inline="always")
+def quat_product(a, b) -> tuple[float, float, float, float]:
+    """Hamilton product ``a * b`` of two scalar-first quaternions (arrays or 4-tuples), as
+    a 4-tuple (no array: the flight loop allocates nothing)."""
+    return (a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+            a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+            a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+            a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0])
+
+
+@njit(cache=True, inline="always")
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product ``a * b`` of two scalar-first quaternions."""
+    """Hamilton product ``a * b`` of two scalar-first quaternions (:func:`quat_product`)."""
     out = np.empty(4)
-    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
-    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
-    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
-    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
+    out[0], out[1], out[2], out[3] = quat_product(a, b)
     return out
 
 
@@ -62,19 +69,22 @@ def quat_to_dcm(q: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def quat_from_euler_zyx(psi: float, theta: float, phi: float) -> np.ndarray:
-    """Attitude quaternion of yaw ``psi``, pitch ``theta``, roll ``phi`` [rad] (Z-Y-X)."""
+def quat_from_euler_zyx_t(psi: float, theta: float, phi: float
+                          ) -> tuple[float, float, float, float]:
+    """Attitude quaternion of yaw ``psi``, pitch ``theta``, roll ``phi`` [rad] (Z-Y-X), as
+    a 4-tuple."""
     cy, sy = np.cos(0.5 * psi), np.sin(0.5 * psi)
     cp, sp = np.cos(0.5 * theta), np.sin(0.5 * theta)
     cr, sr = np.cos(0.5 * phi), np.sin(0.5 * phi)
-    return np.array(
-        [
-            cy * cp * cr + sy * sp * sr,
-            cy * cp * sr - sy * sp * cr,
-            cy * sp * cr + sy * cp * sr,
-            sy * cp * cr - cy * sp * sr,
-        ]
-    )
+    return (cy * cp * cr + sy * sp * sr, cy * cp * sr - sy * sp * cr,
+            cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr)
+
+
+@njit(cache=True, inline="always")
+def quat_from_euler_zyx(psi: float, theta: float, phi: float) -> np.ndarray:
+    """Attitude quaternion of yaw ``psi``, pitch ``theta``, roll ``phi`` [rad] (Z-Y-X)."""
+    q = quat_from_euler_zyx_t(psi, theta, phi)
+    return np.array([q[0], q[1], q[2], q[3]])
 
 
 @njit(cache=True, inline="always")
@@ -121,18 +131,32 @@ def euler_zyx_display(q: np.ndarray, roll_hint: float, lock_cos: float) -> np.nd
 
 
 @njit(cache=True, inline="always")
-def rotation_vector_from_quat(q: np.ndarray) -> np.ndarray:
-    """Rotation vector [rad] (axis times angle, angle in [0, pi]) of the unit quaternion ``q``."""
-    w = q[0]
-    v = q[1:4].copy()
+def rotation_vector_t(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Rotation vector [rad] (axis times angle, angle in [0, pi]) of the unit quaternion
+    ``(w, x, y, z)``, as a 3-tuple."""
     if w < 0.0:  # shortest rotation
-        w = -w
-        v = -v
-    n = np.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2)
+        w, x, y, z = -w, -x, -y, -z
+    n = np.sqrt(x ** 2 + y ** 2 + z ** 2)
     if n < 1e-12:
-        return 2.0 * v
-    angle = 2.0 * np.arctan2(n, w)
-    return v * (angle / n)
+        return 2.0 * x, 2.0 * y, 2.0 * z
+    f = 2.0 * np.arctan2(n, w) / n
+    return x * f, y * f, z * f
+
+
+@njit(cache=True, inline="always")
+def rotation_vector_from_quat(q: np.ndarray) -> np.ndarray:
+    """Rotation vector [rad] (axis times angle, angle in [0, pi]) of the unit quaternion ``q``
+    (:func:`rotation_vector_t`)."""
+    r = rotation_vector_t(q[0], q[1], q[2], q[3])
+    return np.array([r[0], r[1], r[2]])
+
+
+@njit(cache=True, inline="always")
+def attitude_error_t(q_ref, q) -> tuple[float, float, float]:
+    """:func:`attitude_error` of two quaternions (arrays or 4-tuples), as a 3-tuple."""
+    d = quat_product((q_ref[0], -q_ref[1], -q_ref[2], -q_ref[3]), q)
+    r = rotation_vector_t(d[0], d[1], d[2], d[3])
+    return -r[0], -r[1], -r[2]
 
 
 @njit(cache=True, inline="always")
@@ -143,7 +167,8 @@ def attitude_error(q_ref: np.ndarray, q: np.ndarray) -> np.ndarray:
     the body frame), so for small errors about a single axis it equals the difference of
     the reference and actual angle about that axis, and it stays defined in vertical flight.
     """
-    return -rotation_vector_from_quat(quat_multiply(quat_conjugate(q_ref), q))
+    e = attitude_error_t(q_ref, q)
+    return np.array([e[0], e[1], e[2]])
 
 
 @njit(cache=True, inline="always")
