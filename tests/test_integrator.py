@@ -78,9 +78,11 @@ def plant_params(model: str):
     return vehicle_params(vf, modes=modes)
 
 
-def fly(model: str, t_final: float, substeps: int = 2, vehicle="falcon9"):
+def fly(model: str, t_final: float, substeps: int = 2, vehicle="falcon9",
+        integrator: str = "rk4"):
     return simulate(vehicle, SimulationOptions(t_final=t_final, substeps=substeps,
-                                               rigid=model == "rigid"))
+                                               rigid=model == "rigid",
+                                               integrator=integrator))
 
 
 def linear_aero_vehicle():

@@ -10,8 +10,14 @@ import numpy as np
 import pytest
 
 from flexlv.core.engine import rk4_step, run_flight
-from flexlv.core.params import IX_GIMBAL, SimulationSettings
-from flexlv.flight.step import MAX_OMEGA_H, fastest_frequency, plant_substeps, rk4_oscillator_error
+from flexlv.core.params import INTEGRATOR_RK4, IX_GIMBAL, SimulationSettings
+from flexlv.flight.step import (
+    MAX_OMEGA_H,
+    SERVO_OMEGA_H,
+    fastest_frequency,
+    plant_substeps,
+    rk4_oscillator_error,
+)
 from flexlv.model.prepared import prepare_vehicle
 
 
@@ -99,13 +105,23 @@ def test_plant_substeps_falcon9(falcon9):
     dt = falcon9.flight_computer_dt
     # highest bending frequency 72.6 rad/s above the 50-rad/s actuator
     assert fastest_frequency(p) == pytest.approx(float(np.max(p.mode_omega)))
-    assert plant_substeps(p, dt) == 2  # omega h = 0.36: the step Falcon 9 always flew
-    assert plant_substeps(p, dt, max_omega_h=0.3) == 3
-    # a dispersed record: +39.4 % on every mode frequency needs 3 substeps
+    # classical RK4: omega h = 0.36, the step Falcon 9 flew before exact modes
+    assert plant_substeps(p, dt, integrator="rk4") == 2
+    assert plant_substeps(p, dt, max_omega_h=0.3, integrator="rk4") == 3
+    # a dispersed record: +39.4 % on every mode frequency needs 3 RK4 substeps
     q = p._replace(mode_omega=p.mode_omega * 1.394)
-    assert plant_substeps(q, dt) == 3
+    assert plant_substeps(q, dt, integrator="rk4") == 3
     # rigid: the actuator alone (50 rad/s x 10 ms = 0.5)
-    assert plant_substeps(falcon9.plant(rigid=True), dt) == 2
+    assert plant_substeps(falcon9.plant(rigid=True), dt, integrator="rk4") == 2
+    # exact modes (the default): the servo alone, zeta = 0.7 >= 0.5, bound 0.5: one step
+    # per 10-ms period, for the nominal and the dispersed record alike
+    assert plant_substeps(p, dt) == 1
+    assert plant_substeps(q, dt) == 1
+    assert plant_substeps(p, dt, max_omega_h=0.3) == 2  # bound 0.3 * 1.25 = 0.375
+    # a servo damped less than SERVO_MIN_ZETA is held to max_omega_h itself
+    assert plant_substeps(p._replace(act_zeta=0.3), dt) == 2
+    with pytest.raises(ValueError, match="integrator"):
+        plant_substeps(p, dt, integrator="euler")
 
 
 def test_plant_substeps_bound_holds_and_is_smallest(falcon9):
@@ -113,11 +129,12 @@ def test_plant_substeps_bound_holds_and_is_smallest(falcon9):
     for dt in (0.005, 0.01, 0.02, 0.04, 0.1):
         for scale in (0.3, 1.0, 1.7):
             q = p._replace(mode_omega=p.mode_omega * scale, act_wn=p.act_wn * scale)
-            n = plant_substeps(q, dt)
-            w = fastest_frequency(q)
-            assert n >= 1 and w * dt / n <= MAX_OMEGA_H * (1 + 1e-12)
-            if n > 1:
-                assert w * dt / (n - 1) > MAX_OMEGA_H
+            for integrator, w, bound in (("rk4", fastest_frequency(q), MAX_OMEGA_H),
+                                         ("exponential", q.act_wn, SERVO_OMEGA_H)):
+                n = plant_substeps(q, dt, integrator=integrator)
+                assert n >= 1 and w * dt / n <= bound * (1 + 1e-12)
+                if n > 1:
+                    assert w * dt / (n - 1) > bound
     # a slow vehicle with a long period still takes one step
     slow = p._replace(mode_omega=p.mode_omega * 0.01, act_wn=1.0)
     assert plant_substeps(slow, 0.01) == 1
@@ -153,14 +170,14 @@ def test_unfiltered_flight_at_25_hz_stays_on_its_rate_limit(falcon9):
     # unfiltered loop rides the rate limit without exceeding it
     p = falcon9.params
     fcp = falcon9.flight_computer("none")._replace(dt=0.04)
-    n = plant_substeps(p, fcp.dt)
+    n = plant_substeps(p, fcp.dt, integrator="rk4")
     assert n == 8
     from flexlv.analysis.simulate import initial_conditions
 
     x0, z0 = initial_conditions(p, fcp)
     s = SimulationSettings(t_final=20.0, substeps=n, max_attitude_error=np.radians(30.0),
                            max_rate=np.radians(40.0), max_modal=1e9, check_after=0.0,
-                           max_saturation_time=5.0)
+                           max_saturation_time=5.0, integrator=INTEGRATOR_RK4)
     times, states, *_, status = run_flight(x0, z0, p, fcp, s)
     n_ax = 2 * p.engine_lambda.shape[0]
     rates = states[:, IX_GIMBAL + n_ax : IX_GIMBAL + 2 * n_ax]

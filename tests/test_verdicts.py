@@ -47,9 +47,9 @@ def test_nominal_filtered_flights_are_ok_and_off_the_rate_limit(falcon9) -> None
         r = simulate(falcon9, SimulationOptions(bending_filter=name))
         assert r.status == "ok", (name, r.cause)
         assert r.outcome.rate_limited_fraction == 0.0
-        # the step chosen for accuracy is Falcon 9's historical 5 ms (72.6 rad/s * 5 ms
-        # = 0.36 <= 0.4): its nominal flights are unchanged
-        assert r.plant_step_s == pytest.approx(0.005)
+        # the step chosen for accuracy: one per 10-ms flight-computer period (the modes on
+        # their exact flow; the 50-rad/s servo at omega h = 0.5, decision #65)
+        assert r.plant_step_s == pytest.approx(0.01)
 
 
 def test_corners_past_the_notch_threshold_are_limit_cycles(falcon9) -> None:

@@ -40,7 +40,7 @@ from flexlv.core.outputs import METRIC_NAMES, run_metrics
 from flexlv.core.params import FlightComputerParams, SimulationSettings, VehicleParams
 from flexlv.errors import FlexlvInputError
 from flexlv.flight.outcome import Outcome, classify_flight
-from flexlv.flight.step import plant_substeps
+from flexlv.flight.step import INTEGRATORS, plant_substeps
 from flexlv.linear.robustness import mode_numbers_from_planes
 from flexlv.model.prepared import Vehicle, as_vehicle, prepare_vehicle
 from flexlv.units import DEG
@@ -182,12 +182,15 @@ class CampaignSpec:
     substeps : int or None
         RK4 steps per flight-computer period, forced for every run; None (default): each
         run takes the step chosen for accuracy on its own dispersed record
-        (:func:`flexlv.flight.step.plant_substeps`, ``omega_max h <= 0.4``).
+        (:func:`flexlv.flight.step.plant_substeps`).
     check_after_s : float
         Attitude errors count from this time [s] (the paper's guidance starts at 10 s).
     step_refinement : int
         Each run's step divided by this (the step check of :func:`run_campaign` re-flies a
         sample with 2; 1 for the campaign itself).
+    integrator : {"exponential", "rk4"}
+        Plant integrator of every run (``SimulationOptions.integrator``; default: the
+        bending modes on their exact flow, decision #65).
     """
 
     vehicle: str | Vehicle = "falcon9"
@@ -199,8 +202,12 @@ class CampaignSpec:
     substeps: int | None = None
     check_after_s: float = 10.0
     step_refinement: int = 1
+    integrator: str = "exponential"
 
     def __post_init__(self) -> None:
+        if self.integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {sorted(INTEGRATORS)}, got "
+                             f"{self.integrator!r}")
         for name in ("runs", "seed", "step_refinement"):
             value = getattr(self, name)
             if not is_integer(value):
@@ -629,7 +636,7 @@ def campaign_setup(spec_json: str) -> CampaignSetup:
     p = v.params
     fcp = v.flight_computer(spec.bending_filter)
     t_final = p.burn_time if spec.t_final_s is None else float(spec.t_final_s)
-    opts = SimulationOptions(substeps=spec.substeps)
+    opts = SimulationOptions(substeps=spec.substeps, integrator=spec.integrator)
     settings = simulation_settings(opts, t_final, p, fcp.dt)
     planes = v.modes.planes if v.modes is not None else ()
     numbers = mode_numbers(planes)

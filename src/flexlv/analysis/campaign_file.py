@@ -11,6 +11,7 @@ A campaign file is TOML::
     t_final_s = 120.0          # optional, > 0 [s]
     substeps = 4               # optional, >= 1
     check_after_s = 10.0       # >= 0 [s]
+    integrator = "exponential" # optional: exponential (default) | rk4
 
     [[dispersion]]
     name = "mode_frequencies"  # docs/campaigns.md lists the names
@@ -28,7 +29,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import (
     AfterValidator,
@@ -77,6 +78,7 @@ class CampaignTable(_Table):
     t_final_s: Annotated[Number, Field(gt=0.0)] | None = None
     substeps: Annotated[StrictInt, Field(ge=1, le=10**4)] | None = None
     check_after_s: Annotated[Number, Field(ge=0.0)] = 10.0
+    integrator: Literal["exponential", "rk4"] = "exponential"
 
 
 class DispersionEntry(_Table):
@@ -164,7 +166,8 @@ def read_campaign_file(path: str | Path):
         spec = CampaignSpec(vehicle=_vehicle_reference(c.vehicle, p.parent),
                             bending_filter=c.filter, runs=c.runs, seed=c.seed,
                             dispersions=tuple(dispersions), t_final_s=c.t_final_s,
-                            substeps=c.substeps, check_after_s=c.check_after_s)
+                            substeps=c.substeps, check_after_s=c.check_after_s,
+                            integrator=c.integrator)
     except ValueError as exc:
         raise CampaignFileError(where, "campaign", str(exc)) from None
     try:

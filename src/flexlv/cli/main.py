@@ -1001,6 +1001,10 @@ def main() -> None:
     # the command line writes figures to files: a non-interactive backend, chosen here at
     # the edge (the plots modules leave a notebook's or an application's backend alone)
     matplotlib.use("Agg")
+    # each invocation starts loud: an earlier `--quiet` call in the same process (a
+    # notebook, a test) must not mute the eager `--version`, which runs before the root
+    # callback sets the flag
+    console.quiet = err_console.quiet = False
     try:
         app(args=_quiet_first(sys.argv)[1:], prog_name="flexlv", standalone_mode=True)
     except FlexlvInputError as exc:
