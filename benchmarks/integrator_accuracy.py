@@ -10,8 +10,13 @@ verdicts:
 * Falcon 9 nominal, elliptic filter (the paper's flight);
 * every modal frequency +34 % (the corner of the paper's elliptic campaign, where the
   second mode reaches 97 rad/s, ``omega h = 0.97`` at 10 ms);
-* the notch filter with the first mode moved just inside and just outside its robustness
-  threshold (+-4.7 %): the bending loop's growth rate there decides stable or not.
+* the notch filter with the first mode moved by +4 % and +5.5 %, about its robustness
+  threshold (+-4.7 % on the paper's dispersions).
+
+Then the verdicts themselves: two campaigns past the robustness thresholds (notch +-5.6 %,
+elliptic +-37 %; 16 runs each, corners first), every run flown with each integrator at its
+own step and with the fine-step reference; the verdicts compared run by run and the
+largest change of each run's metrics.
 
 Per case: the largest difference in attitude error [deg] and in the first mode's
 amplitude (relative to its peak), the growth rate of the first mode's envelope over
@@ -29,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from flexlv.analysis.campaign import CampaignSpec, paper_dispersions, run_campaign
 from flexlv.analysis.simulate import SimulationOptions, initial_conditions, simulation_settings
 from flexlv.core.engine import run_flight
 from flexlv.core.params import IX_GIMBAL
@@ -79,6 +85,32 @@ def cases():
         yield f"mode 1 x {scale:g}, notch", p._replace(mode_omega=om), v.flight_computer("notch")
 
 
+def campaign_agreement(bending_filter: str, spread: float, runs: int = 16) -> dict:
+    """Verdicts of one campaign flown with each integrator and with the fine-step
+    reference (RK4 at ``dt_fc / REFERENCE_SUBSTEPS``)."""
+    flown = {}
+    for label, integrator, substeps in (("exponential", "exponential", None),
+                                        ("rk4", "rk4", None),
+                                        ("reference", "rk4", REFERENCE_SUBSTEPS)):
+        spec = CampaignSpec(bending_filter=bending_filter, runs=runs, seed=0,
+                            dispersions=paper_dispersions(spread), integrator=integrator,
+                            substeps=substeps)
+        start = time.perf_counter()
+        res = run_campaign(spec, check_step=False, workers=1)
+        flown[label] = (res.records, time.perf_counter() - start)
+    ref = flown["reference"][0]
+    out = {"filter": bending_filter, "spread": spread, "runs": runs,
+           "reference_failures": sum(r["status"] != "ok" for r in ref)}
+    for label in ("exponential", "rk4"):
+        recs, wall = flown[label]
+        agree = sum(a["status"] == b["status"] for a, b in zip(recs, ref, strict=True))
+        change = max(abs(a["max_pitch_error_deg"] - b["max_pitch_error_deg"])
+                     for a, b in zip(recs, ref, strict=True))
+        out[label] = {"verdicts_agreeing": agree, "wall_s": wall,
+                      "max_change_max_pitch_error_deg": change}
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", type=Path, default=None)
@@ -112,10 +144,20 @@ def main() -> None:
             print(f"  {integrator:11s} h = {row['plant_step_ms']:5.3g} ms {1e3 * wall:7.1f} ms "
                   f"d(att) {d_att:.2e} deg, d(xi1) {d_xi:.2e}, growth {growth:+.4f} 1/s "
                   f"(ref {ref_growth:+.4f}), {verdict}")
+    campaigns = []
+    for bending_filter, spread in (("notch", 0.056), ("elliptic", 0.37)):
+        c = campaign_agreement(bending_filter, spread)
+        campaigns.append(c)
+        print(f"campaign {bending_filter} +-{100 * spread:g} %: reference "
+              f"{c['reference_failures']}/{c['runs']} failures; " + "; ".join(
+                  f"{k} {c[k]['verdicts_agreeing']}/{c['runs']} verdicts agree, "
+                  f"max pitch-error change {c[k]['max_change_max_pitch_error_deg']:.1e}"
+                  f" deg, {c[k]['wall_s']:.1f} s" for k in ("exponential", "rk4")))
     if args.json:
         args.json.write_text(json.dumps({"machine": f"{platform.machine()} python "
                                                     f"{platform.python_version()}",
-                                         "rows": rows}, indent=2) + "\n")
+                                         "rows": rows, "campaigns": campaigns},
+                                        indent=2) + "\n")
 
 
 if __name__ == "__main__":

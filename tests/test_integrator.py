@@ -262,3 +262,123 @@ def test_quaternion_kinematics_preserve_the_norm(flights, params):
         w, v = q[0], q[1:]
         expected = 0.5 * np.concatenate([[-v @ om], w * om + np.cross(v, om)])
         np.testing.assert_allclose(qdot, expected, atol=1e-15)
+
+
+# --- the default integrator: bending modes on their exact flow (decision #65) -----------
+#
+# ``integrator="exponential"`` (Lawson's integrating-factor RK4, Hochbruck & Ostermann,
+# Acta Numerica 19, 2010, Sec. 2.5): each mode's linear part advanced by its matrix
+# exponential, RK4 on the rest, at one step per 10-ms flight-computer period for Falcon 9.
+
+
+@pytest.mark.parametrize(("omega", "zeta"), [(72.6, 0.0145), (97.3, 0.0), (50.0, 0.7),
+                                             (10.0, 1.0), (10.0, 2.5), (0.0, 0.0)])
+@pytest.mark.parametrize("tau", [0.0025, 0.005, 0.01, 0.04])
+def test_oscillator_propagator_is_the_matrix_exponential(omega, zeta, tau):
+    # closed form (Cayley-Hamilton) against scipy's Pade expm, under-, critically and
+    # over-damped and a zero-frequency mode; both are exact to rounding at these norms
+    # (|A tau| <= 4), measured 4e-16 relative at most
+    from scipy.linalg import expm
+
+    from flexlv.core.engine import oscillator_propagator
+
+    a = np.array([[0.0, 1.0], [-omega * omega, -2.0 * zeta * omega]])
+    got = np.array(oscillator_propagator(omega, zeta, tau)).reshape(2, 2)
+    ref = expm(a * tau)
+    np.testing.assert_allclose(got, ref, rtol=1e-13, atol=1e-13 * np.max(np.abs(ref)))
+
+
+def free_mode_record():
+    """Falcon 9's flexible record without thrust: on the pad at rest nothing forces the
+    modes (the generalised force is the thrust's), so each one oscillates freely."""
+    p = plant_params("flexible")
+    return p._replace(thrust_vac=0.0, exit_area=0.0, mode_omega=p.mode_omega * 1.34)
+
+
+def test_exponential_step_is_exact_on_a_free_mode():
+    # 200 steps of 10 ms on the fastest mode dispersed +34 % (97.3 rad/s, omega h = 0.97):
+    # the exact-flow step keeps the analytic damped oscillation to rounding (measured
+    # 4e-15 of the amplitude); classical RK4 at the same step adds the numerical damping
+    # of decision #35 (y^5/144 per radian: 41 % of the structural 0.0145) and misses by
+    # 1e-2, so the test can fail
+    from flexlv.core.engine import exponential_step
+
+    p = free_mode_record()
+    assert p.mode_omega.shape[0] == 1  # Falcon 9's modes do not vary along the flight
+    ix = IX_GIMBAL + 4 * N_ENG
+    k = int(np.argmax(p.mode_omega[0]))
+    om, ze = float(p.mode_omega[0, k]), float(p.mode_zeta[k])
+    x0 = np.zeros(state_size(N_ENG, p.n_modes))
+    x0[IX_QUAT] = 1.0
+    x0[ix + k] = 1e-3
+    h, n = 0.01, 200
+    wd = om * np.sqrt(1.0 - ze * ze)
+    t = h * n
+    exact = 1e-3 * np.exp(-ze * om * t) * (np.cos(wd * t) + ze * om / wd * np.sin(wd * t))
+    u = np.zeros(2 * N_ENG)
+    ends = {}
+    for name, step in (("exponential", exponential_step), ("rk4", rk4_step)):
+        x = x0.copy()
+        for j in range(n):
+            x = step(j * h, x, u, h, p)
+        ends[name] = x[ix + k]
+    assert abs(ends["exponential"] - exact) < 1e-12 * 1e-3
+    assert abs(ends["rk4"] - exact) > 1e-3 * 1e-3
+
+
+def test_exponential_flight_matches_dop853_at_every_sample(params):
+    # the default integrator at its own step (one per 10-ms period) against the DOP853
+    # replay of its own commands, flexible, 0-8 s. Observed: position 1.1e-7 m, velocity
+    # 3.8e-8 m/s, quaternion 2.2e-9, omega 2.3e-9 rad/s, gimbal 5.9e-9 rad, gimbal rate
+    # 1.4e-7 rad/s, modal 2.2e-7 m kg^0.5, modal rate 2.7e-6; tolerances about 50 x those
+    # (as the RK4 ones above)
+    p = params["flexible"]
+    res = fly("flexible", T_CHECK["flexible"], None, integrator="exponential")
+    assert res.plant_step_s == pytest.approx(DT)
+    assert_limiters_inactive(res.states, p)
+    err = max_errors(res.states, dop853_replay(res, p), p.n_modes)
+    tolerances = {"position": 5e-6, "velocity": 2e-6, "quaternion": 1e-7, "omega": 1e-7,
+                  "gimbal": 3e-7, "gimbal_rate": 7e-6, "modal": 1e-5, "modal_rate": 1.5e-4}
+    for name, tol in tolerances.items():
+        assert err[name] < tol, (name, err[name])
+
+
+def test_exponential_open_loop_replay_reproduces_closed_loop(params):
+    # the flight loop takes exactly the compiled exponential_step (as the RK4 replay above)
+    from flexlv.core.engine import exponential_step
+
+    p = params["flexible"]
+    res = fly("flexible", 4.0, 1, integrator="exponential")
+    x = res.states[0].copy()
+    worst = 0.0
+    for k in range(len(res.times) - 1):
+        x = exponential_step(res.times[k], x, res.commands[k], DT, p)
+        worst = max(worst, float(np.max(np.abs(x - res.states[k + 1]))))
+    assert worst <= 1e-9 * np.max(np.abs(res.states))
+
+
+def test_exponential_convergence_order_is_four():
+    # halving the step (substeps 1 -> 2 -> 4, h = 10 -> 5 -> 2.5 ms) in the smooth flexible
+    # window of the RK4 order test: observed orders 3.86-4.16 in every group (the modal
+    # forcing and the modes' coupling back into the rigid body are integrated to fourth
+    # order; the modes' own flow is exact)
+    v = linear_aero_vehicle()
+    p = v.plant()
+    t0, t1 = WINDOW["flexible"]
+    k0 = int(round(t0 / DT))
+    errs = {}
+    for ns in (1, 2):
+        res = fly("flexible", t1, ns, v, integrator="exponential")
+        assert res.status == "ok"
+        assert_limiters_inactive(res.states, p, k0)
+        errs[ns] = max_errors(res.states[k0:], dop853_replay(res, p, k0), p.n_modes)
+    for name in ("omega", "gimbal", "gimbal_rate", "velocity", "modal", "modal_rate"):
+        order = np.log2(errs[1][name] / errs[2][name])
+        assert 3.5 < order < 4.5, (name, errs[1][name], errs[2][name])
+
+
+def test_without_modes_the_exponential_flight_is_the_rk4_flight():
+    # on the rows that are not modal the exact-flow step is classical RK4's arithmetic
+    a = fly("rigid", 20.0, 2, integrator="exponential")
+    b = fly("rigid", 20.0, 2, integrator="rk4")
+    np.testing.assert_array_equal(a.states, b.states)
