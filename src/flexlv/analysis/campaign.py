@@ -41,8 +41,8 @@ from flexlv.core.params import FlightComputerParams, SimulationSettings, Vehicle
 from flexlv.errors import FlexlvInputError
 from flexlv.flight.outcome import Outcome, classify_flight
 from flexlv.flight.step import INTEGRATORS, plant_substeps
-from flexlv.linear.robustness import mode_numbers_from_planes
 from flexlv.model.prepared import Vehicle, as_vehicle, prepare_vehicle
+from flexlv.model.structure import mode_labels
 from flexlv.units import DEG
 from flexlv.validation import is_finite_number, is_integer
 
@@ -461,7 +461,9 @@ def mode_numbers(planes: tuple[str, ...]) -> np.ndarray:
     planes : tuple of str
         Plane ("y" or "z") of each bending mode, in the canonical mode order.
     """
-    return np.array(mode_numbers_from_planes(planes), int)
+    # from the labels directly (as flexlv.linear.robustness.mode_numbers_from_planes):
+    # flexlv.linear pulls in python-control, 0.7 s of each campaign worker's start
+    return np.array([int(label[1:]) for label in mode_labels(tuple(planes))], int)
 
 
 def apply_factors(p, factors: dict[Factor, float], numbers: np.ndarray | None = None):
@@ -931,7 +933,7 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
     StoreInUseError
         The store exists without ``resume``, or another campaign holds it.
     """
-    from flexlv.analysis.execution import execute
+    from flexlv.analysis.execution import WorkerPool, execute
 
     if isinstance(spec.vehicle, Vehicle):
         register_vehicle(spec.vehicle)
@@ -944,29 +946,33 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
         # compile here once and fill numba's cache, so that the workers load it instead of
         # all compiling at the same time
         warm_up()
-    if store_path is None:
-        records: dict[int, dict] = {}
+    # one set of local workers for the runs and the step check (their start is paid once)
+    with contextlib.ExitStack() as stack:
+        pool = (stack.enter_context(WorkerPool(workers, initializer=warm_up))
+                if workers > 1 and scheduler is None else None)
+        if store_path is None:
+            records: dict[int, dict] = {}
 
-        def keep(rec: dict) -> None:
-            records[rec["index"]] = rec
-            if on_record:
-                on_record(rec)
+            def keep(rec: dict) -> None:
+                records[rec["index"]] = rec
+                if on_record:
+                    on_record(rec)
 
-        execute(run_member, run_dict, list(range(spec.runs)), workers=workers,
-                scheduler=scheduler, on_result=keep, initializer=warm_up)
-        ordered = tuple(records[i] for i in sorted(records))
-        check = (step_check(spec, ordered, workers=workers, scheduler=scheduler)
-                 if check_step else None)
-        return CampaignResult(spec=spec, records=ordered,
-                              wall_time_s=time.perf_counter() - start, step_check=check)
-    path = Path(store_path)
-    inputs = campaign_inputs(spec, input_files)
-    with store_lock(path):
-        if path.exists() and not resume:
-            raise StoreInUseError(f"{path} exists: resume it with resume=True (--resume) or "
-                                  "choose another output folder")
-        return _run_stored(spec, spec_dict, path, start, workers, scheduler, on_record,
-                           check_step, inputs, run_dict)
+            execute(run_member, run_dict, list(range(spec.runs)), workers=workers,
+                    scheduler=scheduler, on_result=keep, initializer=warm_up, pool=pool)
+            ordered = tuple(records[i] for i in sorted(records))
+            check = (step_check(spec, ordered, workers=workers, scheduler=scheduler,
+                                pool=pool) if check_step else None)
+            return CampaignResult(spec=spec, records=ordered,
+                                  wall_time_s=time.perf_counter() - start, step_check=check)
+        path = Path(store_path)
+        inputs = campaign_inputs(spec, input_files)
+        with store_lock(path):
+            if path.exists() and not resume:
+                raise StoreInUseError(f"{path} exists: resume it with resume=True (--resume) "
+                                      "or choose another output folder")
+            return _run_stored(spec, spec_dict, path, start, workers, scheduler, on_record,
+                               check_step, inputs, run_dict, pool)
 
 
 def campaign_inputs(spec: CampaignSpec, extra: dict[str, str | Path] | None = None) -> dict:
@@ -1031,7 +1037,7 @@ def store_lock(path: Path):
 
 def _run_stored(spec: CampaignSpec, spec_dict: dict, path: Path, start: float, workers: int,
                 scheduler, on_record, check_step: bool, inputs: dict,
-                run_dict: dict | None = None) -> CampaignResult:
+                run_dict: dict | None = None, pool=None) -> CampaignResult:
     from flexlv.analysis.execution import execute
     from flexlv.analysis.store import CampaignStore
 
@@ -1053,9 +1059,9 @@ def _run_stored(spec: CampaignSpec, spec_dict: dict, path: Path, start: float, w
         if todo:
             execute(run_member, spec_dict if run_dict is None else run_dict, todo,
                     workers=workers, scheduler=scheduler, on_result=save,
-                    initializer=warm_up)
+                    initializer=warm_up, pool=pool)
         ordered = tuple(store.records())
-    check = (step_check(spec, ordered, workers=workers, scheduler=scheduler)
+    check = (step_check(spec, ordered, workers=workers, scheduler=scheduler, pool=pool)
              if check_step else None)
     return CampaignResult(spec=spec, records=ordered, wall_time_s=time.perf_counter() - start,
                           step_check=check)
@@ -1083,7 +1089,7 @@ def step_check_indices(spec: CampaignSpec, fraction: float = 0.03) -> list[int]:
 
 
 def step_check(spec: CampaignSpec, records: tuple, *, workers: int = 1, scheduler=None,
-               fraction: float = 0.03) -> dict:
+               fraction: float = 0.03, pool=None) -> dict:
     """Re-fly a sample of a campaign at half each run's step and compare.
 
     Parameters
@@ -1098,6 +1104,8 @@ def step_check(spec: CampaignSpec, records: tuple, *, workers: int = 1, schedule
         Dask scheduler address or client; default none (local).
     fraction : float, optional
         Fraction of the non-corner runs re-flown (default 0.03).
+    pool : flexlv.analysis.execution.WorkerPool, optional
+        Local workers already started (the campaign's own); default: start them.
 
     Returns
     -------
@@ -1116,7 +1124,7 @@ def step_check(spec: CampaignSpec, records: tuple, *, workers: int = 1, schedule
     if indices:
         execute(run_member, fine_spec.to_dict(), indices, workers=workers, scheduler=scheduler,
                 on_result=lambda rec: fine.__setitem__(rec["index"], rec),
-                initializer=warm_up)
+                initializer=warm_up, pool=pool)
     flips, change = [], 0.0
     for i in indices:
         a, b = by_index[i], fine.get(i)

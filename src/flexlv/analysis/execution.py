@@ -37,7 +37,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-__all__ = ["default_workers", "error_record", "execute"]
+__all__ = ["WorkerPool", "default_workers", "error_record", "execute"]
 
 RunFn = Callable[[dict, int], dict]
 IN_FLIGHT_PER_WORKER = 4
@@ -133,6 +133,7 @@ def execute(
     initializer: Callable[..., Any] | None = None,
     initargs: tuple = (),
     start_method: str = "spawn",
+    pool: WorkerPool | None = None,
 ) -> None:
     """Run ``run_fn(spec, i)`` for each index, reporting records as they finish.
 
@@ -164,6 +165,10 @@ def execute(
     start_method : str, optional
         Multiprocessing start method of the local pool (``"spawn"`` or ``"forkserver"``;
         ``"fork"`` is unsafe with numba's threads).
+    pool : WorkerPool, optional
+        Local worker processes kept across several calls (a campaign and its step check):
+        its ``workers``, ``initializer``, ``initargs`` and ``start_method`` replace these
+        arguments, and its processes stay up when this call returns.
 
     Raises
     ------
@@ -179,6 +184,9 @@ def execute(
     if scheduler is not None:
         _execute_dask(run_fn, spec, todo, scheduler, report, max_retries, initializer, initargs)
         return
+    if pool is not None:
+        workers, initializer, initargs = pool.workers, pool.initializer, pool.initargs
+        start_method = pool.start_method
     if workers is None:
         workers = default_workers()
     if workers < 1:
@@ -194,13 +202,54 @@ def execute(
     _PoolRunner(
         run_fn,
         spec,
-        min(workers, len(todo)),
+        workers if pool is not None else min(workers, len(todo)),
         report,
         max_retries,
         initializer,
         initargs,
         start_method,
+        pool,
     ).run(todo)
+
+
+class WorkerPool:
+    """Local worker processes kept up across several :func:`execute` calls (a context
+    manager): a campaign and then its step check pay the workers' start (imports, numba's
+    cache, the nominal flight: about 3 s each) once.
+
+    Parameters
+    ----------
+    workers : int
+        Number of worker processes (>= 1; 1 runs in the calling process, no pool).
+    initializer : callable, optional
+        Called once in each worker process before its first run.
+    initargs : tuple, optional
+        Arguments of ``initializer``.
+    start_method : str, optional
+        Multiprocessing start method (``"spawn"`` or ``"forkserver"``).
+    """
+
+    def __init__(self, workers: int, initializer: Callable[..., Any] | None = None,
+                 initargs: tuple = (), start_method: str = "spawn") -> None:
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.workers = int(workers)
+        self.initializer = initializer
+        self.initargs = tuple(initargs)
+        self.start_method = start_method
+        self.executor: ProcessPoolExecutor | None = None
+
+    def __enter__(self) -> WorkerPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the worker processes (after the runs in flight, if any)."""
+        if self.executor is not None:
+            self.executor.shutdown(wait=True)
+            self.executor = None
 
 
 class _PoolRunner:
@@ -216,7 +265,9 @@ class _PoolRunner:
         initializer: Callable[..., Any] | None,
         initargs: tuple,
         start_method: str,
+        kept: WorkerPool | None = None,
     ) -> None:
+        self.kept = kept  # processes to leave running at the end (and to start from)
         self.run_fn = run_fn
         self.spec = spec
         self.workers = workers
@@ -225,7 +276,7 @@ class _PoolRunner:
         self.initializer = initializer
         self.initargs = tuple(initargs)
         self.context = multiprocessing.get_context(start_method)
-        self.pool: ProcessPoolExecutor | None = None
+        self.pool: ProcessPoolExecutor | None = kept.executor if kept is not None else None
         self.in_flight: dict[Future, int] = {}
         self.failures: dict[int, int] = {}
 
@@ -367,7 +418,12 @@ class _PoolRunner:
             if self.pool is not None:
                 self._stop(self.pool)
                 self.pool = None
+            if self.kept is not None:
+                self.kept.executor = None
             raise
+        if self.kept is not None:
+            self.kept.executor = self.pool  # kept running for the next call
+            return
         if self.pool is not None:
             self.pool.shutdown(wait=True)
             self.pool = None
