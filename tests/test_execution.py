@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from flexlv.analysis.execution import default_workers, execute
+from flexlv.analysis.execution import WorkerPool, default_workers, execute
 from flexlv.analysis.store import CampaignMismatchError, CampaignStore
 
 TESTS_DIR = str(Path(__file__).resolve().parent)
@@ -251,6 +251,34 @@ def test_initializer_runs_once_per_worker(tmp_path):
     )
     pids = {p.name for p in tmp_path.iterdir()}
     assert 1 <= len(pids) <= 2 and f"init-{os.getpid()}" not in pids
+
+
+def test_a_worker_pool_serves_several_calls(tmp_path):
+    # a campaign and its step check share one set of workers: the initializer runs once
+    # per worker over both calls (one marker file per process), and both sets of records
+    # come back complete and identical to the in-process ones
+    spec = {"seed": 1}
+    first, second = {}, {}
+    with WorkerPool(2, initializer=campaign_fakes.warm_up,
+                    initargs=(str(tmp_path),)) as pool:
+        execute(fake_run, spec, range(12), on_result=lambda r: first.__setitem__(
+            r["index"], r), pool=pool)
+        started = {p.name for p in tmp_path.iterdir()}
+        execute(fake_run, spec | {"delay": 0.0}, range(5), on_result=lambda r: second.__setitem__(
+            r["index"], r), pool=pool)
+        assert {p.name for p in tmp_path.iterdir()} == started
+        assert pool.executor is not None  # still up between the calls
+    assert pool.executor is None  # stopped on leaving the block
+    assert 1 <= len(started) <= 2 and f"init-{os.getpid()}" not in started
+    assert sorted(first) == list(range(12)) and sorted(second) == list(range(5))
+
+    def same(a: dict, b: dict) -> bool:  # NaN-aware equality of two records
+        return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+    assert all(same(first[i], fake_run(spec, i)) for i in range(12))
+    assert all(same(second[i], fake_run(spec, i)) for i in range(5))
+    with pytest.raises(ValueError):
+        WorkerPool(0)
 
 
 def test_keyboard_interrupt_stops_promptly_and_resumes(tmp_path):
