@@ -1,10 +1,13 @@
 """Benchmark: the nominal 165-s Falcon 9 ascent against JSBSim's J246 rocket (the peer).
 
 Both are timed in the same process, compile and set-up excluded, as the median of several
-runs. flexlv: :func:`flexlv.core.engine.run_flight` (the compiled loop that
-:func:`flexlv.analysis.simulate.simulate` times as ``wall_time_s``) for the rigid vehicle
-at the default plant step (flight computer 100 Hz, RK4 at 200 Hz). Peer: JSBSim's bundled
-J246 script stepped to 165 s at its own 120 Hz (see ``jsbsim_peer.py``).
+runs, interleaved (flexlv, JSBSim, flexlv, ...: JSBSim's own time moves by 2x between runs
+of one process on a shared machine). flexlv: :func:`flexlv.core.engine.run_flight` (the
+compiled loop that :func:`flexlv.analysis.simulate.simulate` times as ``wall_time_s``) at
+the step ``simulate`` chooses (flight computer 100 Hz; the bending modes on their exact
+flow, RK4 on the rest at 10 ms, decision #65), rigid and flexible, and for comparison the
+flexible flight with classical RK4 at the 5-ms step it needs. Peer: JSBSim's bundled J246
+script stepped to 165 s at its own 120 Hz (see ``jsbsim_peer.py``).
 
 Run: ``make bench`` (installs the ``bench`` extra: jsbsim) or
 ``python benchmarks/bench_simulate.py [--repeats N] [--json out.json]``.
@@ -31,28 +34,25 @@ from flexlv.core.engine import run_flight  # noqa: E402
 from flexlv.model.prepared import prepare_vehicle  # noqa: E402
 
 
-def time_flexlv(repeats: int, substeps: int | None = 2, t_final: float = 165.0,
-                flexible: bool = False) -> dict:
-    """Median wall time of the compiled 165-s flight (compile excluded by a warm-up).
-
-    Both fly the default flight computer: the paper's elliptic bending filter in pitch and
-    yaw (``simulate``'s default); the flexible run adds the four bending modes.
-    ``substeps=None`` takes the step ``simulate`` chooses for accuracy (omega h <= 0.4).
-    """
+def flexlv_flight(substeps: int | None, flexible: bool, integrator: str = "exponential"):
+    """A warm (compiled) 165-s Falcon 9 flight, elliptic filter: returns ``(fly, step_s)``
+    with ``fly()`` one timed run's wall time [s]."""
     v = prepare_vehicle("falcon9")
     p = v.plant(rigid=not flexible)
     fcp = v.flight_computer("elliptic")
-    s = simulation_settings(SimulationOptions(substeps=substeps), t_final, p, fcp.dt)
-    substeps = s.substeps
+    opts = SimulationOptions(substeps=substeps, integrator=integrator)
+    s = simulation_settings(opts, 165.0, p, fcp.dt)
     x0, z0 = initial_conditions(p, fcp)
     run_flight(x0, z0, p, fcp, s)  # warm-up: compile or load the cache
-    runs = []
-    for _ in range(repeats):
+
+    def fly() -> float:
         start = time.perf_counter()
         out = run_flight(x0, z0, p, fcp, s)
-        runs.append(time.perf_counter() - start)
-    return {"median_s": statistics.median(runs), "runs_s": runs, "status": out.status,
-            "plant_dt_s": fcp.dt / substeps, "t_final_s": t_final}
+        wall = time.perf_counter() - start
+        assert out.status == 0
+        return wall
+
+    return fly, fcp.dt / s.substeps
 
 
 def main() -> None:
@@ -62,35 +62,44 @@ def main() -> None:
     args = parser.parse_args()
     from jsbsim_peer import time_jsbsim_j246
 
-    flex = time_flexlv(args.repeats)
-    bend = time_flexlv(args.repeats, flexible=True)
-    bend_auto = time_flexlv(args.repeats, substeps=None, flexible=True)
-    peer = time_jsbsim_j246(165.0, args.repeats)
-    ratio = flex["median_s"] / peer["median_s"]
-    ratio_bend = bend["median_s"] / peer["median_s"]
+    cases = {"rigid": flexlv_flight(None, False), "flexible": flexlv_flight(None, True),
+             "flexible_rk4": flexlv_flight(None, True, "rk4")}
+    walls: dict[str, list[float]] = {k: [] for k in (*cases, "jsbsim")}
+    peer = None
+    for _ in range(args.repeats):  # interleaved
+        for name, (fly, _) in cases.items():
+            walls[name].append(fly())
+        peer = time_jsbsim_j246(165.0, 1)
+        walls["jsbsim"].append(peer["median_s"])
+    med = {k: statistics.median(v) for k, v in walls.items()}
     report = {
         "machine": f"{platform.machine()} python {platform.python_version()}",
-        "flexlv_rigid_165s_median_s": flex["median_s"],
-        "flexlv_flexible_165s_median_s": bend["median_s"],
-        "ratio_flexible_over_jsbsim": ratio_bend,
-        "flexlv_flexible_auto_step_165s_median_s": bend_auto["median_s"],
-        "flexlv_flexible_auto_plant_dt_s": bend_auto["plant_dt_s"],
-        "flexlv_plant_dt_s": flex["plant_dt_s"],
-        "jsbsim_j246_165s_median_s": peer["median_s"],
+        "flexlv_rigid_165s_median_s": med["rigid"],
+        "flexlv_flexible_165s_median_s": med["flexible"],
+        "flexlv_flexible_rk4_165s_median_s": med["flexible_rk4"],
+        "flexlv_plant_dt_s": cases["flexible"][1],
+        "flexlv_rk4_plant_dt_s": cases["flexible_rk4"][1],
+        "jsbsim_j246_165s_median_s": med["jsbsim"],
         "jsbsim_dt_s": peer["dt_s"],
         "jsbsim_version": peer["jsbsim_version"],
-        "ratio_flexlv_over_jsbsim": ratio,
+        "ratio_rigid_over_jsbsim": med["rigid"] / med["jsbsim"],
+        "ratio_flexible_over_jsbsim": med["flexible"] / med["jsbsim"],
+        "ratio_flexible_rk4_over_jsbsim": med["flexible_rk4"] / med["jsbsim"],
+        "runs_s": walls,
         "repeats": args.repeats,
     }
-    print(f"flexlv rigid 165-s ascent : {flex['median_s'] * 1e3:8.1f} ms (median of "
-          f"{args.repeats}, plant step {flex['plant_dt_s'] * 1e3:g} ms)")
-    print(f"flexlv flexible 165-s     : {bend['median_s'] * 1e3:8.1f} ms (4 bending modes)")
-    print(f"JSBSim J246 165-s         : {peer['median_s'] * 1e3:8.1f} ms (median of "
-          f"{args.repeats}, step {peer['dt_s'] * 1e3:.3f} ms, JSBSim {peer['jsbsim_version']})")
-    print(f"flexlv flexible, own step : {bend_auto['median_s'] * 1e3:8.1f} ms (plant step "
-          f"{bend_auto['plant_dt_s'] * 1e3:g} ms, chosen for accuracy as simulate does)")
-    print(f"ratio rigid / JSBSim      : {ratio:8.2f}  (target <= 1)")
-    print(f"ratio flexible / JSBSim   : {ratio_bend:8.2f}  (target <= 1)")
+    print(f"flexlv rigid 165-s ascent  : {med['rigid'] * 1e3:8.1f} ms (median of "
+          f"{args.repeats}, plant step {cases['rigid'][1] * 1e3:g} ms)")
+    print(f"flexlv flexible 165-s      : {med['flexible'] * 1e3:8.1f} ms (4 bending modes on "
+          f"their exact flow, step {cases['flexible'][1] * 1e3:g} ms)")
+    print(f"flexlv flexible, RK4       : {med['flexible_rk4'] * 1e3:8.1f} ms (classical RK4 "
+          f"at {cases['flexible_rk4'][1] * 1e3:g} ms)")
+    print(f"JSBSim J246 165-s          : {med['jsbsim'] * 1e3:8.1f} ms (step "
+          f"{peer['dt_s'] * 1e3:.3f} ms, JSBSim {peer['jsbsim_version']})")
+    print(f"ratio rigid / JSBSim       : {report['ratio_rigid_over_jsbsim']:8.2f}")
+    print(f"ratio flexible / JSBSim    : {report['ratio_flexible_over_jsbsim']:8.2f}  "
+          "(target <= 0.4)")
+    print(f"ratio flexible RK4 / JSBSim: {report['ratio_flexible_rk4_over_jsbsim']:8.2f}")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2) + "\n")
 

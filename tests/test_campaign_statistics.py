@@ -169,3 +169,35 @@ def test_sensitivity_and_boundary_figures_draw_on_given_axes() -> None:
     df = pd.DataFrame(recs)
     assert plot_failure_boundary(df, "fb_rel", "fa_rel", ax=a2) is fig
     plt.close("all")
+
+
+@pytest.mark.parametrize("driver", ["mode1_frequency_rel", "mode2_shape_rel"])
+def test_robustness_failures_are_traced_to_the_factor_that_drives_them(driver) -> None:
+    # a constructed search: two levels, every factor uniform in +-x, and a run fails when
+    # the driver sits in the outer 30 % of the box on either side (a mode pushed out of a
+    # notch fails both ways); pooled on value / spread the driver ranks first
+    from flexlv.analysis.campaign import (
+        _setup_of,
+        factor_columns,
+        failure_drivers,
+        paper_dispersions,
+    )
+
+    rng = np.random.default_rng(3)
+    flown = {}
+    for x in (0.05, 0.08):
+        spec = CampaignSpec(runs=64, dispersions=paper_dispersions(x))
+        setup = _setup_of(spec)
+        cols = factor_columns(spec, setup.n_modes_per_plane, setup.n_engines)
+        recs = []
+        for _ in range(64):
+            r = {c: float(rng.uniform(-x, x)) for c in cols}
+            r["status"] = "limit_cycle" if abs(r[driver]) > 0.7 * x else "ok"
+            recs.append(r)
+        flown[x] = (spec, tuple(recs))
+    flown[0.02] = (CampaignSpec(runs=2, dispersions=paper_dispersions(0.02)),
+                   ({c: 0.0 for c in cols} | {"status": "ok"},) * 2)  # a stable level
+    sens = failure_drivers(flown)
+    assert sens["driving_factor"] == driver
+    assert sens["levels"] == [0.05, 0.08]  # only the levels with a failing run
+    assert sens["failure"][0]["ks_distance"] > 0.5 > sens["failure"][1]["ks_distance"]

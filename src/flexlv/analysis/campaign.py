@@ -1171,6 +1171,11 @@ class RobustnessResult:
     step_check : dict or None
         Per spread (the threshold and the first unstable level) the :func:`step_check` of
         that level's runs at half the step.
+    sensitivity : dict or None
+        Which factor drives the failures: the runs of every level with a failing run,
+        pooled, each factor as a fraction of its level's spread (the corners at +-1), ranked
+        by :func:`flexlv.campaigns.sensitivity.sensitivity_record`; ``driving_factor``
+        names the first (:func:`failure_drivers`).
     """
 
     bending_filter: str
@@ -1181,6 +1186,7 @@ class RobustnessResult:
     wall_time_s: float = 0.0
     linear: LinearRobustnessResult | None = field(default=None, repr=False)
     step_check: dict | None = None
+    sensitivity: dict | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         """``robustness.json`` content: the nonlinear threshold, the linear one beside it
@@ -1196,7 +1202,48 @@ class RobustnessResult:
                 "runs_per_level": self.runs_per_level, "levels": list(self.levels),
                 "linear": None if lin is None else lin.to_dict(),
                 "step_check": self.step_check,
+                "sensitivity": self.sensitivity,
                 "wall_time_s": self.wall_time_s}
+
+
+def failure_drivers(flown: dict[float, tuple[CampaignSpec, tuple]]) -> dict:
+    """The factor that drives the failures of a robustness search: the runs of every level
+    flown (``{spread: (spec, records)}``) that has a failing run, pooled, each factor as
+    ``value / spread`` (its place in the box, the faces at -1 and +1, so that levels of
+    different spreads pool), ranked by
+    :func:`flexlv.campaigns.sensitivity.sensitivity_record` (KS distance between the
+    failing and the passing runs, then the signed Spearman correlation: its sign says
+    which side fails). Signed rather than ``|value|``: the failing corners then still say
+    which face fails (Falcon 9, elliptic: mode 1's frequency lowered, KS 0.77; on
+    ``|value|`` every factor of a corner is 1 and the four tie at 0.47); a factor that
+    fails on both faces (a mode pushed out of a notch either way) still separates.
+
+    Parameters
+    ----------
+    flown : dict
+        Spread [-] -> (the level's spec, its run records).
+
+    Returns
+    -------
+    dict
+        The ``sensitivity_record`` of the pooled runs, with ``levels`` (the spreads pooled).
+    """
+    from flexlv.campaigns.sensitivity import sensitivity_record
+
+    pooled, levels, columns = [], [], None
+    for x, (spec, records) in sorted(flown.items()):
+        if not any(r["status"] not in ("ok", "error") for r in records) or x <= 0.0:
+            continue
+        setup = _setup_of(spec)
+        cols = factor_columns(spec, setup.n_modes_per_plane, setup.n_engines)
+        columns = cols if columns is None else columns
+        levels.append(float(x))
+        for r in records:
+            pooled.append({"status": r["status"]}
+                          | {c: float(r[c]) / x for c in cols if c in r})
+    if columns is None:
+        return {"failure": [], "driving_factor": None, "metrics": {}, "levels": []}
+    return sensitivity_record(pooled, columns) | {"levels": levels}
 
 
 def robustness_threshold(vehicle: Vehicle | str = "falcon9",
@@ -1302,7 +1349,7 @@ def robustness_threshold(vehicle: Vehicle | str = "falcon9",
                 spec_x, recs = flown[x]
                 checks[f"{x:g}"] = step_check(spec_x, recs, workers=workers,
                                               scheduler=scheduler)
-        res = dataclasses.replace(res, step_check=checks)
+        res = dataclasses.replace(res, step_check=checks, sensitivity=failure_drivers(flown))
     finally:
         if cluster is not None:
             cluster.close()

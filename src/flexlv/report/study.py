@@ -211,6 +211,14 @@ def comparison_rows(res: StudyResult) -> list[list]:
     return rows
 
 
+def _driver_text(sensitivity: dict | None) -> str:
+    """The factor that drives a robustness search's failures, with its KS distance."""
+    if not sensitivity or not sensitivity.get("driving_factor"):
+        return "no failure"
+    top = sensitivity["failure"][0]
+    return f"{top['factor']} ({top['ks_distance']:.2f})"
+
+
 def _step_check_html(checks: dict) -> str:
     """One line per step check; a verdict that flips at half the step in red."""
     lines = []
@@ -599,13 +607,14 @@ def report_context(res: StudyResult, out: Path, inertial: pd.DataFrame, summarie
                "header": ["filter", "nonlinear: stable up to [+- %]",
                           "nonlinear: first unstable level [+- %]",
                           "linear: stable up to [+- %]", "linear: critical time [s]",
-                          "levels", "wall time [s]"],
+                          "failures driven by (KS distance)", "levels", "wall time [s]"],
                "rows": [[n, 100 * r.threshold_fraction,
                          None if np.isnan(r.first_unstable_fraction)
                          else 100 * r.first_unstable_fraction,
                          None if r.linear is None else 100 * r.linear.threshold_fraction,
                          None if r.linear is None else r.linear.critical_time_s,
-                         len(r.levels), r.wall_time_s] for n, r in res.robustness.items()]},
+                         _driver_text(r.sensitivity), len(r.levels), r.wall_time_s]
+                        for n, r in res.robustness.items()]},
         "couplings": couplings,
         "glossary": [(k.replace("_", " "), v) for k, v in MARGIN_CONVENTIONS.items()],
     }
