@@ -200,4 +200,8 @@ def test_robustness_failures_are_traced_to_the_factor_that_drives_them(driver) -
     sens = failure_drivers(flown)
     assert sens["driving_factor"] == driver
     assert sens["levels"] == [0.05, 0.08]  # only the levels with a failing run
-    assert sens["failure"][0]["ks_distance"] > 0.5 > sens["failure"][1]["ks_distance"]
+    # the driver's KS distance is 0.5 in expectation (half the failures lie below -0.7 of
+    # the box, no pass does); the others' are sampling noise, under the 5 % critical value
+    # 1.36 sqrt((38 + 90) / (38 * 90)) = 0.26 for about 38 failing and 90 passing runs
+    d = [r["ks_distance"] for r in sens["failure"]]
+    assert d[0] >= 0.45 and d[1] < 0.3
