@@ -136,7 +136,7 @@ def test_help() -> None:
     proc = run_cli("simulate", "--help")
     assert proc.returncode == 0, proc.stderr
     for option in ("--out", "--vehicle", "--rigid", "--wind-knots", "--t-final", "--substeps",
-                   "[knots]", "[s]"):
+                   "--integrator", "[knots]", "[s]"):
         assert option in proc.stdout, option
 
 
@@ -200,6 +200,22 @@ def test_in_process_check_and_vehicles() -> None:
     code, out, err = run_in_process("vehicles")
     assert code == 0, err
     assert "falcon9" in out
+
+
+def test_simulate_integrator_option(tmp_path: Path) -> None:
+    # the plant integrator at the command line: classical RK4 at its own 5-ms step, the
+    # default (modes on their exact flow) at 10 ms; an unknown name is refused by option
+    runs = {}
+    for name in ("rk4", "exponential"):
+        code, out, err = run_in_process("simulate", "--t-final", "2", "--integrator", name,
+                                        "--json", "--out", str(tmp_path / name))
+        assert code == 0, err
+        runs[name] = json.loads(out)
+    assert runs["rk4"]["plant_step_s"] == pytest.approx(0.005)
+    assert runs["exponential"]["plant_step_s"] == pytest.approx(0.01)
+    code, out, err = run_in_process("simulate", "--integrator", "euler", "--out",
+                                    str(tmp_path / "bad"))
+    assert code == 2 and "--integrator euler" in err and "Traceback" not in out + err
 
 
 def test_in_process_bad_option_is_a_usage_error() -> None:

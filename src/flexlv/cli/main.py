@@ -242,8 +242,13 @@ def simulate(
         "schedule.")] = None,
     substeps: Annotated[int | None, typer.Option(
         "--substeps", min=1, max=100,
-        help="Plant RK4 steps per flight-computer period. Default: chosen for accuracy on "
-        "the fastest dynamics (bending modes, servo): omega h <= 0.4.")] = None,
+        help="Plant steps per flight-computer period. Default: chosen for accuracy on the "
+        "fastest dynamics RK4 integrates (exponential: the servo, omega h <= 0.5; rk4: "
+        "bending modes and servo, omega h <= 0.4).")] = None,
+    integrator: Annotated[str, typer.Option(
+        "--integrator", metavar="NAME",
+        help="Plant integrator: exponential (the bending modes on their exact flow, RK4 "
+        "on the rest; default) or rk4 (classical RK4 on the whole state).")] = "exponential",
     bending_filter: Annotated[str, typer.Option(
         "--filter", metavar="NAME", help=FILTER_HELP)] = "elliptic",
     engine_out: dist.EngineOutOpt = None,
@@ -273,6 +278,8 @@ def simulate(
         _fail(f"--t-final {t_final}: must be in (0, 3600] s")
     if wind_knots is not None and not (abs(wind_knots) <= 500.0):
         _fail(f"--wind-knots {wind_knots}: must be within +/-500 knots")
+    if integrator not in ("exponential", "rk4"):
+        _fail(f"--integrator {integrator}: must be exponential or rk4")
     v = _prepare(vehicle)
     vf = v.file
     filt = _filter(v, bending_filter)
@@ -281,7 +288,8 @@ def simulate(
                           highlight=False)
     try:
         opts = SimulationOptions(t_final=t_final, wind_knots=wind_knots, substeps=substeps,
-                                 rigid=rigid, bending_filter=filt, **dist.disturbance_options(
+                                 integrator=integrator, rigid=rigid, bending_filter=filt,
+                                 **dist.disturbance_options(
                                      engine_out, engine_out_transient, engine_out_latency,
                                      wind_profile, gust, turbulence, turbulence_intensity,
                                      sensor_noise, seed))
