@@ -196,7 +196,7 @@ def oscillator_propagator(omega: float, zeta: float, tau: float
     return e * (cw + sw * s), e * sw, -e * sw * omega * omega, e * (cw - sw * s)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray,
                     scratch: np.ndarray, t: float, x: np.ndarray, u: np.ndarray, h: float,
                     p: VehicleParams, exact_modes: bool) -> None:
