@@ -458,10 +458,12 @@ def _table_value(table: np.ndarray, i: int, w: float, k: int) -> float:
     return table[i, k] + w * (table[i + 1, k] - table[i, k])
 
 
+@njit(cache=True, inline="always")
 def derivative_scratch(p: VehicleParams) -> np.ndarray:
     """Scratch array that :func:`derivatives_into` needs for the record ``p``: the slosh
     mass matrix, right-hand side and solution (:func:`slosh_coupled_accelerations`),
-    shape ``(n + 3, max(n, 9))`` with ``n = 6 + 2 n_s`` ((1, 1) without slosh).
+    shape ``(n + 3, max(n, 9))`` with ``n = 6 + 2 n_s`` ((1, 1) without slosh). Compiled:
+    every caller, Python or compiled, sizes it here.
 
     Parameters
     ----------
@@ -813,9 +815,7 @@ def derivatives(t: float, x: np.ndarray, u: np.ndarray, p: VehicleParams) -> np.
     """State derivative ``xdot = f(t, x, u, p)`` of the flexible 6-DOF vehicle (pure; see
     :func:`derivatives_into` for the equations)."""
     xdot = np.empty_like(x)
-    nn = 6 + 2 * p.n_slosh
-    scratch = np.zeros((nn + 3, max(nn, 9))) if p.n_slosh > 0 else np.zeros((1, 1))
-    derivatives_into(xdot, t, x, u, p, scratch)
+    derivatives_into(xdot, t, x, u, p, derivative_scratch(p))
     return xdot
 
 

@@ -22,6 +22,7 @@ from numba import njit
 
 from flexlv.core.dynamics import (
     burn_clock,
+    derivative_scratch,
     derivatives_into,
     fuel_fraction,
     modal_frequency,
@@ -299,21 +300,6 @@ def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray,
         xn[IX_QUAT + i] = xn[IX_QUAT + i] / norm
 
 
-@njit(cache=True, inline="always")
-def _scratch(p: VehicleParams) -> np.ndarray:
-    """:func:`flexlv.core.dynamics.derivative_scratch`, compiled."""
-    nn = 6 + 2 * p.n_slosh
-    return np.zeros((nn + 3, max(nn, 9))) if p.n_slosh > 0 else np.zeros((1, 1))
-
-
-@njit(cache=True)
-def rk4_step_into(xn: np.ndarray, work: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
-                  h: float, p: VehicleParams) -> None:
-    """One classical Runge-Kutta step of ``xdot = f(t, x, u, p)`` with ``u`` held, written
-    into ``xn`` (``work``: (5, n) scratch): :func:`plant_step_into` without exact modes."""
-    plant_step_into(xn, work, np.empty((1, 14)), _scratch(p), t, x, u, h, p, False)
-
-
 @njit(cache=True)
 def plant_step(t: float, x: np.ndarray, u: np.ndarray, h: float, p: VehicleParams,
                exact_modes: bool) -> np.ndarray:
@@ -322,7 +308,7 @@ def plant_step(t: float, x: np.ndarray, u: np.ndarray, h: float, p: VehicleParam
     and the actuator states projected onto their limits (:func:`project_actuators`)."""
     xn = np.empty(x.shape[0])
     plant_step_into(xn, np.empty((5, x.shape[0])), np.empty((max(p.n_modes, 1), 14)),
-                    _scratch(p), t, x, u, h, p, exact_modes)
+                    derivative_scratch(p), t, x, u, h, p, exact_modes)
     project_actuators(xn, 2 * p.engine_lambda.shape[0], p.act_rate_limit, p.act_pos_limit)
     return xn
 
@@ -422,13 +408,11 @@ def fly_compiled(
     virtual = np.empty((n_steps + 1, 3))
     errors = np.empty((n_steps + 1, 3))
     meas = np.empty((n_steps + 1, 7))
-    nn = 6 + 2 * p.n_slosh
-    scratch = np.zeros((nn + 3, max(nn, 9))) if p.n_slosh > 0 else np.zeros((1, 1))
     status, n = fly_kernel(
         x0.copy(), np.empty(n_x), np.empty((5, n_x)), np.empty((max(p.n_modes, 1), 14)),
-        scratch, z0.copy(), np.empty(z0.shape[0]), np.empty(n_u), np.empty(3), np.empty(3),
-        np.empty(4), np.empty(3), np.zeros(3), p, fcp, s, n_steps, times, states, commands,
-        virtual, errors, meas)
+        derivative_scratch(p), z0.copy(), np.empty(z0.shape[0]), np.empty(n_u), np.empty(3),
+        np.empty(3), np.empty(4), np.empty(3), np.zeros(3), p, fcp, s, n_steps, times, states,
+        commands, virtual, errors, meas)
     return times[:n], states[:n], commands[:n], virtual[:n], errors[:n], meas[:n], status, n
 
 
