@@ -1230,20 +1230,17 @@ def failure_drivers(flown: dict[float, tuple[CampaignSpec, tuple]]) -> dict:
     """
     from flexlv.campaigns.sensitivity import sensitivity_record
 
-    pooled, levels, columns = [], [], None
-    for x, (spec, records) in sorted(flown.items()):
-        if not any(r["status"] not in ("ok", "error") for r in records) or x <= 0.0:
-            continue
-        setup = _setup_of(spec)
-        cols = factor_columns(spec, setup.n_modes_per_plane, setup.n_engines)
-        columns = cols if columns is None else columns
-        levels.append(float(x))
-        for r in records:
-            pooled.append({"status": r["status"]}
-                          | {c: float(r[c]) / x for c in cols if c in r})
-    if columns is None:
+    failing = [(x, spec, records) for x, (spec, records) in sorted(flown.items())
+               if x > 0.0 and any(r["status"] not in ("ok", "error") for r in records)]
+    if not failing:
         return {"failure": [], "driving_factor": None, "metrics": {}, "levels": []}
-    return sensitivity_record(pooled, columns) | {"levels": levels}
+    # the levels of one search differ by their spread only: one set of factor columns
+    # (from one setup: a nominal flight in this process, not one per level)
+    setup = _setup_of(failing[0][1])
+    columns = factor_columns(failing[0][1], setup.n_modes_per_plane, setup.n_engines)
+    pooled = [{"status": r["status"]} | {c: float(r[c]) / x for c in columns if c in r}
+              for x, _, records in failing for r in records]
+    return sensitivity_record(pooled, columns) | {"levels": [float(x) for x, _, _ in failing]}
 
 
 def robustness_threshold(vehicle: Vehicle | str = "falcon9",
