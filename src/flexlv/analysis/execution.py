@@ -293,7 +293,12 @@ class _PoolRunner:
                 initargs=(os.getpid(), self.initializer, self.initargs),
             )
             try:
-                pool.submit(_probe, self.run_fn).result()
+                # one probe per worker: the pool spawns a process per pending task (spawn
+                # and forkserver start them on demand), so every worker starts now, in
+                # parallel, instead of the second one when the first runs are queued
+                probes = [pool.submit(_probe, self.run_fn) for _ in range(self.workers)]
+                for probe in probes:
+                    probe.result()
                 return pool
             except BaseException as exc:
                 self._stop(pool)

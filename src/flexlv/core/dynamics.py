@@ -168,6 +168,68 @@ def engine_thrust(pressure_pa: float, t: float, thrust_vac: float, exit_area: fl
     return max(thrust_vac - exit_area * pressure_pa, 0.0)
 
 
+#: Largest |angle| [rad] for which :func:`small_angle_cos_sin` sums its Taylor series
+#: (degree 12 / 11): there the first omitted terms, ``x^14/14!`` and ``x^13/13!``, are below
+#: 2.5e-18, i.e. under a fiftieth of an ulp of the result. Gimbal angles and bending slopes
+#: stay far inside it; a larger angle goes to libm.
+SMALL_ANGLE = 0.25
+
+
+@njit(cache=True, inline="always")
+def _taylor_cos_sin(x: float) -> tuple[float, float]:
+    z = x * x
+    s = x + x * z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (
+        1.0 / 362880.0 + z * (-1.0 / 39916800.0)))))
+    c = 1.0 + z * (-0.5 + z * (1.0 / 24.0 + z * (-1.0 / 720.0 + z * (1.0 / 40320.0 + z * (
+        -1.0 / 3628800.0 + z * (1.0 / 479001600.0))))))
+    return c, s
+
+
+@njit(cache=True, inline="always")
+def small_angle_cos_sin(x: float) -> tuple[float, float]:
+    """``(cos x, sin x)`` of an angle [rad] that is usually small: the Taylor series for
+    ``|x| <= SMALL_ANGLE`` (within an ulp or two of libm, no call), libm beyond.
+
+    The propulsion loads take the cosines and sines of every gimbal angle and of the
+    bending slope at the nozzle in every right-hand side; as libm calls they were the
+    largest single cost of the flight (docs/decisions.md #66).
+    """
+    if abs(x) > SMALL_ANGLE:
+        return np.cos(x), np.sin(x)
+    return _taylor_cos_sin(x)
+
+
+@njit(cache=True, inline="always")
+def gimbal_cos_sin_into(angles: np.ndarray, offsets: np.ndarray, c: np.ndarray,
+                        s: np.ndarray) -> None:
+    """Cosines and sines of the gimbal angles ``angles + offsets`` [rad], written into
+    ``c`` and ``s``: :func:`small_angle_cos_sin` of each, as one loop without calls or
+    branches when every angle is small (the compiler vectorises it across the engines),
+    libm for all when one is not."""
+    n = angles.shape[0]
+    small = True
+    for j in range(n):
+        small &= abs(angles[j] + offsets[j]) <= SMALL_ANGLE
+    if small:
+        for j in range(n):
+            c[j], s[j] = _taylor_cos_sin(angles[j] + offsets[j])
+    else:
+        for j in range(n):
+            a = angles[j] + offsets[j]
+            c[j], s[j] = np.cos(a), np.sin(a)
+
+
+@njit(cache=True, inline="always")
+def engine_force_trig(cos_lam: float, sin_lam: float, cos_mu: float, sin_mu: float,
+                      cos_eta: float, sin_eta: float, thrust: float):
+    """Eq. engineForce from the cosines and sines of the engine position angle
+    ``lambda_i`` and of the gimbal angles ``mu_i``, ``eta_i`` (:func:`engine_force_cs`);
+    returns ``(Fx, Fy, Fz)`` [N] in body axes."""
+    return (thrust * cos_mu * cos_eta,
+            thrust * (cos_lam * sin_mu * cos_eta + sin_lam * sin_eta),
+            thrust * (sin_lam * sin_mu * cos_eta - cos_lam * sin_eta))
+
+
 @njit(cache=True, inline="always")
 def engine_force_cs(cos_lam: float, sin_lam: float, mu: float, eta: float, thrust: float):
     """Thrust vector of one engine in body axes [N], Eq. engineForce.
@@ -188,10 +250,8 @@ def engine_force_cs(cos_lam: float, sin_lam: float, mu: float, eta: float, thrus
     -------
     (Fx, Fy, Fz) : tuple of float
     """
-    cm, sm = np.cos(mu), np.sin(mu)
-    ce, se = np.cos(eta), np.sin(eta)
-    return (thrust * cm * ce, thrust * (cos_lam * sm * ce + sin_lam * se),
-            thrust * (sin_lam * sm * ce - cos_lam * se))
+    return engine_force_trig(cos_lam, sin_lam, np.cos(mu), np.sin(mu), np.cos(eta),
+                             np.sin(eta), thrust)
 
 
 @njit(cache=True, inline="always")
@@ -236,10 +296,10 @@ def modal_frequency(omega: np.ndarray, i: int, w: float, k: int) -> float:
 
 
 @njit(cache=True, inline="always")
-def propulsion_loads(gimbals: np.ndarray, xi: np.ndarray, thrust: float, xcg: float,
-                     cos_lam: np.ndarray, sin_lam: np.ndarray, radius: np.ndarray,
-                     gimbal_station: float, phi_nozzle: np.ndarray, sigma_nozzle: np.ndarray,
-                     mode_node: int, mode_weight: float, gimbal_offset: np.ndarray,
+def propulsion_loads(gimbal_cos: np.ndarray, gimbal_sin: np.ndarray, xi: np.ndarray,
+                     thrust: float, xcg: float, cos_lam: np.ndarray, sin_lam: np.ndarray,
+                     radius: np.ndarray, gimbal_station: float, phi_nozzle: np.ndarray,
+                     sigma_nozzle: np.ndarray, mode_node: int, mode_weight: float,
                      t: float, scheduled: int, schedule: np.ndarray):
     """Total engine force and moment about the CG in body axes, with bending.
 
@@ -249,8 +309,9 @@ def propulsion_loads(gimbals: np.ndarray, xi: np.ndarray, thrust: float, xcg: fl
 
     Parameters
     ----------
-    gimbals : ndarray
-        Gimbal angles (mu_0, eta_0, ...) [rad].
+    gimbal_cos, gimbal_sin : ndarray
+        Cosines and sines of the gimbal angles (mu_0, eta_0, ...) with their thrust
+        misalignment (:func:`gimbal_cos_sin_into`).
     xi : ndarray
         Modal coordinates [m kg^0.5] (empty for a rigid vehicle).
     thrust : float
@@ -265,8 +326,6 @@ def propulsion_loads(gimbals: np.ndarray, xi: np.ndarray, thrust: float, xcg: fl
         Modal displacement and section rotation at the nozzle, tabulated on fuel fraction.
     mode_node, mode_weight : int, float
         Interval and fraction of the current fuel fraction in that table.
-    gimbal_offset : ndarray
-        Thrust misalignment added to each gimbal angle [rad] (zero when nominal).
     t : float
         Time [s] (for the thrust schedule).
     scheduled : int
@@ -290,8 +349,8 @@ def propulsion_loads(gimbals: np.ndarray, xi: np.ndarray, thrust: float, xcg: fl
         dx += modal_value(phi_nozzle, i, w, k, 0) * xi[k]
         dy += modal_value(phi_nozzle, i, w, k, 1) * xi[k]
         dz += modal_value(phi_nozzle, i, w, k, 2) * xi[k]
-    cz, sz = np.cos(th_z), np.sin(th_z)
-    cy, sy = np.cos(th_y), np.sin(th_y)
+    cz, sz = small_angle_cos_sin(th_z)
+    cy, sy = small_angle_cos_sin(th_y)
     Fx = Fy = Fz = 0.0
     Mx = My = Mz = 0.0
     Ux = Uy = Uz = 0.0
@@ -301,8 +360,8 @@ def propulsion_loads(gimbals: np.ndarray, xi: np.ndarray, thrust: float, xcg: fl
         if scheduled:
             th = thrust * schedule[0, i] * engine_on_fraction(t, schedule[1, i], schedule[2, i],
                                                               schedule[3, i])
-        fx, fy, fz = engine_force_cs(cl, sl, gimbals[2 * i] + gimbal_offset[2 * i],
-                                     gimbals[2 * i + 1] + gimbal_offset[2 * i + 1], th)
+        fx, fy, fz = engine_force_trig(cl, sl, gimbal_cos[2 * i], gimbal_sin[2 * i],
+                                       gimbal_cos[2 * i + 1], gimbal_sin[2 * i + 1], th)
         Ux += fx
         Uy += fy
         Uz += fz
@@ -470,10 +529,11 @@ def derivative_scratch(p: VehicleParams) -> np.ndarray:
     p : VehicleParams
         Vehicle record.
     """
+    n_ax = 2 * p.engine_lambda.shape[0]
     if p.n_slosh == 0:
-        return np.zeros((1, 1))
+        return np.zeros((2, max(n_ax, 1)))
     nn = 6 + 2 * p.n_slosh
-    return np.zeros((nn + 3, max(nn, 9)))
+    return np.zeros((nn + 5, max(nn, 9, n_ax)))
 
 
 @njit(cache=True, inline="always")
@@ -872,11 +932,12 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
                                p.aero_cn, p.aero_xcp, p.cmq, p.cnr, p.clp)
     thrust = engine_thrust(pressure, tau, p.thrust_vac, p.exit_area, p.burn_time)
     mi, mw = grid_index(p.mode_fuel_nodes, f)
-    Ft, Mt, Fu = propulsion_loads(x[IX_GIMBAL:ig_rate], x[ix_xi : ix_xi + nf], thrust, xcg,
+    gc, gs = scratch[scratch.shape[0] - 2], scratch[scratch.shape[0] - 1]
+    gimbal_cos_sin_into(x[IX_GIMBAL:ig_rate], p.gimbal_offset, gc, gs)
+    Ft, Mt, Fu = propulsion_loads(gc, gs, x[ix_xi : ix_xi + nf], thrust, xcg,
                                   p.engine_cos_lambda, p.engine_sin_lambda, p.engine_radius,
                                   p.gimbal_station, p.phi_nozzle, p.sigma_nozzle, mi, mw,
-                                  p.gimbal_offset, t, p.engine_schedule_on,
-                                  p.engine_schedule)
+                                  t, p.engine_schedule_on, p.engine_schedule)
 
     wn, zeta, rl, pl = p.act_wn, p.act_zeta, p.act_rate_limit, p.act_pos_limit
     for j in range(2 * n_eng):

@@ -197,6 +197,22 @@ def oscillator_propagator(omega: float, zeta: float, tau: float
     return e * (cw + sw * s), e * sw, -e * sw * omega * omega, e * (cw - sw * s)
 
 
+#: Span [s] over which the exact-modes step holds each mode's linear part (its frequency
+#: taken at the middle of the span): the propagators are computed once per span, not per
+#: step; the frequency's change within the span goes to the RK4 part with the forcing
+#: (docs/decisions.md #66).
+PROPAGATOR_HOLD_S = 0.1
+
+
+@njit(cache=True, inline="always")
+def modal_scratch(p: VehicleParams) -> np.ndarray:
+    """The ``modal`` work array of :func:`plant_step_into`, (max(n_f, 1), 16), with its
+    propagator cache empty."""
+    modal = np.empty((max(p.n_modes, 1), 16))
+    modal[0, 14] = np.nan
+    return modal
+
+
 @njit(cache=True)
 def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray,
                     scratch: np.ndarray, t: float, x: np.ndarray, u: np.ndarray, h: float,
@@ -235,20 +251,28 @@ def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray,
     ix = IX_GIMBAL + 4 * p.engine_lambda.shape[0]  # first modal displacement
     iv = ix + p.n_modes  # first modal rate
     if nf > 0:
-        tau = t + 0.5 * h
-        if p.burn_clock_on:
-            tau, _ = burn_clock(t + 0.5 * h, p.burn_clock)
-        f, _ = fuel_fraction(tau, p.burn_time, p.fuel_start, p.fuel_end)
-        mi, mw = grid_index(p.mode_fuel_nodes, f)
+        # L is held over a slot of PROPAGATOR_HOLD_S: the frequency at the slot's middle
+        # (a pure function of t, so a step taken alone gives the flight's step); the
+        # propagators are computed once per slot (modal[0, 14:16] caches slot and h)
+        slot = np.floor((t + 0.5 * h) / PROPAGATOR_HOLD_S)
+        if modal[0, 14] != slot or modal[0, 15] != h:
+            tau = (slot + 0.5) * PROPAGATOR_HOLD_S
+            if p.burn_clock_on:
+                tau, _ = burn_clock(tau, p.burn_clock)
+            f, _ = fuel_fraction(tau, p.burn_time, p.fuel_start, p.fuel_end)
+            mi, mw = grid_index(p.mode_fuel_nodes, f)
+            for m in range(nf):
+                om = modal_frequency(p.mode_omega, mi, mw, m)
+                a, b, c, d = oscillator_propagator(om, p.mode_zeta[m], 0.5 * h)
+                modal[m, 0], modal[m, 1], modal[m, 2], modal[m, 3] = a, b, c, d
+                # E(h) = E(h/2)^2
+                modal[m, 4], modal[m, 5] = a * a + b * c, a * b + b * d
+                modal[m, 6], modal[m, 7] = c * a + d * c, c * b + d * d
+                modal[m, 8], modal[m, 9] = om * om, 2.0 * p.mode_zeta[m] * om
+            modal[0, 14], modal[0, 15] = slot, h
         for m in range(nf):
-            om = modal_frequency(p.mode_omega, mi, mw, m)
-            a, b, c, d = oscillator_propagator(om, p.mode_zeta[m], 0.5 * h)
             xi, eta = x[ix + m], x[iv + m]
-            modal[m, 0], modal[m, 1], modal[m, 2], modal[m, 3] = a, b, c, d
-            # E(h) = E(h/2)^2
-            modal[m, 4], modal[m, 5] = a * a + b * c, a * b + b * d
-            modal[m, 6], modal[m, 7] = c * a + d * c, c * b + d * d
-            modal[m, 8], modal[m, 9] = om * om, 2.0 * p.mode_zeta[m] * om
+            a, b, c, d = modal[m, 0], modal[m, 1], modal[m, 2], modal[m, 3]
             modal[m, 10], modal[m, 11] = a * xi + b * eta, c * xi + d * eta  # E(h/2) x
             modal[m, 12] = modal[m, 4] * xi + modal[m, 5] * eta  # E(h) x
             modal[m, 13] = modal[m, 6] * xi + modal[m, 7] * eta
@@ -307,8 +331,8 @@ def plant_step(t: float, x: np.ndarray, u: np.ndarray, h: float, p: VehicleParam
     :func:`plant_step_into` (classical RK4, or exact modes), the quaternion renormalised
     and the actuator states projected onto their limits (:func:`project_actuators`)."""
     xn = np.empty(x.shape[0])
-    plant_step_into(xn, np.empty((5, x.shape[0])), np.empty((max(p.n_modes, 1), 14)),
-                    derivative_scratch(p), t, x, u, h, p, exact_modes)
+    plant_step_into(xn, np.empty((5, x.shape[0])), modal_scratch(p), derivative_scratch(p),
+                    t, x, u, h, p, exact_modes)
     project_actuators(xn, 2 * p.engine_lambda.shape[0], p.act_rate_limit, p.act_pos_limit)
     return xn
 
@@ -409,7 +433,7 @@ def fly_compiled(
     errors = np.empty((n_steps + 1, 3))
     meas = np.empty((n_steps + 1, 7))
     status, n = fly_kernel(
-        x0.copy(), np.empty(n_x), np.empty((5, n_x)), np.empty((max(p.n_modes, 1), 14)),
+        x0.copy(), np.empty(n_x), np.empty((5, n_x)), modal_scratch(p),
         derivative_scratch(p), z0.copy(), np.empty(z0.shape[0]), np.empty(n_u), np.empty(3),
         np.empty(3), np.empty(4), np.empty(3), np.zeros(3), p, fcp, s, n_steps, times, states,
         commands, virtual, errors, meas)

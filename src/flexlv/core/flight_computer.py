@@ -108,8 +108,7 @@ def sos_step(sos: np.ndarray, state: np.ndarray, offset: int, x: float) -> float
     """
     y = x
     for k in range(sos.shape[0]):
-        b0, b1, b2 = sos[k, 0] / sos[k, 3], sos[k, 1] / sos[k, 3], sos[k, 2] / sos[k, 3]
-        a1, a2 = sos[k, 4] / sos[k, 3], sos[k, 5] / sos[k, 3]
+        b0, b1, b2, a1, a2 = sos[k, 0], sos[k, 1], sos[k, 2], sos[k, 4], sos[k, 5]
         i = offset + 2 * k
         out = b0 * y + state[i]
         state[i] = b1 * y - a1 * out + state[i + 1]

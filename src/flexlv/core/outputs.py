@@ -131,6 +131,52 @@ def flight_outputs(times: np.ndarray, states: np.ndarray, p: VehicleParams,
     return out
 
 
+@njit(cache=True)
+def limit_flags(states: np.ndarray, ix_rate: int, ix_angle: int, n_ax: int,
+                rate_threshold: float, angle_threshold: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per logged sample: whether the state is finite, and whether some gimbal axis sits
+    on its rate or angle limit (one pass over the states, for
+    :func:`flexlv.flight.outcome.classify_flight`).
+
+    Parameters
+    ----------
+    states : ndarray (n, n_x)
+        Logged plant states.
+    ix_rate, ix_angle : int
+        Index of the first gimbal-rate and first gimbal-angle state.
+    n_ax : int
+        Number of gimbal axes.
+    rate_threshold, angle_threshold : float
+        ``|rate| >= rate_threshold`` [rad/s] (``|angle| >= angle_threshold`` [rad]) flags
+        a sample as on the limit.
+
+    Returns
+    -------
+    finite, rate_on, angle_on : ndarray of bool (n,)
+        A non-finite sample is on neither limit.
+    """
+    n, n_x = states.shape
+    finite = np.empty(n, dtype=np.bool_)
+    rate_on = np.zeros(n, dtype=np.bool_)
+    angle_on = np.zeros(n, dtype=np.bool_)
+    for k in range(n):
+        ok = True
+        for i in range(n_x):
+            if not np.isfinite(states[k, i]):
+                ok = False
+                break
+        finite[k] = ok
+        if not ok:
+            continue
+        for j in range(n_ax):
+            if abs(states[k, ix_rate + j]) >= rate_threshold:
+                rate_on[k] = True
+            if abs(states[k, ix_angle + j]) >= angle_threshold:
+                angle_on[k] = True
+    return finite, rate_on, angle_on
+
+
 METRIC_NAMES = (
     "max_roll_error_deg", "max_pitch_error_deg", "max_yaw_error_deg", "max_gimbal_deg",
     "max_gimbal_rate_deg_s", "max_sensor_deflection_m", "max_qbar_alpha_pa_deg",

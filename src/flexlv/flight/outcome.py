@@ -47,6 +47,7 @@ from typing import NamedTuple
 import numpy as np
 
 from flexlv.core.engine import STATUS_CAUSES, STATUS_NONFINITE, STATUS_OK
+from flexlv.core.outputs import limit_flags
 from flexlv.core.params import IX_GIMBAL, IX_OMEGA, VehicleParams
 from flexlv.units import R2D
 
@@ -239,10 +240,11 @@ def windowed_fraction(times: np.ndarray, flags: np.ndarray, window_s: float
     return ends, (count[ends + 1] - count[starts]) / (ends + 1 - starts)
 
 
-def _riding_onset(times: np.ndarray, flags: np.ndarray, c: OutcomeCriteria) -> float:
+def _riding_onset(times: np.ndarray, flags: np.ndarray, ends: np.ndarray, frac: np.ndarray,
+                  c: OutcomeCriteria) -> float:
     """Onset [s] of the first stretch of windows riding the limit for ``riding_hold_s``
-    (NaN if none): the first flagged sample of the first window of that stretch."""
-    ends, frac = windowed_fraction(times, flags, c.window_s)
+    (NaN if none): the first flagged sample of the first window of that stretch
+    (``ends``, ``frac``: :func:`windowed_fraction` of ``flags``)."""
     above = frac > c.riding_fraction
     if not np.any(above):
         return math.nan
@@ -346,21 +348,18 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
     ig_rate = IX_GIMBAL + n_ax
     ix_xi = IX_GIMBAL + 2 * n_ax
     nf = int(p.n_modes)
-    finite = np.all(np.isfinite(states), axis=1)
-
     # --- limit riding, over the whole flight -------------------------------------------
-    with np.errstate(invalid="ignore"):
-        rate_on = np.any(np.abs(states[:, ig_rate : ig_rate + n_ax])
-                         >= p.act_rate_limit * (1.0 - c.limit_tolerance), axis=1) & finite
-        pos_on = np.any(np.abs(states[:, IX_GIMBAL : IX_GIMBAL + n_ax])
-                        >= p.act_pos_limit * (1.0 - c.limit_tolerance), axis=1) & finite
-    _, rate_frac = windowed_fraction(times, rate_on, c.window_s)
-    _, pos_frac = windowed_fraction(times, pos_on, c.window_s)
+    finite, rate_on, pos_on = limit_flags(
+        states, ig_rate, IX_GIMBAL, n_ax, p.act_rate_limit * (1.0 - c.limit_tolerance),
+        p.act_pos_limit * (1.0 - c.limit_tolerance))
+    all_finite = bool(np.all(finite))
+    rate_ends, rate_frac = windowed_fraction(times, rate_on, c.window_s)
+    pos_ends, pos_frac = windowed_fraction(times, pos_on, c.window_s)
     rate_limited = float(np.max(rate_frac)) if rate_frac.size else 0.0
     pos_limited = float(np.max(pos_frac)) if pos_frac.size else 0.0
 
-    # --- trailing window (finite samples only) -----------------------------------------
-    tf, xf = times[finite], states[finite]
+    # --- trailing window (finite samples only; no copy when all are) -------------------
+    tf, xf = (times, states) if all_finite else (times[finite], states[finite])
     freq = amp = amp_sensor = math.nan
     growth = math.nan
     still_growing = False
@@ -372,20 +371,20 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
         tw, xw = tf[w], xf[w]
         if nf > 0:
             fuel = _fuel_fraction(tf, p)
-            omega = _on_fuel(p.mode_omega, p.mode_fuel_nodes, fuel)  # (n, nf)
             xi = xf[:, ix_xi : ix_xi + nf]
-            xid = xf[:, ix_xi + nf : ix_xi + 2 * nf]
-            env = np.sqrt(xi * xi + (xid / omega) ** 2)  # per-mode energy envelope
             k = int(np.argmax(np.max(np.abs(xi[w]), axis=0)))
             amp = float(np.max(np.abs(xi[w, k])))
+            # the energy envelope of mode k, sqrt(xi^2 + (xi'/omega)^2), in the window
+            omega_k = _on_fuel(p.mode_omega[:, k], p.mode_fuel_nodes, fuel[w])
+            env_k = np.sqrt(xi[w, k] ** 2 + (xf[w, ix_xi + nf + k] / omega_k) ** 2)
             env_all = np.max(np.abs(xi), axis=1)
-            sig = _on_fuel(p.sigma_sensor, p.mode_fuel_nodes, fuel)  # (n, nf, 3)
-            ry = np.einsum("ij,ij->i", sig[:, :, 1], xi)
-            rz = np.einsum("ij,ij->i", sig[:, :, 2], xi)
+            sig = _on_fuel(p.sigma_sensor[:, :, 1:3], p.mode_fuel_nodes, fuel)  # (n, nf, 2)
+            ry = np.einsum("ij,ij->i", sig[:, :, 0], xi)
+            rz = np.einsum("ij,ij->i", sig[:, :, 1], xi)
             sensor_all = np.hypot(ry, rz) * R2D
             amp_sensor = float(np.max(sensor_all[w]))
             freq = _dominant_frequency(tw, xi[w, k])
-            growth, still_growing = _growth_rate(tw, env[w, k], int(c.envelope_chunks))
+            growth, still_growing = _growth_rate(tw, env_k, int(c.envelope_chunks))
         else:
             amp = amp_sensor = 0.0
             j = IX_OMEGA + 1 + int(np.argmax(np.ptp(xw[:, IX_OMEGA + 1 : IX_OMEGA + 3],
@@ -396,11 +395,11 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
         return Outcome(status, cause, float(onset), float(freq), float(amp),
                        float(amp_sensor), rate_limited, pos_limited, float(growth))
 
-    onset_rate = _riding_onset(times, rate_on, c)
-    onset_pos = _riding_onset(times, pos_on, c)
+    onset_rate = _riding_onset(times, rate_on, rate_ends, rate_frac, c)
+    onset_pos = _riding_onset(times, pos_on, pos_ends, pos_frac, c)
     # 1. hard failures of the engine (onset: when the check fired; a limit cycle that
     # preceded the runaway is named in the cause)
-    if int(engine_status) != STATUS_OK or not np.all(finite):
+    if int(engine_status) != STATUS_OK or not all_finite:
         if int(engine_status) != STATUS_OK:
             cause = STATUS_CAUSES.get(int(engine_status), f"engine status {engine_status}")
             fired = float(times[-1])

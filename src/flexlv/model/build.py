@@ -255,7 +255,9 @@ def flight_computer_params(vf: VehicleFile, filter_sos: np.ndarray) -> FlightCom
     def gains(name: str) -> np.ndarray:
         cols = [np.interp(times, ch.times(), ch.table(name)) for ch in chans]
         return np.ascontiguousarray(np.column_stack(cols))
-    sos = np.ascontiguousarray(filter_sos, float)
+    # normalised once (a0 = 1): the flight computer's filter step then divides nothing
+    sos = np.asarray(filter_sos, float)
+    sos = np.ascontiguousarray(sos / sos[..., 3:4])
     programme: dict = {}
     if g.program_time_s is not None:
         n = len(g.program_time_s)
