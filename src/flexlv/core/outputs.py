@@ -10,6 +10,7 @@ from numba import njit
 
 from flexlv.core.dynamics import (
     air_data,
+    air_data_t,
     engine_thrust,
     modal_value,
     vehicle_fuel,
@@ -24,7 +25,7 @@ from flexlv.core.params import (
     FlightComputerParams,
     VehicleParams,
 )
-from flexlv.core.rotations import attitude_error, euler_zyx_display, quat_to_dcm
+from flexlv.core.rotations import attitude_error, dcm_tuple, euler_zyx_display, quat_to_dcm
 
 OUTPUT_NAMES = (
     "altitude_m", "downrange_m", "vel_north_mps", "vel_east_mps", "vel_down_mps", "speed_mps",
@@ -162,18 +163,17 @@ def limit_flags(states: np.ndarray, ix_rate: int, ix_angle: int, n_ax: int,
     angle_on = np.zeros(n, dtype=np.bool_)
     for k in range(n):
         ok = True
-        for i in range(n_x):
-            if not np.isfinite(states[k, i]):
-                ok = False
-                break
+        for i in range(n_x):  # no early exit: the loop vectorises
+            ok &= np.isfinite(states[k, i])
         finite[k] = ok
         if not ok:
             continue
+        on_rate = on_angle = False
         for j in range(n_ax):
-            if abs(states[k, ix_rate + j]) >= rate_threshold:
-                rate_on[k] = True
-            if abs(states[k, ix_angle + j]) >= angle_threshold:
-                angle_on[k] = True
+            on_rate |= abs(states[k, ix_rate + j]) >= rate_threshold
+            on_angle |= abs(states[k, ix_angle + j]) >= angle_threshold
+        rate_on[k] = on_rate
+        angle_on[k] = on_angle
     return finite, rate_on, angle_on
 
 
@@ -216,8 +216,9 @@ def run_metrics(times: np.ndarray, states: np.ndarray, errors: np.ndarray, p: Ve
                 sy += modal_value(p.phi_sensor, mi, mw, j, 1) * x[ix_xi + j]
                 sz += modal_value(p.phi_sensor, mi, mw, j, 2) * x[ix_xi + j]
             out[5] = max(out[5], np.sqrt(sy * sy + sz * sz))
-        C = quat_to_dcm(x[IX_QUAT : IX_QUAT + 4])
-        (vx, vy, vz), _, _, rho, _ = air_data(x, C, p.wind_alt, p.wind_ned)
+        # the rotation as a tuple: no array allocated per sample
+        c = dcm_tuple(x[IX_QUAT], x[IX_QUAT + 1], x[IX_QUAT + 2], x[IX_QUAT + 3])
+        (vx, vy, vz), _, _, rho, _ = air_data_t(x, c, p.wind_alt, p.wind_ned)
         speed2 = vx * vx + vy * vy + vz * vz
         qbar = 0.5 * rho * speed2
         alpha_t = np.arctan2(np.sqrt(vy * vy + vz * vz), vx) if speed2 > 1e-18 else 0.0

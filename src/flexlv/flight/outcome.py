@@ -40,6 +40,7 @@ failing corners at notch +-5.6 % ride the limit 51-55 % of every 2-s window from
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -377,10 +378,15 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
             # the energy envelope of mode k, sqrt(xi^2 + (xi'/omega)^2), in the window
             omega_k = _on_fuel(p.mode_omega[:, k], p.mode_fuel_nodes, fuel[w])
             env_k = np.sqrt(xi[w, k] ** 2 + (xf[w, ix_xi + nf + k] / omega_k) ** 2)
-            env_all = np.max(np.abs(xi), axis=1)
+            # per-sample reductions over the few modes, one column at a time (numpy's
+            # row reductions over a short axis cost several times more)
+            axi = np.abs(xi)
+            env_all = functools.reduce(np.maximum, (axi[:, j] for j in range(nf)))
             sig = _on_fuel(p.sigma_sensor[:, :, 1:3], p.mode_fuel_nodes, fuel)  # (n, nf, 2)
-            ry = np.einsum("ij,ij->i", sig[:, :, 0], xi)
-            rz = np.einsum("ij,ij->i", sig[:, :, 1], xi)
+            ry, rz = sig[:, 0, 0] * xi[:, 0], sig[:, 0, 1] * xi[:, 0]
+            for j in range(1, nf):
+                ry = ry + sig[:, j, 0] * xi[:, j]
+                rz = rz + sig[:, j, 1] * xi[:, j]
             sensor_all = np.hypot(ry, rz) * R2D
             amp_sensor = float(np.max(sensor_all[w]))
             freq = _dominant_frequency(tw, xi[w, k])
