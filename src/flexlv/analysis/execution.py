@@ -26,9 +26,11 @@ Failure handling
 
 from __future__ import annotations
 
+import atexit
 import multiprocessing
 import os
 import signal
+import sys
 import threading
 import time
 from collections import deque
@@ -109,10 +111,28 @@ def _watch_parent(ppid: int) -> None:
             os._exit(1)
 
 
+def _exit_now() -> None:
+    """At a worker's exit: flush its streams and leave without the interpreter's teardown."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # a closed stream: nothing to flush
+            pass
+    os._exit(0)
+
+
 def _init_worker(ppid: int, initializer: Callable[..., Any] | None, initargs: tuple) -> None:
-    """Pool worker start: leave Ctrl-C to the driver, exit if orphaned, user warm-up."""
+    """Pool worker start: leave Ctrl-C to the driver, exit if orphaned, user warm-up.
+
+    A spawned worker ends with ``sys.exit``, i.e. the whole interpreter teardown (numba,
+    scipy, pandas: about 0.5 s, measured), which a campaign's driver waits for when it
+    closes its pool; the worker has sent every result by then, so it leaves at once
+    (:func:`_exit_now`, registered last, runs first). The pool does not read its workers'
+    exit codes (a worker that dies is seen by its process sentinel).
+    """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     threading.Thread(target=_watch_parent, args=(ppid,), daemon=True).start()
+    atexit.register(_exit_now)
     if initializer is not None:
         initializer(*initargs)
 
