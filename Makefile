@@ -49,3 +49,6 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) results build site *.egg-info
+	# numba's cache files: a cached function is recompiled only when its own file changes,
+	# not when a function it inlines from another file does (docs/decisions.md #66)
+	find src -name '*.nbi' -delete -o -name '*.nbc' -delete

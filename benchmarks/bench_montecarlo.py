@@ -3,7 +3,8 @@
 The paper's campaign (modal frequencies and shapes uniform within +-34 %, elliptic filter)
 through :func:`flexlv.analysis.campaign.run_campaign` with a campaign store on disk and all
 local cores, end to end as a user runs it (worker start-up and the store included; the
-numba cache warm, i.e. compilation excluded). Target: under 60 s on a 2-core machine.
+numba cache warm, i.e. compilation excluded). Target: at most 25 s on a 2-core machine
+(issue 20).
 Median of ``--repeats`` campaigns. In the same run, the peer: JSBSim's J246 rocket flown
 1000 times for 165 s, one process per core (its wall time as a campaign of the same size).
 
@@ -73,7 +74,7 @@ def main() -> None:
               "campaign_wall_s_median": wall, "campaign_walls_s": walls,
               "per_run_ms": 1e3 * wall * args.workers / args.runs, "stable": stable}
     print(f"flexlv campaign, {args.runs} x 165-s flexible flights, {args.workers} workers: "
-          f"{wall:6.1f} s (median of {args.repeats}; {stable} stable; target < 60 s)")
+          f"{wall:6.1f} s (median of {args.repeats}; {stable} stable; target <= 25 s)")
     if not args.no_peer:
         peer = jsbsim_campaign(args.runs, args.workers)
         report["jsbsim_j246_campaign_wall_s"] = peer

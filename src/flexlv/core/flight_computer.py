@@ -102,7 +102,8 @@ def guidance_quaternion(t: float, fcp: FlightComputerParams) -> np.ndarray:
 def sos_step(sos: np.ndarray, state: np.ndarray, offset: int, x: float) -> float:
     """One sample through a cascade of second-order sections (direct form II transposed).
 
-    ``sos[k] = (b0, b1, b2, a0, a1, a2)`` as in ``scipy.signal``; the two delay values of
+    ``sos[k] = (b0, b1, b2, a0, a1, a2)`` as in ``scipy.signal``, normalised to ``a0 = 1``
+    (:func:`flexlv.model.build.flight_computer_params`); the two delay values of
     section ``k`` are ``state[offset + 2k]`` and ``state[offset + 2k + 1]``, updated in place
     (``state`` is the new flight-computer state being built, never the caller's input).
     """
