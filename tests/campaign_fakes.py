@@ -78,3 +78,16 @@ def dies_once_on_start(marker_dir: str) -> None:
     except FileNotFoundError:
         return
     os._exit(1)
+
+
+def run_member_reporting_imports(spec: dict, index: int) -> dict:
+    """:func:`flexlv.analysis.campaign.run_member`, with whether this worker has imported
+    ``scipy.signal`` and ``pandas`` (a seeded campaign worker needs neither)."""
+    import sys
+
+    from flexlv.analysis.campaign import run_member
+
+    record = run_member(spec, index)
+    record["imported_scipy_signal"] = "scipy.signal" in sys.modules
+    record["imported_pandas"] = "pandas" in sys.modules
+    return record

@@ -374,3 +374,37 @@ def test_killed_driver_resumes_without_loss_or_repeat(tmp_path):
         got = store.export_csv(tmp_path / "runs.csv").read_bytes()
     expected = _campaign(tmp_path / "fresh.sqlite", fake_run, {"seed": 21, "delay": 0}, 200)
     assert got == expected
+
+
+def test_a_seeded_campaign_worker_designs_no_filter():
+    # decision #67: a local campaign hands its workers the prepared vehicle and the flight
+    # computer; they then neither prepare the vehicle nor design the filter (scipy.signal
+    # is not imported), and their records are the in-process records
+    import json
+
+    from flexlv.analysis.campaign import (
+        CampaignSpec,
+        _flight_computer,
+        campaign_vehicle,
+        paper_dispersions,
+        run_member,
+        seed_worker,
+    )
+
+    spec = CampaignSpec(bending_filter="elliptic", runs=2, seed=3, t_final_s=3.0,
+                        dispersions=paper_dispersions(0.34))
+    v = campaign_vehicle(spec)
+    got: list[dict] = []
+    with WorkerPool(2, initializer=seed_worker,
+                    initargs=(v, "elliptic", _flight_computer(v, "elliptic"))) as pool:
+        execute(campaign_fakes.run_member_reporting_imports, spec.to_dict(), range(2),
+                pool=pool, on_result=got.append)
+    got.sort(key=lambda r: r["index"])
+    imported = [(r.pop("imported_scipy_signal"), r.pop("imported_pandas")) for r in got]
+    assert imported == [(False, False), (False, False)]
+
+    def canon(r: dict) -> str:
+        return json.dumps({k: None if isinstance(x, float) and x != x else x
+                           for k, x in r.items()}, sort_keys=True)
+
+    assert [canon(r) for r in got] == [canon(run_member(spec.to_dict(), i)) for i in range(2)]

@@ -599,6 +599,43 @@ def _vehicle(key: str) -> Vehicle:
     return _VEHICLES[key]
 
 
+#: Flight-computer records a campaign's driver handed to this process, by (vehicle key,
+#: filter name in lower case): a worker that has its campaign's record designs no filter.
+_FLIGHT_COMPUTERS: dict[tuple[str, str], FlightComputerParams] = {}
+
+
+def _flight_computer(v: Vehicle, bending_filter: BendingFilter | str) -> FlightComputerParams:
+    """The flight computer of ``v`` flying ``bending_filter``: for a filter name, the one
+    handed over by the driver (:func:`seed_worker`) if any; else built here."""
+    if isinstance(bending_filter, str):
+        fcp = _FLIGHT_COMPUTERS.get((v.key, bending_filter.lower()))
+        if fcp is not None:
+            return fcp
+    return v.flight_computer(bending_filter)
+
+
+def seed_worker(vehicle: Vehicle, bending_filter: str, fcp: FlightComputerParams) -> None:
+    """Start of a local campaign worker: take the driver's prepared vehicle and flight
+    computer (values, so the worker neither prepares the vehicle nor designs the filter:
+    scipy.signal is not even imported), then :func:`warm_up` on them.
+
+    A run stays a pure function of ``(spec, index)``: the values are those the worker
+    would build from the spec itself, pickled exactly.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The campaign's prepared vehicle.
+    bending_filter : str
+        The campaign's filter name.
+    fcp : FlightComputerParams
+        ``vehicle.flight_computer(bending_filter)``.
+    """
+    register_vehicle(vehicle)
+    _FLIGHT_COMPUTERS[(vehicle.key, bending_filter.lower())] = fcp
+    warm_up(vehicle.key, bending_filter)
+
+
 def register_vehicle(vehicle: Vehicle) -> None:
     """Make a prepared vehicle known to this process's campaigns (no second preparation).
 
@@ -636,7 +673,7 @@ def campaign_setup(spec_json: str) -> CampaignSetup:
     spec = CampaignSpec.from_dict(json.loads(spec_json))
     v = _vehicle(spec.vehicle_key)
     p = v.params
-    fcp = v.flight_computer(spec.bending_filter)
+    fcp = _flight_computer(v, spec.bending_filter)
     t_final = p.burn_time if spec.t_final_s is None else float(spec.t_final_s)
     opts = SimulationOptions(substeps=spec.substeps, integrator=spec.integrator)
     settings = simulation_settings(opts, t_final, p, fcp.dt)
@@ -769,9 +806,11 @@ def run_member(spec: dict, index: int) -> dict:
     return record
 
 
-def warm_up() -> None:
-    """Compile (or load from numba's cache) the flight loop in this process."""
-    spec = CampaignSpec(runs=1, t_final_s=0.05).to_dict()
+def warm_up(vehicle_key: str = "falcon9", bending_filter: str = "elliptic") -> None:
+    """Compile (or load from numba's cache) the flight loop in this process: one 0.05-s
+    run of ``vehicle_key`` (default the bundled Falcon 9) flying ``bending_filter``."""
+    spec = CampaignSpec(vehicle=vehicle_key, bending_filter=bending_filter, runs=1,
+                        t_final_s=0.05).to_dict()
     run_member(spec, 0)
 
 
@@ -937,7 +976,8 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
 
     if isinstance(spec.vehicle, Vehicle):
         register_vehicle(spec.vehicle)
-    campaign_vehicle(spec).filter(spec.bending_filter)  # refused before any run flies
+    vehicle = campaign_vehicle(spec)
+    vehicle.filter(spec.bending_filter)  # refused before any run flies
     spec_dict = spec.to_dict()
     run_dict = (spec_dict if keep_histories is None
                 else spec_dict | {KEEP_HISTORIES: str(Path(keep_histories).resolve())})
@@ -948,7 +988,14 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
         warm_up()
     # one set of local workers for the runs and the step check (their start is paid once)
     with contextlib.ExitStack() as stack:
-        pool = (stack.enter_context(WorkerPool(workers, initializer=warm_up))
+        # each worker gets the prepared vehicle and the flight computer of a named filter
+        # as values (decision #67)
+        worker_start, worker_args = warm_up, ()
+        if isinstance(spec.bending_filter, str) and vehicle.key:
+            worker_start, worker_args = seed_worker, (
+                vehicle, spec.bending_filter, _flight_computer(vehicle, spec.bending_filter))
+        pool = (stack.enter_context(WorkerPool(workers, initializer=worker_start,
+                                               initargs=worker_args))
                 if workers > 1 and scheduler is None else None)
         if store_path is None:
             records: dict[int, dict] = {}

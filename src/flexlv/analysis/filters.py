@@ -25,7 +25,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy import signal
 
 from flexlv import paper
 
@@ -55,6 +54,15 @@ PAPER_NOTCH_WIDTH: float = paper.NOTCH_WIDTH
 
 #: Names accepted by :func:`filter_by_name`.
 FILTER_NAMES: tuple[str, ...] = ("none", "notch", "elliptic", "butterworth")
+
+
+def _signal():
+    """``scipy.signal``, imported on first use: its import (with ``scipy.stats``) takes
+    0.8 s, which a campaign worker that is handed its flight computer never needs
+    (docs/decisions.md #67)."""
+    from scipy import signal
+
+    return signal
 
 
 def _poly_tuple(c: Any, what: str) -> tuple[float, ...]:
@@ -187,7 +195,7 @@ class BendingFilter:
             ``F(j omega)`` [-], same shape as ``omega_rad_s``.
         """
         w = np.asarray(omega_rad_s, dtype=float)
-        _, h = signal.freqs(self.num, self.den, worN=np.atleast_1d(w).ravel())
+        _, h = _signal().freqs(self.num, self.den, worN=np.atleast_1d(w).ravel())
         return np.asarray(h, dtype=complex).reshape(w.shape)
 
     def to_control(self) -> Any:
@@ -220,22 +228,22 @@ class BendingFilter:
         dt = float(dt_s)
         if not (np.isfinite(dt) and dt > 0.0):
             raise ValueError(f"dt_s must be positive and finite, got {dt_s!r}")
-        z, p, k = signal.tf2zpk(self.num, self.den)
+        z, p, k = _signal().tf2zpk(self.num, self.den)
         if self.prewarp_each_section and p.size:
             zd_all, pd_all, kd = [], [], float(k)
             for zs, ps in _continuous_sections(z, p):
                 fs = _prewarped_fs(_natural_frequency(ps), dt)
-                zd, pd, ks = signal.bilinear_zpk(zs, ps, 1.0, fs)
+                zd, pd, ks = _signal().bilinear_zpk(zs, ps, 1.0, fs)
                 zd_all.append(zd)
                 pd_all.append(pd)
                 kd *= float(np.real(ks))
             zd, pd = np.concatenate(zd_all), np.concatenate(pd_all)
         else:
             fs = 1.0 / dt if self.prewarp_rad_s is None else _prewarped_fs(self.prewarp_rad_s, dt)
-            zd, pd, kd = signal.bilinear_zpk(z, p, k, fs)
+            zd, pd, kd = _signal().bilinear_zpk(z, p, k, fs)
         # keep_odd: an odd order keeps its real pole in one true first-order section
         # (b2 = a2 = 0) instead of padding it with a delay (pole and zero at z = 0).
-        return signal.zpk2sos(zd, pd, kd, pairing="keep_odd")
+        return _signal().zpk2sos(zd, pd, kd, pairing="keep_odd")
 
     def discrete_frequency_response(
         self, omega_rad_s: float | Sequence[float] | np.ndarray, dt_s: float
@@ -255,7 +263,7 @@ class BendingFilter:
             ``H(exp(j omega dt))`` [-], same shape as ``omega_rad_s``.
         """
         w = np.asarray(omega_rad_s, dtype=float)
-        _, h = signal.sosfreqz(self.discrete_sos(dt_s), worN=np.atleast_1d(w).ravel() * dt_s)
+        _, h = _signal().sosfreqz(self.discrete_sos(dt_s), worN=np.atleast_1d(w).ravel() * dt_s)
         return np.asarray(h, dtype=complex).reshape(w.shape)
 
     def to_dict(self) -> dict[str, Any]:
@@ -460,7 +468,7 @@ def elliptic_lowpass(
     """
     if int(order) != order or order < 1:
         raise ValueError(f"order must be a positive integer, got {order!r}")
-    b, a = signal.ellip(int(order), ripple_db, stop_atten_db, passband_rad_s, analog=True)
+    b, a = _signal().ellip(int(order), ripple_db, stop_atten_db, passband_rad_s, analog=True)
     return BendingFilter("elliptic", tuple(b), tuple(a), float(passband_rad_s))
 
 
@@ -485,7 +493,7 @@ def butterworth_lowpass(order: int = 2, cutoff_rad_s: float = 10.0) -> BendingFi
     """
     if int(order) != order or order < 1:
         raise ValueError(f"order must be a positive integer, got {order!r}")
-    b, a = signal.butter(int(order), cutoff_rad_s, analog=True)
+    b, a = _signal().butter(int(order), cutoff_rad_s, analog=True)
     return BendingFilter("butterworth", tuple(b), tuple(a), float(cutoff_rad_s))
 
 

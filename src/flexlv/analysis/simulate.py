@@ -6,9 +6,9 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from flexlv.analysis.filters import BendingFilter
 from flexlv.core.engine import run_flight
@@ -42,6 +42,9 @@ from flexlv.model.turbulence import MODELS as TURBULENCE_MODELS
 from flexlv.model.wind import Gust
 from flexlv.units import R2D
 from flexlv.validation import is_finite_number, is_integer
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 @dataclass(frozen=True)
@@ -254,6 +257,8 @@ class SimulationResult:
 
     def to_pandas(self) -> pd.DataFrame:
         """All time histories, one row per flight-computer sample; units in column names."""
+        import pandas as pd  # here: a campaign worker, which imports this module, needs none
+
         cols: dict[str, np.ndarray] = {"time_s": self.times}
         for j, name in enumerate(("north_m", "east_m", "down_m")):
             cols[name] = self.states[:, j]

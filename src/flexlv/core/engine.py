@@ -218,7 +218,8 @@ def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray,
                     scratch: np.ndarray, t: float, x: np.ndarray, u: np.ndarray, h: float,
                     p: VehicleParams, exact_modes: bool) -> None:
     """One plant step of ``xdot = f(t, x, u, p)`` with ``u`` held, written into ``xn``
-    (``work``: (5, n) scratch; ``modal``: (max(n_f, 1), 14) scratch; ``scratch``: that of
+    (``work``: (5, n) scratch; ``modal``: that of :func:`modal_scratch`, which also caches
+    the propagators of the current slot; ``scratch``: that of
     :func:`flexlv.core.dynamics.derivative_scratch`); the attitude quaternion is
     renormalised. Allocates nothing.
 
@@ -226,10 +227,11 @@ def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray,
     ``exact_modes`` True: the integrating-factor (Lawson) fourth-order Runge-Kutta step
     (Lawson 1967, SIAM J. Numer. Anal. 4(3); Hochbruck & Ostermann 2010, Acta Numerica
     19, Sec. 2.5): each bending mode's linear part
-    ``L = [[0, 1], [-omega^2, -2 zeta omega]]`` (frequency at the step's midpoint) is
-    advanced by its exact flow ``E(tau) = exp(L tau)`` (:func:`oscillator_propagator`) and
-    classical RK4 integrates only the rest, ``N = f - L x`` (the modal forcing, the
-    change of the frequency within the step, and every other state):
+    ``L = [[0, 1], [-omega^2, -2 zeta omega]]`` (frequency at the middle of the
+    ``PROPAGATOR_HOLD_S`` slot that holds the step's midpoint) is advanced by its exact
+    flow ``E(tau) = exp(L tau)`` (:func:`oscillator_propagator`) and classical RK4
+    integrates only the rest, ``N = f - L x`` (the modal forcing, the frequency's change
+    since the slot's middle, and every other state):
 
     ``k1 = N(t, x)``, ``X2 = E(h/2) (x + h/2 k1)``, ``k2 = N(t + h/2, X2)``,
     ``X3 = E(h/2) x + h/2 k2``, ``k3 = N(t + h/2, X3)``, ``X4 = E(h) x + h E(h/2) k3``,

@@ -81,6 +81,13 @@ class Vehicle:
     filters: Mapping[str, BendingFilter] = field(repr=False)
     declared_filters: tuple[str, ...] = ()
 
+    def __reduce__(self):
+        # the filters' read-only view cannot be pickled: a campaign hands its prepared
+        # vehicle to its worker processes (docs/decisions.md #67), so send a dict
+        return (_vehicle_from_fields, (self.file, self.source, self.key, self.modes,
+                                       self.params, dict(self.filters),
+                                       self.declared_filters))
+
     @property
     def name(self) -> str:
         """The vehicle's name (``[vehicle] name``)."""
@@ -266,6 +273,14 @@ def _declared_filter(entry: FilterEntry) -> BendingFilter:
         f = BendingFilter(entry.name, tuple(entry.num), tuple(entry.den), entry.prewarp_rad_s,
                           bool(entry.prewarp_each_section))
     return BendingFilter(entry.name, f.num, f.den, f.prewarp_rad_s, f.prewarp_each_section)
+
+
+def _vehicle_from_fields(file: VehicleFile, source: str, key: str, modes: ModeSet | None,
+                         params: VehicleParams, filters: dict[str, BendingFilter],
+                         declared_filters: tuple[str, ...]) -> Vehicle:
+    """A :class:`Vehicle` from its fields (unpickling)."""
+    return Vehicle(file=file, source=source, key=key, modes=modes, params=params,
+                   filters=MappingProxyType(dict(filters)), declared_filters=declared_filters)
 
 
 def builtin_filters(bending_rad_s: np.ndarray) -> dict[str, BendingFilter]:
