@@ -235,7 +235,7 @@ def execute(
 class WorkerPool:
     """Local worker processes kept up across several :func:`execute` calls (a context
     manager): a campaign and then its step check pay the workers' start (imports, numba's
-    cache, the nominal flight: about 3 s each) once.
+    cache, the nominal flight: about 1.5 s each, #67) once.
 
     Parameters
     ----------
