@@ -301,3 +301,28 @@ def test_a_runaway_out_of_a_limit_cycle_names_it(falcon9):
     assert o.status == "diverged" and o.onset_s == pytest.approx(50.0)
     assert o.cause.startswith(STATUS_CAUSES[STATUS_MODAL_RUNAWAY])
     assert "rate limit from 20.00 s" in o.cause
+
+
+def test_the_verdict_reads_the_fuel_schedule_on_the_burn_clock():
+    # an engine out slows the propellant flow (the burn clock): the modal frequencies the
+    # verdict's envelope uses follow the fuel fraction the dynamics flew, not the plain
+    # schedule (which would be 0.1 of the tank early at the end of the flight)
+    from flexlv.analysis.simulate import SimulationOptions, disturbed_records
+    from flexlv.core.dynamics import vehicle_fuel
+    from flexlv.core.outputs import fuel_fractions
+    from flexlv.model.engines import EngineFailure
+
+    v = prepare_vehicle("falcon9")
+    fcp = v.flight_computer("elliptic")
+    p, _ = disturbed_records(v.file, v.params, fcp,
+                             SimulationOptions(engine_out=(EngineFailure(1, 0.0),)))
+    assert p.burn_clock_on
+    times = np.linspace(0.0, 165.0, 34)
+    got = fuel_fractions(times, p)
+    np.testing.assert_array_equal(got, [vehicle_fuel(t, p)[0] for t in times])
+    plain = fuel_fractions(times, v.params)
+    # 8 of 9 engines from lift-off: at 165 s the clock reads 8/9 of it, plus what the
+    # failed engine burns while its thrust decays (a transient of a fraction of a second:
+    # below 3e-4 of the tank over the 165-s schedule)
+    assert got[-1] - plain[-1] == pytest.approx((1.0 - 8.0 / 9.0) * (p.fuel_start - p.fuel_end),
+                                                abs=3e-4)

@@ -808,7 +808,15 @@ def run_member(spec: dict, index: int) -> dict:
 
 def warm_up(vehicle_key: str = "falcon9", bending_filter: str = "elliptic") -> None:
     """Compile (or load from numba's cache) the flight loop in this process: one 0.05-s
-    run of ``vehicle_key`` (default the bundled Falcon 9) flying ``bending_filter``."""
+    run of ``vehicle_key`` flying ``bending_filter``.
+
+    Parameters
+    ----------
+    vehicle_key : str, optional
+        Bundled vehicle name or vehicle file path (default the bundled Falcon 9).
+    bending_filter : str, optional
+        Filter name (default ``"elliptic"``).
+    """
     spec = CampaignSpec(vehicle=vehicle_key, bending_filter=bending_filter, runs=1,
                         t_final_s=0.05).to_dict()
     run_member(spec, 0)

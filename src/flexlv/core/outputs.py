@@ -133,6 +133,17 @@ def flight_outputs(times: np.ndarray, states: np.ndarray, p: VehicleParams,
 
 
 @njit(cache=True)
+def fuel_fractions(times: np.ndarray, p: VehicleParams) -> np.ndarray:
+    """Fuel fraction [-] at each of ``times`` [s], as the dynamics see it
+    (:func:`flexlv.core.dynamics.vehicle_fuel`: the fuel schedule on the burn clock, which
+    runs slower with an engine out or cut off)."""
+    out = np.empty(times.shape[0])
+    for k in range(times.shape[0]):
+        out[k], _, _ = vehicle_fuel(times[k], p)
+    return out
+
+
+@njit(cache=True)
 def limit_flags(states: np.ndarray, ix_rate: int, ix_angle: int, n_ax: int,
                 rate_threshold: float, angle_threshold: float
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

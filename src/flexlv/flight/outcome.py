@@ -48,7 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from flexlv.core.engine import STATUS_CAUSES, STATUS_NONFINITE, STATUS_OK
-from flexlv.core.outputs import limit_flags
+from flexlv.core.outputs import fuel_fractions, limit_flags
 from flexlv.core.params import IX_GIMBAL, IX_OMEGA, VehicleParams
 from flexlv.units import R2D
 
@@ -189,13 +189,6 @@ class Outcome(NamedTuple):
 # ------------------------------------------------------------------------------------------
 # measurements
 # ------------------------------------------------------------------------------------------
-
-
-def _fuel_fraction(times: np.ndarray, p: VehicleParams) -> np.ndarray:
-    """Fuel fraction [-] at each time, as :func:`flexlv.core.dynamics.fuel_fraction`."""
-    f = p.fuel_start + (p.fuel_end - p.fuel_start) * times / p.burn_time
-    f = np.where(times >= p.burn_time, p.fuel_end, f)
-    return np.where(times < 0.0, p.fuel_start, f)
 
 
 def _on_fuel(table: np.ndarray, nodes: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -371,7 +364,7 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
         w = tf >= tf[-1] - length - 1e-9
         tw, xw = tf[w], xf[w]
         if nf > 0:
-            fuel = _fuel_fraction(tf, p)
+            fuel = fuel_fractions(np.ascontiguousarray(tf), p)  # on the burn clock, as flown
             xi = xf[:, ix_xi : ix_xi + nf]
             k = int(np.argmax(np.max(np.abs(xi[w]), axis=0)))
             amp = float(np.max(np.abs(xi[w, k])))
