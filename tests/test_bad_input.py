@@ -419,3 +419,22 @@ def test_a_campaign_of_a_missing_vehicle_or_filter_is_refused_before_flying(
     with pytest.raises(VehicleFileError, match=needle):
         run_campaign(spec, tmp_path / "campaign.sqlite", check_step=False)
     assert not (tmp_path / "campaign.sqlite").exists()
+
+
+@pytest.mark.parametrize("command, extra, named", [
+    ("montecarlo", ["--runs", "1000"], "--runs"),
+    ("montecarlo", ["--filter", "notch", "--seed", "3"], "--filter, --seed"),
+    ("screen", ["--spread", "0.2"], "--spread"),
+])
+def test_options_a_campaign_file_sets_are_refused_not_ignored(tmp_path: Path, command: str,
+                                                               extra: list[str],
+                                                               named: str) -> None:
+    # with --campaign the file sets vehicle, filter, runs, spread and seed: an option given
+    # beside it used to be ignored silently (a campaign of the file's 2 runs for --runs
+    # 1000); it is refused, named, before any run flies
+    f = tmp_path / "c.toml"
+    f.write_text('[campaign]\nruns = 2\n[[dispersion]]\nname = "thrust"\nhalf_width = 0.01\n')
+    code, _, err = run_in_process(command, "--campaign", str(f), *extra, "--out",
+                                  str(tmp_path / "o"))
+    _clear(code, err, named, "c.toml")
+    assert not (tmp_path / "o").exists()

@@ -653,6 +653,22 @@ def _print_loops(names: list[str], results: dict, flown: dict, out: Path) -> Non
     console.print(f"-> {out}", highlight=False, markup=False)
 
 
+def _refuse_options_a_campaign_sets(ctx: typer.Context, campaign: Path | None,
+                                    options: dict[str, str]) -> None:
+    """With ``--campaign``, the file sets ``options`` (parameter name -> option): one given
+    on the command line would be ignored, so it is refused instead (exit 2, named)."""
+    if campaign is None:
+        return
+    # by the source's name: typer may carry its own copy of click's ParameterSource
+    given = [flag for name, flag in options.items()
+             if getattr(ctx.get_parameter_source(name), "name", "") in ("COMMANDLINE",
+                                                                       "ENVIRONMENT")]
+    if given:
+        _fail(f"--campaign {campaign} sets {', '.join(options.values())} itself: "
+              f"{', '.join(given)} would be ignored; drop {'it' if len(given) == 1 else 'them'}"
+              " or edit the campaign file")
+
+
 def _campaign_spec(vehicle: str, bending_filter: str, runs: int, spread: float | None,
                    seed: int, campaign: Path | None):
     """The campaign of the montecarlo options (a TOML file, or the paper's modal spread)."""
@@ -679,6 +695,7 @@ def _campaign_spec(vehicle: str, bending_filter: str, runs: int, spread: float |
 
 @app.command()
 def montecarlo(
+    ctx: typer.Context,
     out: OutOpt,
     overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
@@ -706,7 +723,8 @@ def montecarlo(
         "--resume", help="Continue the interrupted campaign in --out (same options).")] = False,
     campaign: Annotated[Path | None, typer.Option(
         "--campaign", help="Campaign TOML (\\[campaign] and \\[\\[dispersion]] tables) instead of "
-        "--filter/--runs/--spread/--seed.")] = None,
+        "--vehicle/--filter/--runs/--spread/--seed (given with it, those are refused).")
+    ] = None,
     envelope_runs: Annotated[int, typer.Option(
         "--envelope-runs", min=0, help="Stable runs re-flown for the error-envelope plot.")
     ] = 50,
@@ -741,6 +759,9 @@ def montecarlo(
     )
     from flexlv.plots.flight import save_figure
 
+    _refuse_options_a_campaign_sets(ctx, campaign, {
+        "vehicle": "--vehicle", "bending_filter": "--filter", "runs": "--runs",
+        "spread": "--spread", "seed": "--seed"})
     spec = _campaign_spec(vehicle, bending_filter, runs, spread, seed, campaign)
     store = out / "campaign.sqlite"
     if resume and overwrite:

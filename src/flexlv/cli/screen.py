@@ -12,6 +12,7 @@ __all__ = ["screen"]
 
 
 def screen(
+    ctx: typer.Context,
     out: Annotated[Path, typer.Option("--out", "-o", help="Output folder (created if missing).")],
     overwrite: Annotated[bool, typer.Option(
         "--overwrite", help="Replace the results of an earlier job in --out.")] = False,
@@ -29,8 +30,9 @@ def screen(
     ] = None,
     seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the cases.")] = 0,
     campaign: Annotated[Path | None, typer.Option(
-        "--campaign", help="Campaign TOML instead of --filter/--spread/--seed (its runs "
-        "are overridden by --cases); only the dispersions the linear models carry.")
+        "--campaign", help="Campaign TOML instead of --vehicle/--filter/--spread/--seed "
+        "(given with it, those are refused; its runs are overridden by --cases); only the "
+        "dispersions the linear models carry.")
     ] = None,
     confidence: Annotated[float, typer.Option(
         "--confidence", min=0.5, max=0.999999,
@@ -67,6 +69,7 @@ def screen(
         _filter,
         _out_dir,
         _prepare,
+        _refuse_options_a_campaign_sets,
         _worker_count,
         _writing,
         console,
@@ -75,6 +78,9 @@ def screen(
     from flexlv.report.jsonfile import json_text
 
     start = time.perf_counter()
+    _refuse_options_a_campaign_sets(ctx, campaign, {
+        "vehicle": "--vehicle", "bending_filter": "--filter", "spread": "--spread",
+        "seed": "--seed"})
     if campaign is None:
         v = _prepare(vehicle)
         _filter(v, bending_filter)
