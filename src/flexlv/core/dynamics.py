@@ -519,10 +519,14 @@ def _table_value(table: np.ndarray, i: int, w: float, k: int) -> float:
 
 @njit(cache=True, inline="always")
 def derivative_scratch(p: VehicleParams) -> np.ndarray:
-    """Scratch array that :func:`derivatives_into` needs for the record ``p``: the slosh
-    mass matrix, right-hand side and solution (:func:`slosh_coupled_accelerations`),
-    shape ``(n + 3, max(n, 9))`` with ``n = 6 + 2 n_s`` ((1, 1) without slosh). Compiled:
+    """Scratch array that :func:`derivatives_into` needs for the record ``p``, compiled:
     every caller, Python or compiled, sizes it here.
+
+    With slosh (``n = 6 + 2 n_s``): rows ``0 .. n-1`` the mass matrix, row ``n`` the
+    right-hand side and solution, rows ``n+1 .. n+3`` the fluid inertia
+    (:func:`slosh_coupled_accelerations`); always, the last two rows the cosines and
+    sines of the gimbal angles (:func:`gimbal_cos_sin_into`). Shape ``(n + 6, max(n, 9,
+    2 n_eng))``, or ``(2, 2 n_eng)`` without slosh.
 
     Parameters
     ----------
@@ -533,7 +537,7 @@ def derivative_scratch(p: VehicleParams) -> np.ndarray:
     if p.n_slosh == 0:
         return np.zeros((2, max(n_ax, 1)))
     nn = 6 + 2 * p.n_slosh
-    return np.zeros((nn + 5, max(nn, 9, n_ax)))
+    return np.zeros((nn + 6, max(nn, 9, n_ax)))
 
 
 @njit(cache=True, inline="always")
