@@ -110,3 +110,47 @@ def test_requirements_file_fields_are_checked(tmp_path: Path) -> None:
     code, _, err = run_in_process("design", "--requirements", str(bad), "--out",
                                   str(tmp_path / "d"))
     assert code == 2 and "phase_margin_deg" in err and str(bad) in err
+
+
+def _closed_loop_stable(model, controller, elements) -> bool:
+    """python-control's discrete closed loop ``L / (1 + L)``: every pole inside the unit
+    circle (a pole within 1e-9 of it is the neutral drift the requirements accept)."""
+    import control
+
+    L = open_loop(model, controller, elements)
+    poles = control.poles(control.feedback(L, 1))
+    return bool(np.all(np.abs(poles) < 1.0 + 1e-9))
+
+
+def test_stable_dispersion_is_the_edge_python_control_finds() -> None:
+    """The largest modal dispersion whose every corner the loop keeps stable, against
+    python-control's closed loops of the same corners: every corner stable at the level
+    found, one unstable a resolution above it (the paper's elliptic on Falcon 9 at three
+    times; the corners of the robustness search, 16 for two mode numbers)."""
+    from flexlv.control.batched_loops import (
+        corner_scales,
+        corner_signs,
+        disperse_channel,
+        mode_numbers_from_planes,
+    )
+
+    v = flexlv.prepare_vehicle("falcon9")
+    lin = flexlv.linearize_trajectory(v, np.array([1.0, 71.0, 121.0]))
+    req = Requirements(qbar_fraction=0.0, channels=("pitch",))
+    loops = LoopSet(v, lin, req)
+    bf = v.filter("elliptic")
+    resolution = 0.01
+    level = loops.stable_dispersion(bf, resolution=resolution)
+    assert 0.2 < level < 0.6  # the paper's elliptic: about +-35 % nonlinearly
+    el = flight_loop_elements(v.file)
+    numbers = mode_numbers_from_planes(lin.planes)
+    signs = corner_signs(max(numbers))
+
+    def all_stable(x: float) -> bool:
+        f, s = corner_scales(signs, x, numbers)
+        return all(_closed_loop_stable(disperse_channel(m, f[c], s[c]),
+                                       vehicle_pitch_controller(v.file, bf, float(m.t)), el)
+                   for m in lin.pitch for c in range(f.shape[0]))
+
+    assert all_stable(level)
+    assert not all_stable(level + resolution)

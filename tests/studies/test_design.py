@@ -5,6 +5,7 @@ paper's elliptic does not, the design flies, it is deterministic for a seed, and
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from pathlib import Path
 
@@ -33,8 +34,8 @@ def test_falcon9_design_meets_what_the_papers_elliptic_does_not(falcon9, tmp_pat
     assert all(f["status"] == "ok" for k, f in res.verification.items() if k != "disagreement")
     assert res.verification["disagreement"] is False
     # the snippet's [[filters]] entry, pasted into the vehicle file, is the filter judged
-    entry = res.vehicle_file_snippet(v).split("\n\n[control.pitch_yaw]")[0]
-    assert tomllib.loads(res.vehicle_file_snippet(v))["filters"][0]["name"] == (
+    entry = res.filter_entry()
+    assert tomllib.loads(res.vehicle_file_snippet())["filters"][0]["name"] == (
         "designed_elliptic")
     vehicle = tmp_path / "falcon9_designed.toml"
     vehicle.write_text(resolve_vehicle_path("falcon9").read_text() + "\n" + entry + "\n")
@@ -97,3 +98,67 @@ def test_the_search_recovers_the_textbook_lead_compensator() -> None:
     # the crossover at sqrt(z p): |L| = 1 there, i.e. k sqrt(a) / w^2 = 1 with w^2 = a z^2
     assert k == pytest.approx(math.sqrt(x[2]) * z * z, rel=0.1)
     assert n > 0
+
+
+def test_a_scheduled_design_flies_the_gains_it_judged(falcon9) -> None:
+    """Gain factors at chosen knots: the schedule judged at every time is the one the
+    flight computer interpolates from the written vehicle file (nodes: the vehicle's own
+    schedule times and the knots; at a knot the gain is the vehicle's times the factor)."""
+    from flexlv.control.loops import pitch_gain_table
+    from flexlv.control.requirements import LoopSet
+    from flexlv.studies.design import DesignResult, designed_flight_computer
+
+    v, lin = falcon9
+    prob = design_problem(v, "butterworth", knots_s=(0.0, 60.0, 120.0))
+    assert prob.names[1:] == ("attitude_gain_factor_at_0s", "attitude_gain_factor_at_60s",
+                              "attitude_gain_factor_at_120s", "rate_gain_factor_at_0s",
+                              "rate_gain_factor_at_60s", "rate_gain_factor_at_120s")
+    x = np.array([20.0, 0.6, 1.0, 1.8, 1.5, 1.0, 0.7])
+    sched = prob.schedule_of(x)
+    base = pitch_gain_table(v.file, "none", np.array([60.0]))[0]
+    k = sched.times_s.index(60.0)
+    assert sched.k_att[k] == pytest.approx(base[0] * 1.0)
+    assert sched.k_rate[k] == pytest.approx(base[2] * 1.0)
+    loops = LoopSet(v, lin)
+    judged = loops.scheduled_gains(sched.times_s, sched.node_gains())
+    # the file the design writes, read back: the same gains at every judged time
+    res = DesignResult(vehicle=v.name, structure="butterworth", objective="slack",
+                       requirements=loops.req, variables={"cutoff_rad_s": 20.0},
+                       bending_filter=dataclasses.replace(prob.filter_of(x),
+                                                          name="designed_butterworth"),
+                       gain_schedule=sched, baseline_filter="elliptic", before=None,
+                       after=None, stable_dispersion_before=0.0,
+                       stable_dispersion_after=0.0, tradeoff=(), along_before={},
+                       along_after={}, shapes=None, evaluations=0, wall_time_s=0.0, seed=0)
+    text = res.vehicle_file_text(resolve_vehicle_path("falcon9").read_text())
+    vf = tomllib.loads(text)
+    assert vf["control"]["pitch_yaw"]["schedule_time_s"] == list(sched.times_s)
+    written = flexlv.prepare_vehicle(_write(text))
+    np.testing.assert_allclose(pitch_gain_table(written.file, "none", loops.times), judged,
+                               rtol=1e-7)
+    # and the flight computer flies them (pitch and yaw columns; roll untouched)
+    fcp = designed_flight_computer(v, res.bending_filter, sched)
+    for col, key in ((1, 0), (2, 0)):
+        flown = np.interp(loops.times, fcp.gain_times, fcp.k_att[:, col])
+        np.testing.assert_allclose(flown, judged[:, key], rtol=1e-12)
+    own = v.flight_computer("none")
+    np.testing.assert_array_equal(np.interp(loops.times, fcp.gain_times, fcp.k_att[:, 0]),
+                                  np.interp(loops.times, own.gain_times, own.k_att[:, 0]))
+
+
+def _write(text: str) -> Path:
+    import tempfile
+
+    f = Path(tempfile.mkdtemp()) / "scheduled.toml"
+    f.write_text(text)
+    return f
+
+
+def test_the_pareto_front_keeps_the_non_dominated_points() -> None:
+    from flexlv.studies.design import pareto_front
+
+    pts = [(30.0, 0.40), (35.0, 0.30), (32.0, 0.20), (25.0, 0.45), (35.0, 0.25),
+           (20.0, 0.44)]
+    front = pareto_front(pts)
+    assert [(p.phase_margin_deg, p.dispersion) for p in front] == [
+        (35.0, 0.30), (30.0, 0.40), (25.0, 0.45)]

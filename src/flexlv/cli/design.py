@@ -35,8 +35,16 @@ def design(
     baseline: Annotated[str, typer.Option(
         "--baseline", metavar="NAME", help="The vehicle's filter the design is compared with.")
     ] = "elliptic",
+    objective: Annotated[str, typer.Option(
+        "--objective", metavar="NAME", help="slack: the largest smallest requirement slack; "
+        "dispersion: the largest modal dispersion (frequency and shape, every corner) the "
+        "loop keeps stable with every nominal requirement met.")] = "slack",
     gains: Annotated[bool, typer.Option(
         "--gains/--no-gains", help="Design the attitude and rate gain factors too.")] = True,
+    schedule: Annotated[str | None, typer.Option(
+        "--schedule", metavar="T1,T2,...", help="Flight times [s] of a schedule of gain "
+        "factors, interpolated linearly (held beyond the ends); default: one constant "
+        "factor on each of the vehicle's attitude and rate gains.")] = None,
     seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the optimiser.")] = 0,
     maxiter: Annotated[int, typer.Option(
         "--maxiter", min=1, max=1000, help="Generations of the differential evolution.")
@@ -51,13 +59,29 @@ def design(
     """Design a bending filter (and gain factors) that meets margin requirements at every
     judged time of the flight; writes design.json (requirement tables before and after,
     the variables, the verification flights) and design.toml (a [[filters]] entry and the
-    scaled gains, ready to paste into the vehicle file)."""
+    designed gains, ready to paste into the vehicle file), design.html and its figures
+    (margins along the flight, Bode and Nichols with the requirement regions, the
+    trade-off of phase margin against modal dispersion)."""
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
     from flexlv.control.requirements import DEFAULT_REQUIREMENTS, load_requirements
-    from flexlv.studies.design import STRUCTURES, design_filter
+    from flexlv.report.design import design_html, write_design_figures
+    from flexlv.studies.design import OBJECTIVES, STRUCTURES, design_filter
 
     if structure not in STRUCTURES:
         fail(f"--structure {structure}: choose one of {', '.join(STRUCTURES)}")
+    if objective not in OBJECTIVES:
+        fail(f"--objective {objective}: choose one of {', '.join(OBJECTIVES)}")
+    knots: tuple[float, ...] = ()
+    if schedule is not None:
+        try:
+            knots = tuple(float(x) for x in schedule.split(",") if x.strip())
+        except ValueError:
+            fail(f"--schedule {schedule}: give flight times in s, e.g. 0,60,120")
+        if not knots or any(b <= a for a, b in zip(knots, knots[1:], strict=False)) or min(
+                knots) < 0.0:
+            fail(f"--schedule {schedule}: the times must be non-negative and increasing")
+        if not gains:
+            fail("--schedule needs the gains designed (drop --no-gains)")
     req = DEFAULT_REQUIREMENTS if requirements is None else load_requirements(requirements)
     v = prepare(vehicle)
     if v.modes is None:
@@ -68,14 +92,17 @@ def design(
     if write_vehicle is not None and write_vehicle.exists() and not overwrite:
         fail(f"--write-vehicle {write_vehicle}: exists; add --overwrite to replace it")
     out = out_dir(out, "design", overwrite)
-    res = design_filter(v, req, structure, baseline=baseline, design_gains=gains,
-                        seed=seed, maxiter=maxiter, fly_design=fly)
+    res = design_filter(v, req, structure, objective=objective, baseline=baseline,
+                        design_gains=gains, knots_s=knots, seed=seed, maxiter=maxiter,
+                        fly_design=fly)
     with writing(out):
         (out / "design.json").write_text(json_text(res.to_dict()))
-        (out / "design.toml").write_text(res.vehicle_file_snippet(v))
+        (out / "design.toml").write_text(res.vehicle_file_snippet())
+        figures = write_design_figures(res, out)
+        (out / "design.html").write_text(design_html(res, figures), encoding="utf-8")
         if write_vehicle is not None:
             try:
-                text = res.vehicle_file_text(v, Path(v.source).read_text(encoding="utf-8"))
+                text = res.vehicle_file_text(Path(v.source).read_text(encoding="utf-8"))
             except ValueError as exc:
                 fail(f"--write-vehicle {write_vehicle}: {exc}")
             write_vehicle.write_text(text, encoding="utf-8")
@@ -83,9 +110,14 @@ def design(
     before = "meets" if res.before.passed else "does not meet"
     console.print(f"{res.bending_filter.name} {verdict} the requirements (smallest slack "
                   f"{100 * res.after.min_slack:+.0f} %; {baseline} {before} them, "
-                  f"{100 * res.before.min_slack:+.0f} %), gains x{res.gain_scale[0]:.3g} / "
-                  f"x{res.gain_scale[1]:.3g}; {res.evaluations} evaluations in "
-                  f"{res.wall_time_s:.0f} s  -> {out}", highlight=False, markup=False)
+                  f"{100 * res.before.min_slack:+.0f} %); stable to +-"
+                  f"{100 * max(res.stable_dispersion_after, 0):.0f} % of modal frequency and "
+                  f"shape ({baseline}: +-{100 * max(res.stable_dispersion_before, 0):.0f} %); "
+                  f"{res.evaluations} evaluations in {res.wall_time_s:.0f} s  -> {out}",
+                  highlight=False, markup=False)
+    factors = ", ".join(f"{k}: {x:.3g}" for k, x in res.variables.items() if "gain" in k)
+    if factors:
+        console.print(f"  gain factors {factors}", highlight=False, markup=False)
     for row in res.after.rows:
         console.print(f"  {row.name}: {row.worst:.2f} ({row.sense} {row.required:g}) "
                       f"{'ok' if row.passed else 'FAILS'} at {row.t_s:g} s {row.channel}"

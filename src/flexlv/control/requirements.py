@@ -8,8 +8,10 @@ a disk margin, and for every bending mode gain stabilisation (the loop's peak ne
 mode at most ``-bending_attenuation_db``) or, for the modes named phase-stabilised, a
 phase margin at the mode's own crossover. The judged times are the lift-off and every
 linearisation time where the dynamic pressure is at least ``qbar_fraction`` of its
-maximum; with ``modal_dispersion`` the requirements must hold at every corner of the
-modal frequency and shape box as well (the corners of the robustness search).
+maximum; with ``modal_dispersion`` the requirements (or, with ``dispersed_loops =
+"stability"``, the closed loop's stability only) must hold at every corner of the modal
+frequency and shape box as well (the corners of the robustness search).
+:meth:`LoopSet.stable_dispersion` finds the largest such box a filter keeps stable.
 
 :func:`requirement_table` evaluates them fast, on the loop's frequency response
 ``L(e^{j w T})`` over a dense grid (the plant's response under the hold computed once per
@@ -85,6 +87,7 @@ class Requirements(BaseModel):
     qbar_fraction: float = Field(0.1, ge=0.0, le=1.0)
     include_liftoff: bool = True
     modal_dispersion: float = Field(0.0, ge=0.0, lt=0.9)
+    dispersed_loops: Literal["requirements", "stability"] = "requirements"
     channels: tuple[Literal["pitch", "yaw"], ...] = ("pitch", "yaw")
 
 
@@ -484,7 +487,11 @@ class LoopSet:
             self.shape_scale = np.vstack([np.ones((1, s.shape[1])), s])
         else:
             self.omega_scale = self.shape_scale = None
-        n_corners = 1 if self.omega_scale is None else self.omega_scale.shape[0]
+        self.mode_numbers = numbers
+        # corner plants only where the corners are judged by the requirements: with
+        # "stability" the eigenvalues need the models, not their responses
+        n_corners = (1 if self.omega_scale is None or req.dispersed_loops == "stability"
+                     else self.omega_scale.shape[0])
         #: (channel, time index, corner, PlantResponse); corner 0 the nominal models
         self.plants: list[tuple[str, int, int, PlantResponse]] = []
         self.models: dict[str, list] = {}
@@ -508,6 +515,21 @@ class LoopSet:
         """
         return self.base_gains * np.array([gain_scale[0], 1.0, gain_scale[1]])
 
+    def scheduled_gains(self, node_times_s, node_gains) -> np.ndarray:
+        """``(k_att, k_int, k_rate)`` at each judged time of a schedule given on nodes,
+        interpolated as the flight computer does (linear in time, held beyond the ends).
+
+        Parameters
+        ----------
+        node_times_s : array_like (n,)
+            Schedule times [s], increasing.
+        node_gains : array_like (n, 3)
+            ``k_att`` [rad/rad], ``k_int`` [1/s], ``k_rate`` [rad/(rad/s)] on them.
+        """
+        t = np.asarray(node_times_s, float)
+        g = np.asarray(node_gains, float).reshape(t.size, 3)
+        return np.column_stack([np.interp(self.times, t, g[:, k]) for k in range(3)])
+
     def subset(self, positions) -> LoopSet:
         """The same plants on some of the judged times only (``positions`` into
         :attr:`times`): the design search's cheaper copy, nothing recomputed.
@@ -526,8 +548,144 @@ class LoopSet:
         out.plants = [(ch, where[j], c, pr) for ch, j, c, pr in self.plants if j in where]
         return out
 
+    def _gains(self, gain_scale, gains) -> np.ndarray:
+        return self.gains(gain_scale) if gains is None else np.asarray(gains, float)
+
+    def unstable_times(self, bending_filter: BendingFilter,
+                       gain_scale: tuple[float, float] = (1.0, 1.0), *, gains=None,
+                       omega_scale=None, shape_scale=None) -> set[float]:
+        """The judged times at which a closed loop (any channel, any corner) is unstable
+        (:func:`flexlv.control.stability.classify_roots`; a neutral root is not).
+
+        Parameters
+        ----------
+        bending_filter : BendingFilter
+            The filter.
+        gain_scale : tuple of float, optional
+            Factors on the vehicle's attitude and rate gains [-].
+        gains : ndarray (n_times, 3), optional
+            The gains at each judged time instead (:meth:`scheduled_gains`).
+        omega_scale, shape_scale : ndarray (n_corners, n_modes), optional
+            Corners to judge (default: the requirements' own, nominal first).
+        """
+        g = self._gains(gain_scale, gains)
+        if omega_scale is None:
+            omega_scale, shape_scale = self.omega_scale, self.shape_scale
+        bad: set[float] = set()
+        for models in self.models.values():
+            st = stack_loops(models, self.elements, g, bending_filter)
+            z = eigenvalues_of_stack(st, omega_scale, shape_scale)
+            for c in range(z.shape[0]):
+                for j in range(z.shape[1]):
+                    if not classify_roots(z[c, j], self.dt).stable:
+                        bad.add(float(self.times[j]))
+        return bad
+
+    def stable_dispersion(self, bending_filter: BendingFilter,
+                          gain_scale: tuple[float, float] = (1.0, 1.0), *, gains=None,
+                          upper: float = 0.8, resolution: float = 0.01) -> float:
+        """The largest modal dispersion ``X`` (a fraction) for which the closed loop is
+        stable at every judged time, channel and corner of the frequency and shape box
+        ``1 +- X`` (the robustness search's corners), by bisection on ``[0, upper]``.
+
+        Stability need not be monotone in ``X`` (a mode can pass over a notch and out of
+        it); the bisection returns a level at which every corner is stable and one within
+        ``resolution`` above it at which one is not (or ``upper``), the linear analogue of
+        the robustness threshold's bisection. Returns -1 when the nominal loop is unstable.
+
+        Parameters
+        ----------
+        bending_filter : BendingFilter
+            The filter.
+        gain_scale : tuple of float, optional
+            Factors on the vehicle's attitude and rate gains [-].
+        gains : ndarray (n_times, 3), optional
+            The gains at each judged time instead (:meth:`scheduled_gains`).
+        upper : float, optional
+            The largest level tried (default 0.8).
+        resolution : float, optional
+            Bisection width [-] (default 0.01).
+        """
+        g = self._gains(gain_scale, gains)
+        if not self.mode_numbers:
+            return upper
+        one = np.ones((1, len(self.mode_numbers)))
+        if self.unstable_times(bending_filter, gains=g, omega_scale=one, shape_scale=one):
+            return -1.0
+        signs = corner_signs(max(self.mode_numbers))
+
+        def stable(level: float) -> bool:
+            f, s = corner_scales(signs, level, self.mode_numbers)
+            return not self.unstable_times(bending_filter, gains=g, omega_scale=f,
+                                           shape_scale=s)
+
+        if stable(upper):
+            return upper
+        lo, hi = 0.0, upper
+        while hi - lo > resolution:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+        return lo
+
+    def loop_figures(self, bending_filter: BendingFilter,
+                     gain_scale: tuple[float, float] = (1.0, 1.0), *, gains=None
+                     ) -> list[tuple[float, str, int, LoopFigures]]:
+        """The margins of every judged loop: ``(t_s, channel, corner, LoopFigures)``,
+        corner -1 the nominal models (the figures behind :meth:`table`, and the margins
+        along the flight that ``flexlv design`` plots).
+
+        Parameters
+        ----------
+        bending_filter : BendingFilter
+            The filter.
+        gain_scale : tuple of float, optional
+            Factors on the vehicle's attitude and rate gains [-].
+        gains : ndarray (n_times, 3), optional
+            The gains at each judged time instead (:meth:`scheduled_gains`).
+        """
+        g = self._gains(gain_scale, gains)
+        out = []
+        for ch, j, c, pr in self.plants:
+            k_att, k_int, k_rate = g[j]
+            L = loop_response(pr, bending_filter, k_att, k_int, k_rate, self.dt)
+            out.append((float(self.times[j]), ch, c - 1,
+                        loop_figures(pr.omega_rad_s, L, pr.bending_rad_s)))
+        return out
+
+    def response(self, bending_filter: BendingFilter, position: int, channel: str = "pitch",
+                 gain_scale: tuple[float, float] = (1.0, 1.0), *, gains=None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The nominal loop response at one judged time (what the Bode and Nichols figures
+        draw).
+
+        Parameters
+        ----------
+        bending_filter : BendingFilter
+            The filter.
+        position : int
+            Position of the judged time in :attr:`times`.
+        channel : str, optional
+            ``"pitch"`` (default) or ``"yaw"``.
+        gain_scale : tuple of float, optional
+            Factors on the vehicle's attitude and rate gains [-].
+        gains : ndarray (n_times, 3), optional
+            The gains at each judged time instead (:meth:`scheduled_gains`).
+
+        Returns
+        -------
+        omega_rad_s, L, bending_rad_s : ndarray
+            Frequencies [rad/s], ``L(e^{j w dt})``, the channel's bending frequencies then.
+        """
+        g = self._gains(gain_scale, gains)
+        pr = next(pr for ch, j, c, pr in self.plants
+                  if ch == channel and j == position and c == 0)
+        k_att, k_int, k_rate = g[position]
+        return (pr.omega_rad_s, loop_response(pr, bending_filter, k_att, k_int, k_rate,
+                                              self.dt), pr.bending_rad_s)
+
     def table(self, bending_filter: BendingFilter,
-              gain_scale: tuple[float, float] = (1.0, 1.0)) -> RequirementTable:
+              gain_scale: tuple[float, float] = (1.0, 1.0), *, gains=None
+              ) -> RequirementTable:
         """The requirement table of a filter and gains on these plants.
 
         Parameters
@@ -536,18 +694,13 @@ class LoopSet:
             The filter, run as its Tustin sections at the flight-computer rate.
         gain_scale : tuple of float, optional
             Factors on the vehicle's attitude and rate gains [-].
+        gains : ndarray (n_times, 3), optional
+            The gains at each judged time instead (:meth:`scheduled_gains`).
         """
         req = self.req
-        gains = self.gains(gain_scale)
+        g = self._gains(gain_scale, gains)
         # stability: the batched closed-loop eigenvalues, every channel, time and corner
-        unstable: set[float] = set()
-        for models in self.models.values():
-            st = stack_loops(models, self.elements, gains, bending_filter)
-            z = eigenvalues_of_stack(st, self.omega_scale, self.shape_scale)
-            for c in range(z.shape[0]):
-                for j in range(z.shape[1]):
-                    if not classify_roots(z[c, j], self.dt).stable:
-                        unstable.add(float(self.times[j]))
+        unstable = self.unstable_times(bending_filter, gains=g)
         worst: dict[str, tuple] = {}
 
         def keep(name: str, required: float, value: float, sense: str, where: tuple) -> None:
@@ -555,11 +708,8 @@ class LoopSet:
             if name not in worst or bad(value) < bad(worst[name][2]):
                 worst[name] = (required, sense, value, where)
 
-        for ch, j, c, pr in self.plants:
-            k_att, k_int, k_rate = gains[j]
-            L = loop_response(pr, bending_filter, k_att, k_int, k_rate, self.dt)
-            fig = loop_figures(pr.omega_rad_s, L, pr.bending_rad_s)
-            where = (float(self.times[j]), ch, c - 1)
+        for t, ch, corner, fig in self.loop_figures(bending_filter, gains=g):
+            where = (t, ch, corner)
             keep("rigid gain increase margin [dB]", req.gain_increase_db,
                  fig.gain_increase_db, ">=", where)
             keep("rigid gain reduction margin [dB]", req.gain_reduction_db,

@@ -5,10 +5,16 @@ frozen-time models, then verified by nonlinear flights (:func:`design_filter`).
 The problem (docs/theory.md "Design to requirements"): choose the continuous parameters
 ``p`` of a filter structure (a low-pass elliptic or Butterworth: its edge and shape; notch
 sections on the vehicle's modes: centre, width, depth) and the factors ``(s_att, s_rate)``
-on the vehicle's attitude and rate gain schedules, to maximise the smallest slack of the
-requirement table,
+on the vehicle's attitude and rate gain schedules (one pair, or a pair at each of the
+chosen schedule knots, interpolated in time as the flight computer interpolates its
+schedule: :class:`GainSchedule`), to maximise the smallest slack of the requirement table,
 
     maximise  min_i  slack_i(p) / |bound_i|     (slack_i < 0: requirement i is violated)
+
+or (``objective="dispersion"``) the largest modal dispersion ``X`` whose every corner the
+loop keeps stable, subject to every nominal requirement (``min_i slack_i >= 0``):
+
+    maximise  X(p)  subject to  min_i slack_i(p) >= 0
 
 over the judged times and channels (:class:`flexlv.control.requirements.LoopSet`): the
 discrete filter judged is the one flown (its Tustin sections at the flight-computer rate),
@@ -18,7 +24,10 @@ bounded, derivative-free global search, deterministic for a seed, suited to the 
 slacks (non-smooth where the worst requirement changes) over 2 to 8 variables, and
 already a dependency. It searches on a thinned set of judged times (every
 ``search_stride``-th, with lift-off and the last) and the result is judged again on all
-of them.
+of them. Every candidate whose nominal requirements other than the rigid phase margin
+hold is kept with its worst phase margin and its stable dispersion: their Pareto front is
+the trade-off curve (phase-margin requirement against the largest dispersion still
+allowed) that shows what the vehicle allows.
 
 Verification: the designed filter and gains flown nonlinearly, nominal (the vehicle's
 wind) and in moderate turbulence; a linear verdict that a flight contradicts is flagged.
@@ -27,13 +36,16 @@ wind) and in moderate turbulence; a linear verdict that a flight contradicts is 
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import time
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import differential_evolution
 
+from flexlv.control.loops import pitch_gain_table
 from flexlv.control.requirements import (
     DEFAULT_REQUIREMENTS,
     LoopSet,
@@ -42,23 +54,92 @@ from flexlv.control.requirements import (
 )
 from flexlv.flight.simulate import SimulationOptions, disturbed_records, fly
 from flexlv.linear.linearize import linearize_trajectory
+from flexlv.model.build import flight_computer_params
 from flexlv.model.filters import (
     BendingFilter,
     butterworth_lowpass,
     elliptic_lowpass,
+    flight_computer_sos,
     multi_notch,
 )
 from flexlv.model.prepared import Vehicle, as_vehicle
+from flexlv.model.schema import ChannelGains, VehicleFile
+from flexlv.units import DEG
 
 #: Filter structures :func:`design_filter` designs.
 STRUCTURES = ("elliptic", "butterworth", "notch")
 #: Bounds of the gain factors on the vehicle's attitude and rate gains [-].
 GAIN_SCALE_BOUNDS = (0.5, 2.0)
+#: What the search maximises: the smallest requirement slack, or the largest stable
+#: modal dispersion subject to the nominal requirements.
+OBJECTIVES = ("slack", "dispersion")
+#: The rigid phase-margin row: the trade-off curve's abscissa.
+PHASE_ROW = "rigid phase margin [deg]"
+
+
+@dataclass(frozen=True)
+class GainSchedule:
+    """The pitch/yaw law's gains on schedule nodes (SI), interpolated linearly in time and
+    held beyond the ends, as the flight computer does (``[control.pitch_yaw]``).
+
+    Attributes
+    ----------
+    times_s : tuple of float
+        Node times [s], increasing.
+    k_att : tuple of float
+        Attitude gain [rad of command per rad of error] at each node.
+    k_int : tuple of float
+        Integral-to-proportional ratio [1/s] at each node.
+    k_rate : tuple of float
+        Rate gain [rad of command per rad/s] at each node.
+    """
+
+    times_s: tuple
+    k_att: tuple
+    k_int: tuple
+    k_rate: tuple
+
+    def node_gains(self) -> np.ndarray:
+        """``(n, 3)``: ``k_att, k_int, k_rate`` at the nodes."""
+        return np.column_stack([self.k_att, self.k_int, self.k_rate])
+
+    def channel_gains(self) -> ChannelGains:
+        """The schedule as a vehicle file's ``[control.pitch_yaw]`` (deg per rad)."""
+        att = [k / DEG for k in self.k_att]
+        rate = [k / DEG for k in self.k_rate]
+        if len(self.times_s) == 1:
+            return ChannelGains(attitude_gain_deg_per_rad=att[0],
+                                integral_ratio_per_s=self.k_int[0],
+                                rate_gain_deg_per_rad_s=rate[0])
+        return ChannelGains(attitude_gain_deg_per_rad=att,
+                            integral_ratio_per_s=list(self.k_int),
+                            rate_gain_deg_per_rad_s=rate,
+                            schedule_time_s=list(self.times_s))
+
+    def vehicle_file(self, vf: VehicleFile) -> VehicleFile:
+        """``vf`` with its pitch/yaw gains replaced by this schedule.
+
+        Parameters
+        ----------
+        vf : VehicleFile
+            The validated vehicle file.
+        """
+        control = vf.control.model_copy(update={"pitch_yaw": self.channel_gains()})
+        return vf.model_copy(update={"control": control})
+
+    def to_dict(self) -> dict:
+        """JSON-able record in the vehicle file's units."""
+        g = self.channel_gains()
+        return {"schedule_time_s": list(self.times_s),
+                "attitude_gain_deg_per_rad": g.table("attitude_gain_deg_per_rad").tolist(),
+                "integral_ratio_per_s": g.table("integral_ratio_per_s").tolist(),
+                "rate_gain_deg_per_rad_s": g.table("rate_gain_deg_per_rad_s").tolist()}
 
 
 @dataclass(frozen=True)
 class DesignProblem:
-    """What is designed: the structure's variables, their bounds and the filter they make.
+    """What is designed: the structure's variables, their bounds and the filter and gain
+    schedule they make.
 
     Attributes
     ----------
@@ -72,6 +153,12 @@ class DesignProblem:
         The vehicle's distinct bending frequencies at its reference fuel [rad/s].
     design_gains : bool
         Whether the gain factors are variables.
+    knots_s : tuple of float
+        Times of the gain factors [s] (empty: one factor on each schedule, constant).
+    node_times_s : tuple of float
+        The designed schedule's nodes: the vehicle's own schedule times and the knots [s].
+    base_gains : tuple of tuple
+        The vehicle's ``(k_att, k_int, k_rate)`` at each node (SI).
     """
 
     structure: str
@@ -80,6 +167,15 @@ class DesignProblem:
     upper: tuple
     modes_rad_s: tuple
     design_gains: bool
+    knots_s: tuple = ()
+    node_times_s: tuple = (0.0,)
+    base_gains: tuple = ((1.0, 0.0, 1.0),)
+
+    @property
+    def n_filter(self) -> int:
+        """Number of filter variables."""
+        n_gain = (2 * max(len(self.knots_s), 1)) if self.design_gains else 0
+        return len(self.names) - n_gain
 
     def filter_of(self, x: np.ndarray) -> BendingFilter:
         """The filter of a variable vector.
@@ -98,23 +194,46 @@ class DesignProblem:
         return multi_notch(centres, [float(d) for d in x[2 * n:3 * n]],
                            [float(b) for b in x[n:2 * n]])
 
-    def gain_scale_of(self, x: np.ndarray) -> tuple[float, float]:
-        """``(s_att, s_rate)`` of a variable vector (1, 1 when gains are not designed).
+    def factors_of(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The attitude and rate gain factors (one each, or one per knot) of a vector.
 
         Parameters
         ----------
         x : ndarray
             Variables in the order of :attr:`names`.
         """
-        return (float(x[-2]), float(x[-1])) if self.design_gains else (1.0, 1.0)
+        if not self.design_gains:
+            return np.ones(1), np.ones(1)
+        g = np.asarray(x[self.n_filter:], float)
+        return g[:g.size // 2], g[g.size // 2:]
+
+    def schedule_of(self, x: np.ndarray) -> GainSchedule:
+        """The designed gain schedule of a vector: the vehicle's gains at each node times
+        the factors interpolated there (linear between knots, held beyond them).
+
+        Parameters
+        ----------
+        x : ndarray
+            Variables in the order of :attr:`names`.
+        """
+        att, rate = self.factors_of(x)
+        t = np.asarray(self.node_times_s, float)
+        if self.knots_s:
+            fa = np.interp(t, self.knots_s, att)
+            fr = np.interp(t, self.knots_s, rate)
+        else:
+            fa, fr = np.full(t.size, att[0]), np.full(t.size, rate[0])
+        g = np.asarray(self.base_gains, float)
+        return GainSchedule(tuple(t.tolist()), tuple((g[:, 0] * fa).tolist()),
+                            tuple(g[:, 1].tolist()), tuple((g[:, 2] * fr).tolist()))
 
 
-def design_problem(vehicle: Vehicle, structure: str, design_gains: bool = True
-                   ) -> DesignProblem:
+def design_problem(vehicle: Vehicle, structure: str, design_gains: bool = True,
+                   knots_s=()) -> DesignProblem:
     """The variables and bounds of a structure on a vehicle, scaled to its first bending
     frequency ``w1`` (reference fuel): a low-pass edge between 0.1 and 0.8 ``w1``; a
     notch per distinct mode, centre 0.8-1.2 times the mode, width 0.3-2.0, depth 10-45 dB;
-    gain factors 0.5-2.
+    gain factors 0.5-2 (one pair, or one pair per knot).
 
     Parameters
     ----------
@@ -124,10 +243,19 @@ def design_problem(vehicle: Vehicle, structure: str, design_gains: bool = True
         One of :data:`STRUCTURES`.
     design_gains : bool, optional
         Design the gain factors too (default True).
+    knots_s : sequence of float, optional
+        Flight times [s] of the gain factors (a schedule of factors, interpolated
+        linearly); empty (default): one constant factor on each gain.
     """
     if structure not in STRUCTURES:
         raise ValueError(f"structure must be one of {', '.join(STRUCTURES)}, got "
                          f"{structure!r}")
+    knots = tuple(float(k) for k in knots_s)
+    if any(b <= a for a, b in zip(knots, knots[1:], strict=False)) or any(
+            k < 0.0 for k in knots):
+        raise ValueError(f"schedule knots must be non-negative and increasing, got {knots}")
+    if knots and not design_gains:
+        raise ValueError("schedule knots need the gains designed")
     w = vehicle.bending_frequencies_rad_s()
     if w.size == 0:
         raise ValueError(f"{vehicle.name} is rigid: there is no bending filter to design")
@@ -146,10 +274,91 @@ def design_problem(vehicle: Vehicle, structure: str, design_gains: bool = True
         lo = [0.8] * n + [0.3] * n + [10.0] * n
         hi = [1.2] * n + [2.0] * n + [45.0] * n
     if design_gains:
-        names += ["attitude_gain_factor", "rate_gain_factor"]
-        lo += [GAIN_SCALE_BOUNDS[0]] * 2
-        hi += [GAIN_SCALE_BOUNDS[1]] * 2
-    return DesignProblem(structure, tuple(names), tuple(lo), tuple(hi), modes, design_gains)
+        if knots:
+            names += [f"attitude_gain_factor_at_{k:g}s" for k in knots]
+            names += [f"rate_gain_factor_at_{k:g}s" for k in knots]
+        else:
+            names += ["attitude_gain_factor", "rate_gain_factor"]
+        n_f = 2 * max(len(knots), 1)
+        lo += [GAIN_SCALE_BOUNDS[0]] * n_f
+        hi += [GAIN_SCALE_BOUNDS[1]] * n_f
+    own = vehicle.file.control.pitch_yaw.times()
+    nodes = np.unique(np.concatenate([own, np.asarray(knots, float)]))
+    base = pitch_gain_table(vehicle.file, "none", nodes)
+    return DesignProblem(structure, tuple(names), tuple(lo), tuple(hi), modes, design_gains,
+                         knots, tuple(nodes.tolist()), tuple(map(tuple, base.tolist())))
+
+
+class TradeoffPoint(NamedTuple):
+    """One point of the trade-off curve: a design that meets every nominal requirement but
+    the rigid phase margin has ``phase_margin_deg`` and stays stable up to
+    ``dispersion`` (modal frequency and shape, every corner)."""
+
+    phase_margin_deg: float
+    dispersion: float
+
+
+def margins_along(loops: LoopSet, bending_filter: BendingFilter, gains) -> dict:
+    """The nominal loop's rigid margins and bending peaks at every judged time, per
+    channel (the "margins along the flight" of ``design.json`` and its figure).
+
+    Parameters
+    ----------
+    loops : LoopSet
+        The judged plants.
+    bending_filter : BendingFilter
+        The filter.
+    gains : ndarray (n_times, 3)
+        The gains at each judged time.
+
+    Returns
+    -------
+    dict
+        ``channel -> {"t_s", "gain_increase_db", "gain_reduction_db", "phase_margin_deg",
+        "mode_peaks_db"}`` (lists; ``inf``: no such crossing at that time).
+    """
+    out: dict = {}
+    for t, ch, corner, fig in loops.loop_figures(bending_filter, gains=gains):
+        if corner != -1:
+            continue
+        d = out.setdefault(ch, {"t_s": [], "gain_increase_db": [], "gain_reduction_db": [],
+                                "phase_margin_deg": [], "mode_peaks_db": []})
+        d["t_s"].append(t)
+        d["gain_increase_db"].append(fig.gain_increase_db)
+        d["gain_reduction_db"].append(fig.gain_reduction_db)
+        d["phase_margin_deg"].append(fig.phase_margin_deg)
+        d["mode_peaks_db"].append(list(fig.mode_peaks_db))
+    return out
+
+
+class LoopShapes(NamedTuple):
+    """The nominal loop responses before and after the design at one judged time (the
+    Bode and Nichols figures)."""
+
+    t_s: float
+    channel: str
+    omega_rad_s: np.ndarray
+    before: np.ndarray
+    after: np.ndarray
+    bending_rad_s: np.ndarray
+
+
+def pareto_front(points) -> list[TradeoffPoint]:
+    """The non-dominated points (larger phase margin and larger dispersion are better),
+    by decreasing phase margin.
+
+    Parameters
+    ----------
+    points : iterable of (phase margin [deg], dispersion [-])
+        Candidates.
+    """
+    front: list[TradeoffPoint] = []
+    best = -math.inf
+    for pm, d in sorted(points, key=lambda p: (-p[0], -p[1])):
+        if d > best:
+            front.append(TradeoffPoint(float(pm), float(d)))
+            best = d
+    return front
 
 
 @dataclass(frozen=True)
@@ -160,17 +369,29 @@ class DesignResult:
     ----------
     vehicle : str
     structure : str
+    objective : str
+        One of :data:`OBJECTIVES`.
     requirements : Requirements
     variables : dict
         Name -> value of the design variables.
     bending_filter : BendingFilter
         The designed filter (named ``designed_<structure>``).
-    gain_scale : tuple of float
-        Factors on the attitude and rate gain schedules.
+    gain_schedule : GainSchedule
+        The designed pitch/yaw gains (what flies and what was judged).
     baseline_filter : str
         The filter the design is compared with.
     before, after : RequirementTable
-        The baseline's and the design's tables on every judged time.
+        The baseline's (the vehicle's own gains) and the design's tables on every judged
+        time.
+    stable_dispersion_before, stable_dispersion_after : float
+        The largest modal dispersion whose every corner the loop keeps stable at every
+        judged time (:meth:`LoopSet.stable_dispersion`; -1: the nominal loop unstable).
+    tradeoff : tuple of TradeoffPoint
+        The Pareto front of the evaluated candidates (:func:`pareto_front`).
+    along_before, along_after : dict
+        The margins along the flight (:func:`margins_along`).
+    shapes : LoopShapes
+        The loop responses at the time of the design's worst rigid phase margin.
     evaluations : int
         Objective evaluations of the search.
     wall_time_s : float
@@ -179,18 +400,25 @@ class DesignResult:
         The optimiser's seed.
     verification : dict
         The nonlinear flights (``nominal``, ``turbulence``: status, cause, max errors) and
-        ``disagreement`` (the linear table passes but a flight is not ok, or the reverse).
+        ``disagreement`` (the linear table passes but a flight is not ok).
     """
 
     vehicle: str
     structure: str
+    objective: str
     requirements: Requirements
     variables: dict
     bending_filter: BendingFilter = field(repr=False)
-    gain_scale: tuple
+    gain_schedule: GainSchedule = field(repr=False)
     baseline_filter: str
     before: RequirementTable = field(repr=False)
     after: RequirementTable = field(repr=False)
+    stable_dispersion_before: float
+    stable_dispersion_after: float
+    tradeoff: tuple = field(repr=False)
+    along_before: dict = field(repr=False)
+    along_after: dict = field(repr=False)
+    shapes: LoopShapes = field(repr=False)
     evaluations: int
     wall_time_s: float
     seed: int
@@ -199,26 +427,25 @@ class DesignResult:
     def to_dict(self) -> dict:
         """``design.json`` content."""
         return {"vehicle": self.vehicle, "structure": self.structure,
+                "objective": self.objective,
                 "requirements": self.requirements.model_dump(mode="json"),
-                "variables": self.variables, "gain_scale": list(self.gain_scale),
+                "variables": self.variables,
+                "gain_schedule": self.gain_schedule.to_dict(),
                 "filter": self.bending_filter.to_dict(),
                 "baseline_filter": self.baseline_filter,
                 "before": self.before.to_dict(), "after": self.after.to_dict(),
+                "stable_dispersion_before": self.stable_dispersion_before,
+                "stable_dispersion_after": self.stable_dispersion_after,
+                "tradeoff": [p._asdict() for p in self.tradeoff],
+                "margins_along_flight": {"before": _finite(self.along_before),
+                                         "after": _finite(self.along_after)},
                 "evaluations": self.evaluations, "wall_time_s": self.wall_time_s,
                 "seed": self.seed, "verification": self.verification}
 
-    def vehicle_file_snippet(self, vehicle: Vehicle) -> str:
-        """A ``[[filters]]`` entry and the scaled ``[control.pitch_yaw]`` gains, TOML,
-        ready to paste into the vehicle file.
-
-        Parameters
-        ----------
-        vehicle : Vehicle
-            The vehicle designed for (its gain schedule is scaled).
-        """
+    def filter_entry(self) -> str:
+        """The designed filter as a vehicle file's ``[[filters]]`` entry (TOML)."""
         v = self.variables
-        lines = ["# designed by flexlv design (design.json): paste into the vehicle file",
-                 "[[filters]]", f'name = "{self.bending_filter.name}"']
+        lines = ["[[filters]]", f'name = "{self.bending_filter.name}"']
         if self.structure == "elliptic":
             lines += ['kind = "elliptic"', "order = 3",
                       f"passband_rad_s = {v['passband_rad_s']:.10g}",
@@ -233,35 +460,40 @@ class DesignResult:
                       f"den = [{', '.join(f'{c:.10g}' for c in self.bending_filter.den)}]",
                       f"prewarp_rad_s = {self.bending_filter.prewarp_rad_s:.10g}",
                       "prewarp_each_section = true"]
-        c = vehicle.file.control.pitch_yaw
-        s_att, s_rate = self.gain_scale
-        att = _scaled(c.table("attitude_gain_deg_per_rad"), s_att)
-        rate = _scaled(c.table("rate_gain_deg_per_rad_s"), s_rate)
-        lines += ["", "[control.pitch_yaw]  # the vehicle's schedule, scaled by the design",
-                  f"attitude_gain_deg_per_rad = {att}", f"rate_gain_deg_per_rad_s = {rate}"]
         return "\n".join(lines) + "\n"
 
+    def gain_lines(self) -> list[str]:
+        """The designed ``[control.pitch_yaw]`` keys, TOML lines (deg per rad)."""
+        g = self.gain_schedule.to_dict()
+        keys = ("attitude_gain_deg_per_rad", "integral_ratio_per_s",
+                "rate_gain_deg_per_rad_s")
+        if len(g["schedule_time_s"]) == 1:
+            return [f"{k} = {g[k][0]:.8g}" for k in keys]
+        return [f"{k} = {_toml_list(g[k])}" for k in (*keys, "schedule_time_s")]
 
-    def vehicle_file_text(self, vehicle: Vehicle, source_text: str) -> str:
+    def vehicle_file_snippet(self) -> str:
+        """A ``[[filters]]`` entry and the designed ``[control.pitch_yaw]`` gains, TOML,
+        ready to paste into the vehicle file."""
+        return ("# designed by flexlv design (design.json): paste into the vehicle file\n"
+                + self.filter_entry() + "\n[control.pitch_yaw]  # the designed gains\n"
+                + "\n".join(self.gain_lines()) + "\n")
+
+    def vehicle_file_text(self, source_text: str) -> str:
         """The vehicle file ``source_text`` with the designed filter added (a
-        ``[[filters]]`` entry at the end) and its ``[control.pitch_yaw]`` attitude and
-        rate gains replaced by the scaled ones (``--write-vehicle``); every other line,
-        comments included, as written.
+        ``[[filters]]`` entry at the end) and its ``[control.pitch_yaw]`` gains (and
+        schedule times) replaced by the designed ones (``--write-vehicle``); every other
+        line, comments included, as written.
 
         Parameters
         ----------
-        vehicle : Vehicle
-            The vehicle designed for.
         source_text : str
-            Its file's text.
+            The vehicle file's text.
 
         Raises
         ------
         ValueError
-            The file has no ``[control.pitch_yaw]`` table with both gains.
+            The file has no ``[control.pitch_yaw]`` table.
         """
-        snippet = self.vehicle_file_snippet(vehicle)
-        entry, gains = snippet.split("\n\n[control.pitch_yaw]")
         head = "[control.pitch_yaw]"
         i = source_text.find("\n" + head)
         if i < 0:
@@ -269,26 +501,37 @@ class DesignResult:
         j = source_text.find("\n[", i + 1 + len(head))
         j = len(source_text) if j < 0 else j
         section = source_text[i:j]
-        for line in gains.splitlines()[1:]:
-            key, value = (s.strip() for s in line.split("=", 1))
-            pattern = re.compile(rf"^({re.escape(key)}\s*=\s*)(\[[^\]]*\]|[^\n#]+)", re.M)
-            if not pattern.search(section):
-                raise ValueError(f"the vehicle file's [control.pitch_yaw] has no {key}")
-            section = pattern.sub(lambda m, v=value: m.group(1) + v + " ", section, count=1)
+        for key in ("attitude_gain_deg_per_rad", "integral_ratio_per_s",
+                    "rate_gain_deg_per_rad_s", "schedule_time_s"):
+            section = re.sub(rf"^{key}\s*=\s*(\[[^\]]*\]|[^\n]*)[^\n]*\n?", "", section,
+                             flags=re.M)
+        eol = section.index("\n", 1)
+        section = (section[:eol + 1] + "# the gains designed by flexlv design (design.json)\n"
+                   + "\n".join(self.gain_lines()) + "\n" + section[eol + 1:])
         out = source_text[:i] + section + source_text[j:]
-        return out.rstrip("\n") + "\n\n" + entry.rstrip("\n") + "\n"
+        return out.rstrip("\n") + "\n\n" + self.filter_entry()
 
 
-def _scaled(values, factor: float) -> str:
-    vals = np.atleast_1d(np.asarray(values, float)) * factor
-    return (f"{vals[0]:.6g}" if vals.size == 1
-            else "[" + ", ".join(f"{x:.6g}" for x in vals) + "]")
+def _finite(obj):
+    """``obj`` with every non-finite float as None (JSON)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
-def scaled_flight_computer(vehicle: Vehicle, bending_filter: BendingFilter,
-                           gain_scale: tuple[float, float]):
-    """The flight computer flying ``bending_filter`` with the pitch and yaw attitude and
-    rate gains scaled (the roll channel as the vehicle has it).
+def _toml_list(values) -> str:
+    return "[" + ", ".join(f"{float(x):.8g}" for x in values) + "]"
+
+
+def designed_flight_computer(vehicle: Vehicle, bending_filter: BendingFilter,
+                             schedule: GainSchedule):
+    """The flight computer flying ``bending_filter`` with the designed pitch/yaw gain
+    schedule (the roll channel as the vehicle has it): the vehicle file's own flight
+    computer with its ``[control.pitch_yaw]`` replaced.
 
     Parameters
     ----------
@@ -296,18 +539,15 @@ def scaled_flight_computer(vehicle: Vehicle, bending_filter: BendingFilter,
         The prepared vehicle.
     bending_filter : BendingFilter
         The filter.
-    gain_scale : tuple of float
-        Factors on the attitude and rate gains [-].
+    schedule : GainSchedule
+        The pitch/yaw gains.
     """
-    fcp = vehicle.flight_computer(bending_filter)
-    col = np.array([1.0, 1.0, 1.0])
-    att, rate = col.copy(), col.copy()
-    att[1:] = gain_scale[0]  # body axes x, y, z: roll, pitch, yaw
-    rate[1:] = gain_scale[1]
-    return fcp._replace(k_att=fcp.k_att * att[None, :], k_rate=fcp.k_rate * rate[None, :])
+    return flight_computer_params(schedule.vehicle_file(vehicle.file),
+                                  flight_computer_sos(bending_filter,
+                                                      vehicle.flight_computer_dt))
 
 
-def verify(vehicle: Vehicle, bending_filter: BendingFilter, gain_scale: tuple[float, float],
+def verify(vehicle: Vehicle, bending_filter: BendingFilter, schedule: GainSchedule,
            linear_passed: bool) -> dict:
     """Fly the design: nominal (the vehicle file's wind) and with moderate Dryden
     turbulence on top (MIL-F-8785C, the campaigns' model), and flag a disagreement with
@@ -319,12 +559,12 @@ def verify(vehicle: Vehicle, bending_filter: BendingFilter, gain_scale: tuple[fl
         The prepared vehicle.
     bending_filter : BendingFilter
         The designed filter.
-    gain_scale : tuple of float
-        The designed gain factors.
+    schedule : GainSchedule
+        The designed gains.
     linear_passed : bool
         Whether the requirement table passed.
     """
-    fcp = scaled_flight_computer(vehicle, bending_filter, gain_scale)
+    fcp = designed_flight_computer(vehicle, bending_filter, schedule)
     out = {}
     for name, opts in (("nominal", SimulationOptions()),
                        ("turbulence", SimulationOptions(turbulence="dryden"))):
@@ -377,11 +617,21 @@ def maximise(score, lower, upper, *, seed: int = 0, maxiter: int = 40, popsize: 
     return np.asarray(res.x, float), count
 
 
+def _others_pass(table: RequirementTable) -> bool:
+    """Every requirement but the rigid phase margin met, and the loop stable."""
+    return table.stable and all(r.passed for r in table.rows if r.name != PHASE_ROW)
+
+
+def _phase_worst(table: RequirementTable) -> float:
+    return next((r.worst for r in table.rows if r.name == PHASE_ROW), math.inf)
+
+
 def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_REQUIREMENTS,
-                  structure: str = "elliptic", *, baseline: str = "elliptic",
-                  design_gains: bool = True, seed: int = 0, maxiter: int = 40,
-                  popsize: int = 12, search_stride: int = 6, linearization=None,
-                  fly_design: bool = True) -> DesignResult:
+                  structure: str = "elliptic", *, objective: str = "slack",
+                  baseline: str = "elliptic", design_gains: bool = True, knots_s=(),
+                  seed: int = 0, maxiter: int = 40, popsize: int = 12,
+                  search_stride: int = 6, linearization=None, fly_design: bool = True
+                  ) -> DesignResult:
     """Design a bending filter (and gain factors) to the requirements (module docstring).
 
     Parameters
@@ -392,10 +642,15 @@ def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_R
         What must hold (default :data:`DEFAULT_REQUIREMENTS`).
     structure : str, optional
         ``"elliptic"`` (default), ``"butterworth"`` or ``"notch"``.
+    objective : str, optional
+        ``"slack"`` (default: the largest smallest slack) or ``"dispersion"`` (the largest
+        stable modal dispersion with every nominal requirement met).
     baseline : str, optional
         The vehicle's filter the design is compared with (default ``"elliptic"``).
     design_gains : bool, optional
         Design the attitude and rate gain factors too (default True).
+    knots_s : sequence of float, optional
+        Times [s] of a schedule of gain factors (default: one constant pair).
     seed : int, optional
         Seed of the optimiser (the design is deterministic for it).
     maxiter, popsize : int, optional
@@ -408,34 +663,64 @@ def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_R
     fly_design : bool, optional
         Fly the design to verify it (default True).
     """
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got "
+                         f"{objective!r}")
     start = time.perf_counter()
     v = as_vehicle(vehicle)
     lin = linearization if linearization is not None else linearize_trajectory(v)
-    prob = design_problem(v, structure, design_gains)
+    prob = design_problem(v, structure, design_gains, knots_s)
     full = LoopSet(v, lin, requirements)
     # the search's judged times: every search_stride-th, lift-off and the last always
     n = len(full.times)
     search = full.subset(sorted(set(range(0, n, max(1, int(search_stride)))) | {0, n - 1}))
+    points: list[tuple[float, float]] = []
 
     def score(x: np.ndarray) -> float:
         try:
             bf = prob.filter_of(x)
         except ValueError:  # a filter the designer refuses (e.g. real poles)
             return -10.0
-        return search.table(bf, prob.gain_scale_of(x)).min_slack
+        sched = prob.schedule_of(x)
+        gains = search.scheduled_gains(sched.times_s, sched.node_gains())
+        table = search.table(bf, gains=gains)
+        if objective == "slack":
+            return table.min_slack
+        if not _others_pass(table):
+            return min(table.min_slack, -1e-6)
+        d = search.stable_dispersion(bf, gains=gains)
+        points.append((_phase_worst(table), d))
+        if table.min_slack < 0.0:
+            return table.min_slack
+        # the dispersion first; the slack breaks ties within the bisection's resolution
+        return d + 1e-3 * min(table.min_slack, 1.0)
 
     x, evaluations = maximise(score, prob.lower, prob.upper, seed=seed, maxiter=maxiter,
                               popsize=popsize)
     bf = dataclasses.replace(prob.filter_of(x), name=f"designed_{structure}")
-    scale = prob.gain_scale_of(x)
-    after = full.table(bf, scale)
-    before = full.table(v.filter(baseline))
+    sched = prob.schedule_of(x)
+    gains = full.scheduled_gains(sched.times_s, sched.node_gains())
+    after = full.table(bf, gains=gains)
+    base_filter = v.filter(baseline)
+    before = full.table(base_filter)
     variables = {n: float(val) for n, val in zip(prob.names, x, strict=True)}
-    verification = verify(v, bf, scale, after.passed) if fly_design else {}
-    return DesignResult(vehicle=v.name, structure=structure, requirements=requirements,
-                        variables=variables, bending_filter=bf, gain_scale=scale,
-                        baseline_filter=baseline, before=before, after=after,
+    row = next((r for r in after.rows if r.name == PHASE_ROW and math.isfinite(r.t_s)), None)
+    j = (int(np.argmin(np.abs(full.times - row.t_s))) if row is not None
+         else int(np.argmax(np.asarray(lin.qbar, float)[full.indices])))
+    ch = row.channel if row is not None else full.req.channels[0]
+    w, l_before, bend = full.response(base_filter, j, ch)
+    _, l_after, _ = full.response(bf, j, ch, gains=gains)
+    shapes = LoopShapes(float(full.times[j]), ch, w, l_before, l_after, bend)
+    verification = verify(v, bf, sched, after.passed) if fly_design else {}
+    return DesignResult(vehicle=v.name, structure=structure, objective=objective,
+                        requirements=requirements, variables=variables, bending_filter=bf,
+                        gain_schedule=sched, baseline_filter=baseline, before=before,
+                        after=after,
+                        stable_dispersion_before=full.stable_dispersion(base_filter),
+                        stable_dispersion_after=full.stable_dispersion(bf, gains=gains),
+                        tradeoff=tuple(pareto_front(points)),
+                        along_before=margins_along(full, base_filter, full.gains()),
+                        along_after=margins_along(full, bf, gains), shapes=shapes,
                         evaluations=int(evaluations),
                         wall_time_s=time.perf_counter() - start, seed=int(seed),
                         verification=verification)
-
