@@ -31,7 +31,9 @@ def design(
         "each bending mode, every time at >= 10 % of max q and lift-off.")] = None,
     structure: Annotated[str, typer.Option(
         "--structure", metavar="NAME", help="Filter structure: elliptic (third order), butterworth "
-        "(second order) or notch (one per bending mode).")] = "elliptic",
+        "(second order), notch (one per bending mode), lead_lag (a phase-stabilising "
+        "section), or a cascade of them joined by '+' (e.g. notch+lead_lag).")
+    ] = "elliptic",
     baseline: Annotated[str, typer.Option(
         "--baseline", metavar="NAME", help="The vehicle's filter the design is compared with.")
     ] = "elliptic",
@@ -65,10 +67,12 @@ def design(
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
     from flexlv.control.requirements import DEFAULT_REQUIREMENTS, load_requirements
     from flexlv.report.design import design_html, write_design_figures
-    from flexlv.studies.design import OBJECTIVES, STRUCTURES, design_filter
+    from flexlv.studies.design import OBJECTIVES, design_filter, structure_blocks
 
-    if structure not in STRUCTURES:
-        fail(f"--structure {structure}: choose one of {', '.join(STRUCTURES)}")
+    try:
+        structure_blocks(structure)
+    except ValueError as exc:
+        fail(f"--structure {structure}: {exc}")
     if objective not in OBJECTIVES:
         fail(f"--objective {objective}: choose one of {', '.join(OBJECTIVES)}")
     knots: tuple[float, ...] = ()

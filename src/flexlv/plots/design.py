@@ -51,7 +51,7 @@ def plot_margins_along(before: dict, after: dict, requirements, channel: str = "
         for data, name, style in ((before, labels[0], "--"), (after, labels[1], "-")):
             d = data.get(channel)
             if d:
-                ax.plot(d["t_s"], _series(d[key]), style, label=name)
+                ax.plot(d["t_s"], _series(d[key]), style, marker=".", ms=3, label=name)
         ax.axhline(bound, color="r", lw=1.0, ls=":", label=f"required >= {bound:g}")
         ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)

@@ -58,6 +58,7 @@ from flexlv.model.build import flight_computer_params
 from flexlv.model.filters import (
     BendingFilter,
     butterworth_lowpass,
+    cascade,
     elliptic_lowpass,
     flight_computer_sos,
     multi_notch,
@@ -66,8 +67,9 @@ from flexlv.model.prepared import Vehicle, as_vehicle
 from flexlv.model.schema import ChannelGains, VehicleFile
 from flexlv.units import DEG
 
-#: Filter structures :func:`design_filter` designs.
-STRUCTURES = ("elliptic", "butterworth", "notch")
+#: Filter blocks :func:`design_filter` designs; a structure is one block or a cascade of
+#: distinct blocks joined by "+" (e.g. "notch+lead_lag").
+STRUCTURES = ("elliptic", "butterworth", "notch", "lead_lag")
 #: Bounds of the gain factors on the vehicle's attitude and rate gains [-].
 GAIN_SCALE_BOUNDS = (0.5, 2.0)
 #: What the search maximises: the smallest requirement slack, or the largest stable
@@ -144,7 +146,7 @@ class DesignProblem:
     Attributes
     ----------
     structure : str
-        One of :data:`STRUCTURES`.
+        A block of :data:`STRUCTURES` or a cascade of them (``"notch+lead_lag"``).
     names : tuple of str
         Variable names (units in the names), filter first, then the gain factors.
     lower, upper : tuple of float
@@ -159,6 +161,8 @@ class DesignProblem:
         The designed schedule's nodes: the vehicle's own schedule times and the knots [s].
     base_gains : tuple of tuple
         The vehicle's ``(k_att, k_int, k_rate)`` at each node (SI).
+    blocks : tuple of (str, int)
+        The structure's blocks and how many variables each takes, in order.
     """
 
     structure: str
@@ -170,12 +174,12 @@ class DesignProblem:
     knots_s: tuple = ()
     node_times_s: tuple = (0.0,)
     base_gains: tuple = ((1.0, 0.0, 1.0),)
+    blocks: tuple = ()
 
     @property
     def n_filter(self) -> int:
         """Number of filter variables."""
-        n_gain = (2 * max(len(self.knots_s), 1)) if self.design_gains else 0
-        return len(self.names) - n_gain
+        return sum(n for _, n in self.blocks)
 
     def filter_of(self, x: np.ndarray) -> BendingFilter:
         """The filter of a variable vector.
@@ -185,14 +189,14 @@ class DesignProblem:
         x : ndarray
             Variables in the order of :attr:`names`.
         """
-        if self.structure == "elliptic":
-            return elliptic_lowpass(3, float(x[0]), float(x[1]), float(x[2]))
-        if self.structure == "butterworth":
-            return butterworth_lowpass(2, float(x[0]))
-        n = len(self.modes_rad_s)
-        centres = [w * float(c) for w, c in zip(self.modes_rad_s, x[:n], strict=True)]
-        return multi_notch(centres, [float(d) for d in x[2 * n:3 * n]],
-                           [float(b) for b in x[n:2 * n]])
+        parts, i = [], 0
+        for kind, n in self.blocks:
+            parts.append(block_filter(kind, np.asarray(x[i:i + n], float), self.modes_rad_s))
+            i += n
+        if len(parts) == 1:
+            return parts[0]
+        # a cascade: every section prewarped at its own frequency (notch centres exact)
+        return cascade(*(dataclasses.replace(f, prewarp_each_section=True) for f in parts))
 
     def factors_of(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The attitude and rate gain factors (one each, or one per knot) of a vector.
@@ -228,6 +232,98 @@ class DesignProblem:
                             tuple(g[:, 1].tolist()), tuple((g[:, 2] * fr).tolist()))
 
 
+def structure_blocks(structure: str) -> tuple[str, ...]:
+    """The blocks of a structure (``"elliptic"``, ``"notch+lead_lag"``...).
+
+    Parameters
+    ----------
+    structure : str
+        Block names of :data:`STRUCTURES` joined by "+".
+
+    Raises
+    ------
+    ValueError
+        An unknown or repeated block.
+    """
+    blocks = tuple(b.strip() for b in structure.split("+"))
+    bad = [b for b in blocks if b not in STRUCTURES]
+    if bad or len(set(blocks)) != len(blocks):
+        raise ValueError(f"structure must be one of {', '.join(STRUCTURES)} or a cascade of "
+                         f"distinct ones joined by '+', got {structure!r}")
+    return blocks
+
+
+def block_variables(kind: str, modes_rad_s: tuple) -> tuple[list, list, list]:
+    """Names and bounds of one block's variables, scaled to the first bending frequency
+    ``w1``: a low-pass edge 0.1-0.8 ``w1``; a notch per distinct mode (centre 0.8-1.2
+    times it, width 0.3-2, depth 10-45 dB); a lead-lag section's centre 0.02-0.5 ``w1``
+    and pole/zero ratio 0.2-5 (below 1 a lag, above a lead).
+
+    Parameters
+    ----------
+    kind : str
+        A block of :data:`STRUCTURES`.
+    modes_rad_s : tuple of float
+        Distinct bending frequencies [rad/s], increasing.
+    """
+    w1 = modes_rad_s[0]
+    if kind == "elliptic":
+        return (["passband_rad_s", "ripple_db", "stopband_attenuation_db"],
+                [0.1 * w1, 0.1, 15.0], [0.8 * w1, 3.0, 50.0])
+    if kind == "butterworth":
+        return ["cutoff_rad_s"], [0.1 * w1], [0.8 * w1]
+    if kind == "lead_lag":
+        return (["lead_lag_centre_rad_s", "lead_lag_ratio"], [0.02 * w1, 0.2],
+                [0.5 * w1, 5.0])
+    n = len(modes_rad_s)
+    return ([f"mode{i + 1}_centre_ratio" for i in range(n)]
+            + [f"mode{i + 1}_width" for i in range(n)]
+            + [f"mode{i + 1}_depth_db" for i in range(n)],
+            [0.8] * n + [0.3] * n + [10.0] * n, [1.2] * n + [2.0] * n + [45.0] * n)
+
+
+def lead_lag(centre_rad_s: float, ratio: float) -> BendingFilter:
+    """A unit-DC-gain lead (``ratio > 1``) or lag (``ratio < 1``) section centred (its
+    phase extreme) at ``centre_rad_s``: ``(s / w_z + 1) / (s / w_p + 1)`` with ``w_z =
+    w_c / sqrt(a)`` and ``w_p = w_c sqrt(a)``; its largest phase is ``asin((a - 1) / (a +
+    1))`` (Ogata, Modern Control Engineering, 5th ed., sec. 7-11).
+
+    Parameters
+    ----------
+    centre_rad_s : float
+        Frequency of the largest phase lead or lag [rad/s].
+    ratio : float
+        Pole/zero ratio ``a`` [-].
+    """
+    r = math.sqrt(float(ratio))
+    wz, wp = centre_rad_s / r, centre_rad_s * r
+    return BendingFilter("lead_lag", (1.0 / wz, 1.0), (1.0 / wp, 1.0), float(centre_rad_s))
+
+
+def block_filter(kind: str, x: np.ndarray, modes_rad_s: tuple) -> BendingFilter:
+    """One block's filter from its variables (:func:`block_variables`' order).
+
+    Parameters
+    ----------
+    kind : str
+        A block of :data:`STRUCTURES`.
+    x : ndarray
+        Its variables.
+    modes_rad_s : tuple of float
+        Distinct bending frequencies [rad/s].
+    """
+    if kind == "elliptic":
+        return elliptic_lowpass(3, float(x[0]), float(x[1]), float(x[2]))
+    if kind == "butterworth":
+        return butterworth_lowpass(2, float(x[0]))
+    if kind == "lead_lag":
+        return lead_lag(float(x[0]), float(x[1]))
+    n = len(modes_rad_s)
+    centres = [w * float(c) for w, c in zip(modes_rad_s, x[:n], strict=True)]
+    return multi_notch(centres, [float(d) for d in x[2 * n:3 * n]],
+                       [float(b) for b in x[n:2 * n]])
+
+
 def design_problem(vehicle: Vehicle, structure: str, design_gains: bool = True,
                    knots_s=()) -> DesignProblem:
     """The variables and bounds of a structure on a vehicle, scaled to its first bending
@@ -240,16 +336,14 @@ def design_problem(vehicle: Vehicle, structure: str, design_gains: bool = True,
     vehicle : Vehicle
         The prepared vehicle (with modes).
     structure : str
-        One of :data:`STRUCTURES`.
+        A block of :data:`STRUCTURES` or a cascade (``"notch+lead_lag"``).
     design_gains : bool, optional
         Design the gain factors too (default True).
     knots_s : sequence of float, optional
         Flight times [s] of the gain factors (a schedule of factors, interpolated
         linearly); empty (default): one constant factor on each gain.
     """
-    if structure not in STRUCTURES:
-        raise ValueError(f"structure must be one of {', '.join(STRUCTURES)}, got "
-                         f"{structure!r}")
+    kinds = structure_blocks(structure)
     knots = tuple(float(k) for k in knots_s)
     if any(b <= a for a, b in zip(knots, knots[1:], strict=False)) or any(
             k < 0.0 for k in knots):
@@ -260,19 +354,13 @@ def design_problem(vehicle: Vehicle, structure: str, design_gains: bool = True,
     if w.size == 0:
         raise ValueError(f"{vehicle.name} is rigid: there is no bending filter to design")
     modes = tuple(sorted({round(float(x), 6) for x in w}))
-    w1 = modes[0]
-    if structure == "elliptic":
-        names = ["passband_rad_s", "ripple_db", "stopband_attenuation_db"]
-        lo, hi = [0.1 * w1, 0.1, 15.0], [0.8 * w1, 3.0, 50.0]
-    elif structure == "butterworth":
-        names, lo, hi = ["cutoff_rad_s"], [0.1 * w1], [0.8 * w1]
-    else:
-        n = len(modes)
-        names = ([f"mode{i + 1}_centre_ratio" for i in range(n)]
-                 + [f"mode{i + 1}_width" for i in range(n)]
-                 + [f"mode{i + 1}_depth_db" for i in range(n)])
-        lo = [0.8] * n + [0.3] * n + [10.0] * n
-        hi = [1.2] * n + [2.0] * n + [45.0] * n
+    names, lo, hi, blocks = [], [], [], []
+    for kind in kinds:
+        n, a, b = block_variables(kind, modes)
+        names += n
+        lo += a
+        hi += b
+        blocks.append((kind, len(n)))
     if design_gains:
         if knots:
             names += [f"attitude_gain_factor_at_{k:g}s" for k in knots]
@@ -286,7 +374,8 @@ def design_problem(vehicle: Vehicle, structure: str, design_gains: bool = True,
     nodes = np.unique(np.concatenate([own, np.asarray(knots, float)]))
     base = pitch_gain_table(vehicle.file, "none", nodes)
     return DesignProblem(structure, tuple(names), tuple(lo), tuple(hi), modes, design_gains,
-                         knots, tuple(nodes.tolist()), tuple(map(tuple, base.tolist())))
+                         knots, tuple(nodes.tolist()), tuple(map(tuple, base.tolist())),
+                         tuple(blocks))
 
 
 class TradeoffPoint(NamedTuple):
@@ -375,7 +464,7 @@ class DesignResult:
     variables : dict
         Name -> value of the design variables.
     bending_filter : BendingFilter
-        The designed filter (named ``designed_<structure>``).
+        The designed filter (named ``designed_<blocks joined by _>``).
     gain_schedule : GainSchedule
         The designed pitch/yaw gains (what flies and what was judged).
     baseline_filter : str
@@ -455,11 +544,13 @@ class DesignResult:
             lines += ['kind = "butterworth"', "order = 2",
                       f"cutoff_rad_s = {v['cutoff_rad_s']:.10g}"]
         else:
+            f = self.bending_filter
             lines += ["kind = \"transfer_function\"",
-                      f"num = [{', '.join(f'{c:.10g}' for c in self.bending_filter.num)}]",
-                      f"den = [{', '.join(f'{c:.10g}' for c in self.bending_filter.den)}]",
-                      f"prewarp_rad_s = {self.bending_filter.prewarp_rad_s:.10g}",
-                      "prewarp_each_section = true"]
+                      f"num = [{', '.join(f'{c:.12g}' for c in f.num)}]",
+                      f"den = [{', '.join(f'{c:.12g}' for c in f.den)}]"]
+            if f.prewarp_rad_s is not None:
+                lines.append(f"prewarp_rad_s = {f.prewarp_rad_s:.12g}")
+            lines.append(f"prewarp_each_section = {'true' if f.prewarp_each_section else 'false'}")
         return "\n".join(lines) + "\n"
 
     def gain_lines(self) -> list[str]:
@@ -641,7 +732,8 @@ def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_R
     requirements : Requirements, optional
         What must hold (default :data:`DEFAULT_REQUIREMENTS`).
     structure : str, optional
-        ``"elliptic"`` (default), ``"butterworth"`` or ``"notch"``.
+        ``"elliptic"`` (default), ``"butterworth"``, ``"notch"``, ``"lead_lag"`` or a
+        cascade of them joined by "+".
     objective : str, optional
         ``"slack"`` (default: the largest smallest slack) or ``"dispersion"`` (the largest
         stable modal dispersion with every nominal requirement met).
@@ -697,7 +789,8 @@ def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_R
 
     x, evaluations = maximise(score, prob.lower, prob.upper, seed=seed, maxiter=maxiter,
                               popsize=popsize)
-    bf = dataclasses.replace(prob.filter_of(x), name=f"designed_{structure}")
+    bf = dataclasses.replace(prob.filter_of(x),
+                             name="designed_" + "_".join(structure_blocks(structure)))
     sched = prob.schedule_of(x)
     gains = full.scheduled_gains(sched.times_s, sched.node_gains())
     after = full.table(bf, gains=gains)
