@@ -162,3 +162,18 @@ def test_the_pareto_front_keeps_the_non_dominated_points() -> None:
     front = pareto_front(pts)
     assert [(p.phase_margin_deg, p.dispersion) for p in front] == [
         (35.0, 0.30), (30.0, 0.40), (25.0, 0.45)]
+
+
+def test_corner_flights_bracket_the_papers_elliptic_threshold(falcon9) -> None:
+    """The design's corner flights on the paper's elliptic: every corner ok at +-30 %, some
+    not at +-50 %, around its nonlinear robustness threshold (+-35.6 %, README; the
+    corners of the robustness search, 16 for two mode numbers)."""
+    from flexlv.studies.design import corner_flights
+
+    v, _ = falcon9
+    fcp = v.flight_computer("elliptic")
+    inside = corner_flights(v, fcp, 0.30)
+    assert inside["flights"] == 16 and inside["ok"] == 16 and not inside["not_ok"]
+    outside = corner_flights(v, fcp, 0.50)
+    assert outside["flights"] == 16 and outside["ok"] < 16
+    assert all(c["status"] != "ok" for c in outside["not_ok"])

@@ -129,8 +129,11 @@ def design(
                       f"  {row.name}: no such crossing at any judged time (ok)",
                       highlight=False, markup=False)
     if res.verification:
-        flights = ", ".join(f"{k} {v['status']}" for k, v in res.verification.items()
-                            if isinstance(v, dict))
-        flag = "  [linear design and flights DISAGREE]" if res.verification.get(
-            "disagreement") else ""
+        ver = res.verification
+        flights = ", ".join(f"{k} {ver[k]['status']}" for k in ("nominal", "turbulence"))
+        c = ver.get("corners")
+        if c:
+            flights += (f"; {c['ok']} of {c['flights']} corner flights ok at +-"
+                        f"{100 * c['level']:.0f} %")
+        flag = "  [linear design and flights DISAGREE]" if ver.get("disagreement") else ""
         console.print(f"  flights: {flights}{flag}", highlight=False, markup=False)

@@ -91,8 +91,16 @@ def design_html(res, figures: list[str]) -> str:
     parts += ["<h2>Design variables</h2>",
               html_table([[k, v] for k, v in res.variables.items()], ["variable", "value"])]
     if res.verification:
-        rows = [[k, v["status"], v.get("cause") or "", v["max_abs_attitude_error_deg"]]
-                for k, v in res.verification.items() if isinstance(v, dict)]
+        ver = res.verification
+        rows = [[k, ver[k]["status"], ver[k].get("cause") or "",
+                 ", ".join(f"{a} {x:.3g}" for a, x in
+                           ver[k]["max_abs_attitude_error_deg"].items())]
+                for k in ("nominal", "turbulence")]
+        c = ver.get("corners")
+        if c:
+            statuses = ", ".join(f"{n} {s}" for s, n in c["statuses"].items())
+            rows.append([f"{c['flights']} corners at +-{100 * c['level']:.0f} % modal", statuses,
+                         "", ""])
         flag = (" The linear design and the flights DISAGREE."
                 if res.verification.get("disagreement") else "")
         parts += ["<h2>Verification flights</h2>", f"<p>Nonlinear flights of the design.{flag}"

@@ -30,7 +30,9 @@ the trade-off curve (phase-margin requirement against the largest dispersion sti
 allowed) that shows what the vehicle allows.
 
 Verification: the designed filter and gains flown nonlinearly, nominal (the vehicle's
-wind) and in moderate turbulence; a linear verdict that a flight contradicts is flagged.
+wind), in moderate turbulence and at the corners of the modal box (at the requirements'
+dispersion, or at 90 % of the design's linear stable dispersion); a linear verdict that a
+flight contradicts is flagged.
 """
 
 from __future__ import annotations
@@ -45,6 +47,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import differential_evolution
 
+from flexlv.campaigns.factors import Factor, apply_factors, mode_numbers
+from flexlv.control.batched_loops import corner_signs
 from flexlv.control.loops import pitch_gain_table
 from flexlv.control.requirements import (
     DEFAULT_REQUIREMENTS,
@@ -488,8 +492,9 @@ class DesignResult:
     seed : int
         The optimiser's seed.
     verification : dict
-        The nonlinear flights (``nominal``, ``turbulence``: status, cause, max errors) and
-        ``disagreement`` (the linear table passes but a flight is not ok).
+        The nonlinear flights (``nominal``, ``turbulence``: status, cause, max errors;
+        ``corners``: :func:`corner_flights`) and ``disagreement`` (the linear verdict
+        passes but a flight is not ok).
     """
 
     vehicle: str
@@ -638,10 +643,62 @@ def designed_flight_computer(vehicle: Vehicle, bending_filter: BendingFilter,
                                                       vehicle.flight_computer_dt))
 
 
+def corner_flights(vehicle: Vehicle, fcp, level: float) -> dict:
+    """Fly the ``2^(2 n)`` corners of the modal box at ``level`` (every mode number's
+    frequency and shape factor at ``1 +- level``, the robustness search's corners), the
+    nonlinear check of a linear stable dispersion.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The prepared vehicle.
+    fcp : FlightComputerParams
+        The flight computer flown.
+    level : float
+        Spread [-].
+
+    Returns
+    -------
+    dict
+        ``level``, ``flights``, ``ok`` (how many flights were ok), ``statuses`` (status ->
+        count) and ``not_ok`` (the corners' signs and status of the flights that were not).
+    """
+    planes = vehicle.modes.planes if vehicle.modes is not None else ()
+    numbers = mode_numbers(planes)
+    n = int(numbers.max()) if numbers.size else 0
+    statuses: dict[str, int] = {}
+    not_ok = []
+    for signs in corner_signs(n):
+        factors = {}
+        for k in range(n):
+            factors[Factor("mode_frequencies", k + 1, f"mode{k + 1}_frequency_rel")] = (
+                level * signs[k])
+            factors[Factor("mode_shapes", k + 1, f"mode{k + 1}_shape_rel")] = (
+                level * signs[n + k])
+        r = fly(apply_factors(vehicle.params, factors, numbers), fcp, SimulationOptions(),
+                name=vehicle.name)
+        statuses[r.status] = statuses.get(r.status, 0) + 1
+        if r.status != "ok":
+            not_ok.append({"frequency_signs": signs[:n].tolist(),
+                           "shape_signs": signs[n:].tolist(), "status": r.status,
+                           "cause": r.cause})
+    return {"level": float(level), "flights": int(sum(statuses.values())),
+            "ok": int(statuses.get("ok", 0)), "statuses": statuses, "not_ok": not_ok}
+
+
+#: The corners are flown at this fraction of the linear stable dispersion: the linear and
+#: nonlinear thresholds differ by a few points (docs/decisions.md #71: 4.7 points on
+#: Falcon 9's elliptic), so a failure at 90 % of the linear edge is a disagreement.
+CORNER_FRACTION = 0.9
+
+
 def verify(vehicle: Vehicle, bending_filter: BendingFilter, schedule: GainSchedule,
-           linear_passed: bool) -> dict:
-    """Fly the design: nominal (the vehicle file's wind) and with moderate Dryden
-    turbulence on top (MIL-F-8785C, the campaigns' model), and flag a disagreement with
+           linear_passed: bool, stable_dispersion: float = 0.0,
+           modal_dispersion: float = 0.0) -> dict:
+    """Fly the design: nominal (the vehicle file's wind), with moderate Dryden turbulence
+    on top (MIL-F-8785C, the campaigns' model), and at the corners of the modal box
+    (:func:`corner_flights`: at the requirements' ``modal_dispersion`` if set, else at
+    :data:`CORNER_FRACTION` of the linear stable dispersion); flag a disagreement with
     the linear verdict.
 
     Parameters
@@ -654,9 +711,13 @@ def verify(vehicle: Vehicle, bending_filter: BendingFilter, schedule: GainSchedu
         The designed gains.
     linear_passed : bool
         Whether the requirement table passed.
+    stable_dispersion : float, optional
+        The design's linear stable dispersion [-] (:meth:`LoopSet.stable_dispersion`).
+    modal_dispersion : float, optional
+        The requirements' dispersion box [-].
     """
     fcp = designed_flight_computer(vehicle, bending_filter, schedule)
-    out = {}
+    out: dict = {}
     for name, opts in (("nominal", SimulationOptions()),
                        ("turbulence", SimulationOptions(turbulence="dryden"))):
         p, f = vehicle.params, fcp
@@ -667,7 +728,16 @@ def verify(vehicle: Vehicle, bending_filter: BendingFilter, schedule: GainSchedu
         out[name] = {"status": r.status, "cause": r.cause,
                      "max_abs_attitude_error_deg": s["max_abs_attitude_error_deg"]}
     flights_ok = all(v["status"] == "ok" for v in out.values())
-    out["disagreement"] = (linear_passed and not flights_ok)
+    level = (modal_dispersion if modal_dispersion > 0.0
+             else math.floor(100.0 * CORNER_FRACTION * stable_dispersion) / 100.0)
+    corners_disagree = False
+    if level > 0.0 and vehicle.modes is not None:
+        out["corners"] = corner_flights(vehicle, fcp, level)
+        # the linear loop is stable at every corner of this level (or the requirements
+        # demanded it): a corner flight that is not ok contradicts it
+        linear_stable = modal_dispersion <= 0.0 or linear_passed
+        corners_disagree = linear_stable and out["corners"]["ok"] < out["corners"]["flights"]
+    out["disagreement"] = bool((linear_passed and not flights_ok) or corners_disagree)
     return out
 
 
@@ -804,13 +874,15 @@ def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_R
     w, l_before, bend = full.response(base_filter, j, ch)
     _, l_after, _ = full.response(bf, j, ch, gains=gains)
     shapes = LoopShapes(float(full.times[j]), ch, w, l_before, l_after, bend)
-    verification = verify(v, bf, sched, after.passed) if fly_design else {}
+    stable_after = full.stable_dispersion(bf, gains=gains)
+    verification = (verify(v, bf, sched, after.passed, stable_after,
+                           requirements.modal_dispersion) if fly_design else {})
     return DesignResult(vehicle=v.name, structure=structure, objective=objective,
                         requirements=requirements, variables=variables, bending_filter=bf,
                         gain_schedule=sched, baseline_filter=baseline, before=before,
                         after=after,
                         stable_dispersion_before=full.stable_dispersion(base_filter),
-                        stable_dispersion_after=full.stable_dispersion(bf, gains=gains),
+                        stable_dispersion_after=stable_after,
                         tradeoff=tuple(pareto_front(points)),
                         along_before=margins_along(full, base_filter, full.gains()),
                         along_after=margins_along(full, bf, gains), shapes=shapes,
