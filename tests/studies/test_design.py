@@ -6,6 +6,7 @@ paper's elliptic does not, the design flies, it is deterministic for a seed, and
 from __future__ import annotations
 
 import dataclasses
+import json
 import tomllib
 from pathlib import Path
 
@@ -13,7 +14,9 @@ import numpy as np
 import pytest
 
 import flexlv
+from cli_helpers import run_in_process
 from flexlv.control.requirements import filter_response
+from flexlv.model.filters import elliptic_lowpass
 from flexlv.model.vehicle import resolve_vehicle_path
 from flexlv.studies.design import design_filter, design_problem
 
@@ -25,25 +28,48 @@ def falcon9():
 
 
 @pytest.mark.slow
-def test_falcon9_design_meets_what_the_papers_elliptic_does_not(falcon9, tmp_path: Path):
-    v, lin = falcon9
-    res = design_filter(v, structure="elliptic", linearization=lin, maxiter=4, seed=0)
-    assert not res.before.passed  # the paper's elliptic: 14.7 deg along the flight
-    assert res.after.passed and res.after.stable and res.after.min_slack > 0.0
-    assert len(res.after.times_s) == len(res.before.times_s) > 50  # judged on every time
-    assert all(f["status"] == "ok" for k, f in res.verification.items() if k != "disagreement")
-    assert res.verification["disagreement"] is False
-    # the snippet's [[filters]] entry, pasted into the vehicle file, is the filter judged
-    entry = res.filter_entry()
-    assert tomllib.loads(res.vehicle_file_snippet())["filters"][0]["name"] == (
+def test_falcon9_design_meets_what_the_papers_elliptic_does_not(tmp_path: Path) -> None:
+    """``flexlv design`` end to end (a short search): the paper's elliptic fails 6 dB / 30
+    deg along the flight (14.7 deg at 121 s), the design meets them at every judged time,
+    flies ok, and the vehicle file it writes flies the filter and the gains it judged."""
+    out, written = tmp_path / "design", tmp_path / "falcon9_designed.toml"
+    code, text, err = run_in_process("design", "--maxiter", "4", "--write-vehicle",
+                                     str(written), "--out", str(out))
+    assert code == 0, err
+    assert "designed_elliptic meets the requirements" in text
+    res = json.loads((out / "design.json").read_text())
+    assert not res["before"]["passed"] and res["after"]["passed"]
+    assert res["after"]["stable"] and res["after"]["min_slack"] > 0.0
+    assert len(res["after"]["times_s"]) == len(res["before"]["times_s"]) > 50
+    ver = res["verification"]
+    assert ver["nominal"]["status"] == ver["turbulence"]["status"] == "ok"
+    assert ver["corners"]["flights"] == 16 and ver["disagreement"] is False
+    assert res["stable_dispersion_after"] > 0.0
+    for name in ("design.html", "design.toml", "margins_along_flight.png", "loop_shapes.png",
+                 "tradeoff.png"):
+        assert (out / name).stat().st_size > 0, name
+    assert tomllib.loads((out / "design.toml").read_text())["filters"][0]["name"] == (
         "designed_elliptic")
-    vehicle = tmp_path / "falcon9_designed.toml"
-    vehicle.write_text(resolve_vehicle_path("falcon9").read_text() + "\n" + entry + "\n")
-    pasted = flexlv.prepare_vehicle(vehicle).filter("designed_elliptic")
+    # the written vehicle file: the filter judged, and the gains judged at every time
+    v = flexlv.prepare_vehicle(written)
+    pasted = v.filter("designed_elliptic")
     dt = v.flight_computer_dt
     w = np.geomspace(0.1, 300.0, 400)
-    np.testing.assert_allclose(filter_response(pasted, dt, w),
-                               filter_response(res.bending_filter, dt, w), rtol=1e-5)
+    judged = flexlv.prepare_vehicle("falcon9")
+    np.testing.assert_allclose(
+        filter_response(pasted, dt, w),
+        filter_response(elliptic_lowpass(3, res["variables"]["passband_rad_s"],
+                                         res["variables"]["ripple_db"],
+                                         res["variables"]["stopband_attenuation_db"]), dt,
+                        w), rtol=1e-7)
+    g = v.file.control.pitch_yaw
+    base = judged.file.control.pitch_yaw
+    assert g.table("attitude_gain_deg_per_rad")[0] == pytest.approx(
+        base.table("attitude_gain_deg_per_rad")[0] * res["variables"]["attitude_gain_factor"],
+        rel=1e-7)
+    assert g.table("rate_gain_deg_per_rad_s")[0] == pytest.approx(
+        base.table("rate_gain_deg_per_rad_s")[0] * res["variables"]["rate_gain_factor"],
+        rel=1e-7)
 
 
 @pytest.mark.slow
@@ -177,3 +203,46 @@ def test_corner_flights_bracket_the_papers_elliptic_threshold(falcon9) -> None:
     outside = corner_flights(v, fcp, 0.50)
     assert outside["flights"] == 16 and outside["ok"] < 16
     assert all(c["status"] != "ok" for c in outside["not_ok"])
+
+
+@pytest.mark.parametrize("args, field", [
+    (("--structure", "chebyshev"), "--structure chebyshev"),
+    (("--structure", "notch+notch"), "--structure notch+notch"),
+    (("--objective", "fastest"), "--objective fastest"),
+    (("--schedule", "60,30"), "--schedule 60,30"),
+    (("--schedule", "0,ten"), "--schedule 0,ten"),
+    (("--schedule", "0,60", "--no-gains"), "--schedule needs the gains"),
+])
+def test_design_options_are_checked(args: tuple, field: str, tmp_path: Path) -> None:
+    code, _, err = run_in_process("design", *args, "--out", str(tmp_path / "d"))
+    assert code == 2 and field in err and "Traceback" not in err
+    assert not (tmp_path / "d").exists()
+
+
+def test_cascades_and_lead_lag_sections() -> None:
+    """A lead-lag block's largest phase is ``asin((a - 1)/(a + 1))`` at its centre (Ogata,
+    sec. 7-11) and its DC gain 1; a cascade's response is the product of its blocks'."""
+    import math
+
+    from flexlv.studies.design import lead_lag, structure_blocks
+
+    f = lead_lag(3.0, 4.0)
+    w = np.array([1e-4, 3.0])
+    h = np.polyval(f.num, 1j * w) / np.polyval(f.den, 1j * w)
+    assert abs(h[0]) == pytest.approx(1.0, abs=1e-6)
+    assert math.degrees(np.angle(h[1])) == pytest.approx(
+        math.degrees(math.asin(3.0 / 5.0)), abs=1e-9)
+    v = flexlv.prepare_vehicle("falcon9")
+    prob = design_problem(v, "notch+lead_lag", design_gains=False)
+    assert structure_blocks("notch+lead_lag") == ("notch", "lead_lag")
+    assert prob.names[-2:] == ("lead_lag_centre_rad_s", "lead_lag_ratio")
+    x = 0.5 * (np.array(prob.lower) + np.array(prob.upper))
+    both = prob.filter_of(x)
+    alone = design_problem(v, "notch", design_gains=False).filter_of(x[:-2])
+    ll = lead_lag(float(x[-2]), float(x[-1]))
+    s = 1j * np.geomspace(0.1, 200.0, 50)
+    np.testing.assert_allclose(
+        np.polyval(both.num, s) / np.polyval(both.den, s),
+        np.polyval(alone.num, s) / np.polyval(alone.den, s)
+        * np.polyval(ll.num, s) / np.polyval(ll.den, s), rtol=1e-9)
+    assert both.prewarp_each_section

@@ -24,7 +24,8 @@ bounded, derivative-free global search, deterministic for a seed, suited to the 
 slacks (non-smooth where the worst requirement changes) over 2 to 8 variables, and
 already a dependency. It searches on a thinned set of judged times (every
 ``search_stride``-th, with lift-off and the last) and the result is judged again on all
-of them. Every candidate whose nominal requirements other than the rigid phase margin
+of them (its best :data:`RECHECKED_CANDIDATES` candidates, the best of them there being
+the design). Every candidate whose nominal requirements other than the rigid phase margin
 hold is kept with its worst phase margin and its stable dispersion: their Pareto front is
 the trade-off curve (phase-margin requirement against the largest dispersion still
 allowed) that shows what the vehicle allows.
@@ -79,6 +80,8 @@ GAIN_SCALE_BOUNDS = (0.5, 2.0)
 #: What the search maximises: the smallest requirement slack, or the largest stable
 #: modal dispersion subject to the nominal requirements.
 OBJECTIVES = ("slack", "dispersion")
+#: How many of the search's best candidates are judged again on every judged time.
+RECHECKED_CANDIDATES = 8
 #: The rigid phase-margin row: the trade-off curve's abscissa.
 PHASE_ROW = "rigid phase margin [deg]"
 
@@ -837,28 +840,45 @@ def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_R
     n = len(full.times)
     search = full.subset(sorted(set(range(0, n, max(1, int(search_stride)))) | {0, n - 1}))
     points: list[tuple[float, float]] = []
+    scored: list[tuple[float, np.ndarray]] = []
 
-    def score(x: np.ndarray) -> float:
+    def judge(loops: LoopSet, x: np.ndarray, keep_point: bool) -> float:
         try:
             bf = prob.filter_of(x)
         except ValueError:  # a filter the designer refuses (e.g. real poles)
             return -10.0
         sched = prob.schedule_of(x)
-        gains = search.scheduled_gains(sched.times_s, sched.node_gains())
-        table = search.table(bf, gains=gains)
+        gains = loops.scheduled_gains(sched.times_s, sched.node_gains())
+        table = loops.table(bf, gains=gains)
         if objective == "slack":
             return table.min_slack
         if not _others_pass(table):
             return min(table.min_slack, -1e-6)
-        d = search.stable_dispersion(bf, gains=gains)
-        points.append((_phase_worst(table), d))
+        d = loops.stable_dispersion(bf, gains=gains)
+        if keep_point:
+            points.append((_phase_worst(table), d))
         if table.min_slack < 0.0:
             return table.min_slack
         # the dispersion first; the slack breaks ties within the bisection's resolution
         return d + 1e-3 * min(table.min_slack, 1.0)
 
-    x, evaluations = maximise(score, prob.lower, prob.upper, seed=seed, maxiter=maxiter,
-                              popsize=popsize)
+    def score(x: np.ndarray) -> float:
+        value = judge(search, x, True)
+        scored.append((value, np.array(x, float)))
+        return value
+
+    maximise(score, prob.lower, prob.upper, seed=seed, maxiter=maxiter, popsize=popsize)
+    evaluations = len(scored)
+    # the search judged a thinned set of times: its best few candidates are judged again on
+    # every judged time, and the best of them there is the design (a candidate at the edge
+    # of a requirement on the thinned set can miss it between its times)
+    best: list[np.ndarray] = []
+    for _, xc in sorted(scored, key=lambda c: -c[0]):
+        if not any(np.array_equal(xc, b) for b in best):
+            best.append(xc)
+        if len(best) == RECHECKED_CANDIDATES:
+            break
+    x = max(best, key=lambda xc: judge(full, xc, False))
     bf = dataclasses.replace(prob.filter_of(x),
                              name="designed_" + "_".join(structure_blocks(structure)))
     sched = prob.schedule_of(x)
