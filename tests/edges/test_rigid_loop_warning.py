@@ -48,5 +48,10 @@ def test_check_simulate_and_analyze_warn(fast_gains: Path, tmp_path: Path) -> No
 
 
 def test_falcon9_check_does_not_warn() -> None:
-    code, _, err = run_in_process("check")
+    code, out, err = run_in_process("check")
     assert code == 0 and WARNING not in err
+    # each filter's verdict on the default requirements (the paper's notch meets 6 dB / 30
+    # deg at every judged time, its elliptic has 14.7 deg at 121 s: docs/design.md)
+    assert "filter notch (declared, order 4): meets the default requirements" in out
+    assert ("filter elliptic (declared, order 3): misses the default requirements: rigid "
+            "phase margin [deg] 14.70 at 121 s") in out

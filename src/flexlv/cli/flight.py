@@ -199,24 +199,59 @@ def check(vehicle: VehicleOpt = "falcon9") -> None:
         modes += f" at fuel {ref:g}" + ("" if at_node else (
             " (interpolated between the mode tables' fuel nodes "
             + ", ".join(f"{x:g}" for x in nodes) + ")"))
+    verdicts: dict[str, str] = {}
     if v.modes is not None:
         # start-up: imported when the check runs (flexlv starts in 0.44 s, not about 5 s)
+        from flexlv.control.requirements import LoopSet
         from flexlv.linear.linearize import linearize_trajectory
 
         lin = linearize_trajectory(v)  # the filters' rigid loops judged along the flight
         for name in v.filters:
             warn_rigid_loop(v, name, lin)
+        # each filter with the vehicle's gains against the default requirements (a
+        # built-in is a rule on the modes, not a design: flexlv design makes one)
+        loops = LoopSet(v, lin)
+        for name in v.filters:
+            if name != "none":
+                verdicts[name] = requirement_verdict(loops.table(v.filter(name)))
     console.print(
         f"{v.source}: ok - {vf.vehicle.name}, {len(vf.propulsion.engines)} engines, lift-off "
         f"mass {max(mp.mass_kg) / 1000:.1f} t, length {vf.geometry.length_m:g} m, bending "
         f"modes {modes}", highlight=False, markup=False)
-    _print_filters(v)
+    _print_filters(v, verdicts)
+    if any(x.startswith("misses") for x in verdicts.values()):
+        console.print("  (default requirements: 6 dB / 6 dB / 30 deg rigid, 6 dB of bending "
+                      "attenuation, lift-off and every time at >= 10 % of max q; flexlv "
+                      "design finds a filter and gains that meet them)", highlight=False,
+                      markup=False)
 
 
-def _print_filters(v) -> None:
+def requirement_verdict(table) -> str:
+    """One line on a requirement table: met, or the worst failed requirement (the most
+    negative slack relative to its bound) and where.
+
+    Parameters
+    ----------
+    table : RequirementTable
+        The table.
+    """
+    if table.passed:
+        return "meets the default requirements"
+    if not table.stable:
+        t = table.unstable_times_s
+        return (f"misses the default requirements: closed loop unstable at {len(t)} judged "
+                f"times ({t[0]:g}-{t[-1]:g} s)")
+    r = min((r for r in table.rows if not r.passed),
+            key=lambda r: r.slack / max(abs(r.required), 1.0))
+    return (f"misses the default requirements: {r.name} {r.worst:.2f} at {r.t_s:g} s "
+            f"{r.channel} ({r.sense} {r.required:g})")
+
+
+def _print_filters(v, verdicts: dict | None = None) -> None:
     for f in v.describe_filters():
-        console.print(f"  filter {f['name']} ({f['origin']}, order {f['order']})",
-                      highlight=False, markup=False)
+        verdict = (verdicts or {}).get(f["name"])
+        console.print(f"  filter {f['name']} ({f['origin']}, order {f['order']})"
+                      + (f": {verdict}" if verdict else ""), highlight=False, markup=False)
 
 
 def vehicles() -> None:
