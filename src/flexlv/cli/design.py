@@ -130,7 +130,8 @@ def design(
                       highlight=False, markup=False)
     if res.verification:
         ver = res.verification
-        flights = ", ".join(f"{k} {ver[k]['status']}" for k in ("nominal", "turbulence"))
+        flights = ", ".join(f"{k} {ver[k]['status']}"
+                            for k in ("nominal", "design_wind", "turbulence"))
         c = ver.get("corners")
         if c:
             flights += (f"; {c['ok']} of {c['flights']} corner flights ok at +-"

@@ -95,7 +95,7 @@ def design_html(res, figures: list[str]) -> str:
         rows = [[k, ver[k]["status"], ver[k].get("cause") or "",
                  ", ".join(f"{a} {x:.3g}" for a, x in
                            ver[k]["max_abs_attitude_error_deg"].items())]
-                for k in ("nominal", "turbulence")]
+                for k in ("nominal", "design_wind", "turbulence")]
         c = ver.get("corners")
         if c:
             statuses = ", ".join(f"{n} {s}" for s, n in c["statuses"].items())

@@ -31,9 +31,9 @@ the trade-off curve (phase-margin requirement against the largest dispersion sti
 allowed) that shows what the vehicle allows.
 
 Verification: the designed filter and gains flown nonlinearly, nominal (the vehicle's
-wind), in moderate turbulence and at the corners of the modal box (at the requirements'
-dispersion, or at 90 % of the design's linear stable dispersion); a linear verdict that a
-flight contradicts is flagged.
+wind), in the bundled design wind profile, in moderate turbulence and at the corners of
+the modal box (at the requirements' dispersion, or at 90 % of the design's linear stable
+dispersion); a linear verdict that a flight contradicts is flagged.
 """
 
 from __future__ import annotations
@@ -722,9 +722,10 @@ def verify(vehicle: Vehicle, bending_filter: BendingFilter, schedule: GainSchedu
     fcp = designed_flight_computer(vehicle, bending_filter, schedule)
     out: dict = {}
     for name, opts in (("nominal", SimulationOptions()),
+                       ("design_wind", SimulationOptions(wind_profile="design")),
                        ("turbulence", SimulationOptions(turbulence="dryden"))):
         p, f = vehicle.params, fcp
-        if opts.turbulence != "none":
+        if opts.turbulence != "none" or opts.wind_profile is not None:
             p, f = disturbed_records(vehicle.file, p, f, opts)
         r = fly(p, f, opts, name=vehicle.name)
         s = r.summary()
