@@ -220,8 +220,14 @@ def test_linearize_writes_the_design_point_record(tmp_path: Path) -> None:
         for key in ("num", "den", "poles", "zeros", "gain"):
             assert key in tf, key
         assert all(len(p) == 2 for p in tf["poles"] + tf["zeros"])
-    models = json.loads((tmp_path / "linear_models.json").read_text())["models"]
+    record = json.loads((tmp_path / "linear_models.json").read_text())
+    models = record["models"]
     assert [m["t_s"] for m in models] == [60.0, 71.0, 80.0]
+    # the channels' signals and contents, the same models the .mat export writes (Falcon 9:
+    # two bending modes per plane, no slosh, no tail-wags-dog)
+    pitch = record["channels"]["pitch"]
+    assert pitch["states"][:2] == ["w_mps", "q_radps"] and "xi2" in pitch["states"]
+    assert pitch["includes"][1].startswith("bending modes") and len(pitch["includes"]) == 2
     assert "m_alpha" in models[0]["pitch_coefficients"] and "l_p" in models[0]["roll_coefficients"]
     for png in ("bode_rigid_vs_flexible.png", "poles_along_trajectory.png",
                 "coefficients_along_trajectory.png"):

@@ -43,7 +43,7 @@ def linearize(
 
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
     from flexlv.control.loops import flight_loop_elements
-    from flexlv.interop.matlab import write_linear_models_mat
+    from flexlv.interop.matlab import channel_signals, write_linear_models_mat
     from flexlv.linear.linearize import linearize_trajectory
     from flexlv.plots.flight import save_figure
     from flexlv.plots.linear import (
@@ -70,7 +70,7 @@ def linearize(
         (out / "linear_models.json").write_text(json_text(
             {"units": {"poles": "1/s", "qbar": "Pa", "coefficients": "SI: z_* m/s^2 per rad "
                        "(or per unit xi), m_* and l_* 1/s^2 per rad, m_q and l_p 1/s, inputs rad"},
-             "models": res.models()}))
+             "channels": channel_signals(res), "models": res.models()}))
         (out / "design_point.json").write_text(json_text(res.design_point()))
         write_linear_models_mat(res, out / "linear_models.mat", flight_loop_elements(v.file))
         save_figure(plot_rigid_vs_flexible_bode(res), str(out / "bode_rigid_vs_flexible.png"))

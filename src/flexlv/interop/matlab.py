@@ -93,6 +93,24 @@ def actuated_channel(model, elements):
                        outputs=model.outputs)
 
 
+def channel_signals(lin) -> dict:
+    """Each channel's states, inputs, outputs and what its models carry
+    (:func:`model_contents`): ``linear_models.json`` ``channels``, the same models the
+    ``.mat`` export and the loop analysis use.
+
+    Parameters
+    ----------
+    lin : TrajectoryLinearization
+        The models along the flight.
+    """
+    out = {}
+    for channel in CHANNELS:
+        m = getattr(lin, channel)[0]
+        out[channel] = {"states": list(m.states), "inputs": list(m.inputs),
+                        "outputs": list(m.outputs), "includes": model_contents(m)}
+    return out
+
+
 def _channel_record(models, includes: list[str]) -> dict:
     first = models[0]
     for m in models[1:]:

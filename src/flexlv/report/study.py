@@ -20,6 +20,7 @@ from flexlv import paper
 from flexlv.campaigns.campaign import stable_error_histories
 from flexlv.campaigns.store import write_runs_csv
 from flexlv.control.loops import MARGIN_CONVENTIONS
+from flexlv.interop.matlab import channel_signals
 from flexlv.linear.linearize import PAPER_TFFLEX_DEN, PAPER_TFFLEX_NUM, bending_modal_gains
 from flexlv.model.filters import elliptic_lowpass, paper_double_notch
 from flexlv.plots.campaign import (
@@ -288,7 +289,8 @@ def write_study(res: StudyResult, out: Path) -> Path:
             "Mode displacement and slope along the body, sensor and nozzle stations")
     lin = res.linearization
     (out / "design_point.json").write_text(json_text(lin.design_point()))
-    (out / "linear_models.json").write_text(json_text({"models": lin.models()}, indent=None))
+    (out / "linear_models.json").write_text(json_text(
+        {"channels": channel_signals(lin), "models": lin.models()}, indent=None))
     lin.to_pandas().to_csv(out / "linear_coefficients.csv", index=False, float_format="%.9g")
     fig("linear", "bode_rigid_vs_flexible.png", plot_rigid_vs_flexible_bode(lin),
         "Comparison of rigid and flexible dynamics (theta/delta_E at the design point)")
