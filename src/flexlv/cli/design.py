@@ -136,5 +136,8 @@ def design(
         if c:
             flights += (f"; {c['ok']} of {c['flights']} corner flights ok at +-"
                         f"{100 * c['level']:.0f} %")
+        if ver.get("screen"):
+            flights += (f"; screen threshold +-"
+                        f"{100 * ver['screen']['threshold_fraction']:.1f} %")
         flag = "  [linear design and flights DISAGREE]" if ver.get("disagreement") else ""
         console.print(f"  flights: {flights}{flag}", highlight=False, markup=False)

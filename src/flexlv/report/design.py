@@ -101,6 +101,10 @@ def design_html(res, figures: list[str]) -> str:
             statuses = ", ".join(f"{n} {s}" for s, n in c["statuses"].items())
             rows.append([f"{c['flights']} corners at +-{100 * c['level']:.0f} % modal", statuses,
                          "", ""])
+        sc = ver.get("screen")
+        if sc:
+            rows.append(["screen (linear, integrated growth)",
+                         f"threshold +-{100 * sc['threshold_fraction']:.1f} % modal", "", ""])
         flag = (" The linear design and the flights DISAGREE."
                 if res.verification.get("disagreement") else "")
         parts += ["<h2>Verification flights</h2>", f"<p>Nonlinear flights of the design.{flag}"

@@ -33,7 +33,8 @@ allowed) that shows what the vehicle allows.
 Verification: the designed filter and gains flown nonlinearly, nominal (the vehicle's
 wind), in the bundled design wind profile, in moderate turbulence and at the corners of
 the modal box (at the requirements' dispersion, or at 90 % of the design's linear stable
-dispersion); a linear verdict that a flight contradicts is flagged.
+dispersion), and screened (the batched linear screen's threshold on the modal spread); a
+linear verdict that a flight contradicts is flagged.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ import numpy as np
 from scipy.optimize import differential_evolution
 
 from flexlv.campaigns.factors import Factor, apply_factors, mode_numbers
+from flexlv.campaigns.screen import screen_threshold
 from flexlv.control.batched_loops import corner_signs
 from flexlv.control.loops import pitch_gain_table
 from flexlv.control.requirements import (
@@ -697,7 +699,7 @@ CORNER_FRACTION = 0.9
 
 def verify(vehicle: Vehicle, bending_filter: BendingFilter, schedule: GainSchedule,
            linear_passed: bool, stable_dispersion: float = 0.0,
-           modal_dispersion: float = 0.0) -> dict:
+           modal_dispersion: float = 0.0, linearization=None) -> dict:
     """Fly the design: nominal (the vehicle file's wind), with moderate Dryden turbulence
     on top (MIL-F-8785C, the campaigns' model), and at the corners of the modal box
     (:func:`corner_flights`: at the requirements' ``modal_dispersion`` if set, else at
@@ -718,6 +720,10 @@ def verify(vehicle: Vehicle, bending_filter: BendingFilter, schedule: GainSchedu
         The design's linear stable dispersion [-] (:meth:`LoopSet.stable_dispersion`).
     modal_dispersion : float, optional
         The requirements' dispersion box [-].
+    linearization : TrajectoryLinearization, optional
+        The vehicle's models along the flight: with them the design is also screened
+        (:func:`flexlv.campaigns.screen.screen_threshold`, ``screen``: the modal spread
+        at which the screen's integrated growth first fails a case).
     """
     fcp = designed_flight_computer(vehicle, bending_filter, schedule)
     out: dict = {}
@@ -741,6 +747,11 @@ def verify(vehicle: Vehicle, bending_filter: BendingFilter, schedule: GainSchedu
         # demanded it): a corner flight that is not ok contradicts it
         linear_stable = modal_dispersion <= 0.0 or linear_passed
         corners_disagree = linear_stable and out["corners"]["ok"] < out["corners"]["flights"]
+    if linearization is not None and vehicle.modes is not None:
+        designed = dataclasses.replace(vehicle, file=schedule.vehicle_file(vehicle.file))
+        sc = screen_threshold(designed, bending_filter, linearization=linearization)
+        out["screen"] = {"threshold_fraction": float(sc["threshold_fraction"]),
+                         "first_unstable_fraction": float(sc["first_unstable_fraction"])}
     out["disagreement"] = bool((linear_passed and not flights_ok) or corners_disagree)
     return out
 
@@ -897,7 +908,7 @@ def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_R
     shapes = LoopShapes(float(full.times[j]), ch, w, l_before, l_after, bend)
     stable_after = full.stable_dispersion(bf, gains=gains)
     verification = (verify(v, bf, sched, after.passed, stable_after,
-                           requirements.modal_dispersion) if fly_design else {})
+                           requirements.modal_dispersion, lin) if fly_design else {})
     return DesignResult(vehicle=v.name, structure=structure, objective=objective,
                         requirements=requirements, variables=variables, bending_filter=bf,
                         gain_schedule=sched, baseline_filter=baseline, before=before,
