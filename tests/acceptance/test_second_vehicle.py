@@ -85,19 +85,35 @@ def test_first_mode_is_the_calibration_target(vf) -> None:
 def test_modes_match_an_independent_solver(vf, fuel: float) -> None:
     """Independent check: the first two bending frequencies (the second, 12.2 Hz at 50 %,
     was not fitted: it follows from the mass layout) at the reference and at unfitted fuel
-    fractions against the Rayleigh-Ritz solver of tests/beam_oracles.py. Titan's layout
-    has ten density steps, so the polynomial basis needs degree 60 (against 80 it moves
-    the frequencies by at most 2e-6; the FE gap at degree 60 is at most 3.5e-6 over the
-    table's fuel nodes): 2e-5 as for Falcon 9."""
-    from beam_oracles import ritz_modes
-    from flexlv.model.structure import beam_modes, bending_stiffness
+    fractions against the Rayleigh-Ritz solver of tests/beam_oracles.py, on the beam built
+    in the test from titan2.toml's raw fields (segments, the tanks' aft fill, the LR87 point
+    mass, the stiffness table, the correction to the mass table), not from flexlv's layout.
 
-    modes, md = beam_modes(vf, fuel, n_elastic=2)
-    omega, _ = ritz_modes(md.stations, bending_stiffness(vf, md.stations), md.line_density,
-                          md.point_mass, md.point_inertia, degree=60)
-    np.testing.assert_allclose(modes.omega[2:4], omega[2:4], rtol=2e-5)
+    Titan's layout breaks (3.45, 5.79, 31.4 m, ...) do not fall on the nodes of its
+    140-element mesh (h = 0.237 m): a beam on that mesh holds each element's average
+    density and the LR87 at its nearest node, 0.078 m forward. The oracle solves that
+    sampled beam (``mesh_elements``), built from the raw fields by the test's own averaging;
+    the gap to flexlv is then the FE's O(h^2) sampling of the smooth coefficients and the
+    correction factor inside an element, (h / L)^2 = 5.1e-5 with an O(1) constant
+    (measured at most 3.2e-5, mode 2 at 0 % fuel; as for Falcon 9, tests/model/
+    test_structure.py, where the refinement shows the h^2): 5e-5. The mesh's sampling
+    itself (up to 1.7e-3 in mode 2 at 0 % fuel, mostly the LR87's move) separates flexlv
+    from the continuous beam of the file, and nothing else: flexlv must lie within that
+    sampling effect (the oracle's own difference, sampled against continuous) plus the
+    5e-5. The basis needs degree 60 for ten density steps (against 80 it moves the
+    frequencies by at most 2e-6)."""
+    from beam_oracles import ritz_modes, vehicle_beam
+    from flexlv.model.structure import beam_modes
+
+    path = resolve_vehicle_path(NAME)
+    modes, _ = beam_modes(vf, fuel, n_elastic=2)
+    sampled, _ = ritz_modes(vehicle_beam(path, fuel, vf.structure.n_elements), degree=60)
+    continuous, _ = ritz_modes(vehicle_beam(path, fuel), degree=60)
+    np.testing.assert_allclose(modes.omega[2:4], sampled[2:4], rtol=5e-5)
+    sampling = np.abs(sampled[2:4] / continuous[2:4] - 1.0)
+    assert np.all(np.abs(modes.omega[2:4] / continuous[2:4] - 1.0) <= sampling + 5e-5)
     if fuel == 0.5:
-        assert omega[3] / (2 * np.pi) == pytest.approx(12.2, abs=0.05)  # the file's 12.2 Hz
+        assert sampled[3] / (2 * np.pi) == pytest.approx(12.2, abs=0.05)  # the file's 12.2 Hz
 
 
 @pytest.mark.parametrize("rigid", [True, False], ids=["rigid", "flexible-elliptic"])

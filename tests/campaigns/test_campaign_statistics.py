@@ -1,8 +1,8 @@
 """Campaign statistics and sensitivity (flexlv.campaigns): exact binomial intervals, runs
 needed, bootstrap percentiles, the factor that drives failure.
 
-References: Clopper and Pearson (1934) via scipy's ``binomtest(k, n).proportion_ci(
-method="exact")`` (the reference a reviewer checks against, issue 20); the zero-failure
+References: Clopper and Pearson (1934), written out with scipy's beta quantiles and their
+closed form without failures, ``(alpha / 2)^(1/n)``; the zero-failure
 success-run formula ``n = ln(1 - C) / ln(R)`` (0.997 at 90 %: 767 runs, issue 20); the
 percentile bootstrap (Efron and Tibshirani 1993, ch. 13). No flights: the campaigns are
 constructed records (tests/campaign_fakes.py style).
@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.stats import binom, binomtest
+from scipy.stats import beta, binom
 
 from flexlv.campaigns.campaign import CampaignResult
 from flexlv.campaigns.sensitivity import failure_sensitivity, sensitivity_record
@@ -31,17 +31,45 @@ from flexlv.core.outputs import METRIC_NAMES
 @pytest.mark.parametrize(("k", "n"), [(0, 1), (0, 30), (30, 30), (17, 40), (997, 1000),
                                       (99_998, 100_000)])
 @pytest.mark.parametrize("confidence", [0.9, 0.95, 0.99])
-def test_clopper_pearson_is_scipys_exact_interval(k, n, confidence) -> None:
-    ci = binomtest(k, n).proportion_ci(confidence_level=confidence, method="exact")
-    assert clopper_pearson(k, n, confidence) == (ci.low, ci.high)
+def test_clopper_pearson_is_the_exact_interval(k, n, confidence) -> None:
+    """The two-sided exact interval of k successes in n (Clopper and Pearson 1934; Brown,
+    Cai and DasGupta, Statistical Science 16, 2001, eq. 4.2), written out with the beta
+    quantiles, alpha / 2 in each tail: lower = B^-1(alpha / 2; k, n - k + 1) (0 when k = 0),
+    upper = B^-1(1 - alpha / 2; k + 1, n - k) (1 when k = n), the form flexlv's docstring
+    states. flexlv calls scipy's binomtest, which solves the tail equations numerically:
+    the two agree to 2e-11 relative (observed); 1e-9 allows that solver's tolerance and
+    fails any other form (a one-sided alpha, or k and n - k swapped, moves a bound by 1e-3
+    or more here)."""
+    a = 1.0 - confidence
+    lo_ref = 0.0 if k == 0 else float(beta.ppf(a / 2, k, n - k + 1))
+    hi_ref = 1.0 if k == n else float(beta.ppf(1.0 - a / 2, k + 1, n - k))
     lo, hi = clopper_pearson(k, n, confidence)
+    assert lo == pytest.approx(lo_ref, rel=1e-9, abs=0.0)
+    assert hi == pytest.approx(hi_ref, rel=1e-9)
     assert lo <= k / n <= hi
     # the defining tail equations of the exact interval (alpha/2 in each tail)
-    a = 1.0 - confidence
     if k > 0:
         assert binom.sf(k - 1, n, lo) == pytest.approx(a / 2, rel=1e-6)
     if k < n:
         assert binom.cdf(k, n, hi) == pytest.approx(a / 2, rel=1e-6)
+
+
+@pytest.mark.parametrize("n", [1, 10, 30, 767])
+@pytest.mark.parametrize("confidence", [0.9, 0.95])
+def test_clopper_pearson_without_failures_is_the_closed_form(n, confidence) -> None:
+    """Textbook closed form: with every run stable (k = n, no failure) the lower bound
+    solves P(X >= n) = p^n = alpha / 2, so p_low = (alpha / 2)^(1/n), and the failure
+    probability's upper bound is 1 - (alpha / 2)^(1/n) (two-sided, as flexlv states; the
+    one-sided "rule of three" 3 / n is the 95 % one-sided cousin); with none stable
+    (k = 0) the upper bound is 1 - (alpha / 2)^(1/n). 30 of 30 at 95 %: exp(ln(0.025) /
+    30) = 0.8843, the value of the exact-interval tables. Round-off: 1e-12."""
+    a = 1.0 - confidence
+    lo, hi = clopper_pearson(n, n, confidence)
+    assert lo == pytest.approx((a / 2) ** (1.0 / n), rel=1e-12) and hi == 1.0
+    lo0, hi0 = clopper_pearson(0, n, confidence)
+    assert lo0 == 0.0 and hi0 == pytest.approx(1.0 - (a / 2) ** (1.0 / n), rel=1e-9)
+    if (n, confidence) == (30, 0.95):
+        assert lo == pytest.approx(0.8843, abs=5e-5)  # four printed digits
 
 
 def test_runs_needed_zero_failures_is_the_success_run_formula() -> None:
@@ -130,8 +158,8 @@ def test_every_campaign_summary_carries_the_exact_interval_and_the_sensitivity()
     k = sum(r["status"] == "ok" for r in recs)
     for conf in (0.95, 0.9):
         s = res.summary(confidence=conf)
-        ci = binomtest(k, len(recs)).proportion_ci(confidence_level=conf, method="exact")
-        assert s["stable_fraction_ci"] == [ci.low, ci.high]
+        # the interval checked against the beta quantiles above, carried unchanged
+        assert s["stable_fraction_ci"] == list(clopper_pearson(k, len(recs), conf))
         assert s["confidence"] == conf
         assert s["sensitivity"]["driving_factor"] == "fb_rel"
         assert [p["percentile"] for p in s["percentiles"]["max_gimbal_deg"]] == [1, 50, 99]

@@ -40,19 +40,77 @@ from flexlv.model.wind import Gust, load_wind_profile, one_minus_cosine, wind_ta
 FALCON9 = Path(__file__).resolve().parents[2] / "src/flexlv/model/vehicles/falcon9.toml"
 
 # --- Dryden turbulence ------------------------------------------------------------------
+#
+# The reference spectra, typed from the standard (MIL-F-8785C, 3.7.2.1, and MIL-HDBK-1797,
+# Appendix A, "Dryden form"; Hoblit, Gust Loads on Aircraft, 1988, 4.3), one-sided in the
+# spatial frequency Omega [rad/m], each integrating to sigma^2 over 0 <= Omega < inf:
+#   longitudinal  Phi_u(Omega) = sigma^2 (2 L / pi) / (1 + (L Omega)^2),
+#   transverse    Phi_v(Omega) = sigma^2 (L / pi) (1 + 3 (L Omega)^2) / (1 + (L Omega)^2)^2;
+# their correlation functions over a separation xi [m],
+#   R_u(xi) = sigma^2 exp(-|xi| / L),   R_v(xi) = sigma^2 exp(-|xi| / L) (1 - |xi| / (2 L));
+# and the temporal spectra of a vehicle crossing the frozen field at speed V,
+# Phi(omega) = Phi(Omega = omega / V) / V [(m/s)^2 / (rad/s)] (MIL-F-8785C 3.7.2.1).
+
+
+def phi_longitudinal(omega, sigma, L):
+    """MIL-F-8785C Phi_u [(m/s)^2 per rad/m] at spatial frequencies ``omega`` [rad/m]."""
+    x = L * np.asarray(omega, float)
+    return sigma**2 * (2.0 * L / np.pi) / (1.0 + x * x)
+
+
+def phi_transverse(omega, sigma, L):
+    """MIL-F-8785C Phi_v [(m/s)^2 per rad/m] at spatial frequencies ``omega`` [rad/m]."""
+    x2 = (L * np.asarray(omega, float)) ** 2
+    return sigma**2 * (L / np.pi) * (1.0 + 3.0 * x2) / (1.0 + x2) ** 2
+
+
+def r_longitudinal(xi, L):
+    """MIL-HDBK-1797 R_u / sigma^2 at separations ``xi`` [m]."""
+    return np.exp(-np.abs(xi) / L)
+
+
+def r_transverse(xi, L):
+    """MIL-HDBK-1797 R_v / sigma^2 at separations ``xi`` [m]."""
+    a = np.abs(xi) / L
+    return np.exp(-a) * (1.0 - 0.5 * a)
+
+
+SPECTRA = {"longitudinal": (phi_longitudinal, r_longitudinal),
+           "transverse": (phi_transverse, r_transverse)}
+
+
+@pytest.mark.parametrize("kind", ["longitudinal", "transverse"])
+def test_the_typed_spectra_are_the_standards_pairs(kind):
+    """The references typed above are consistent: each spectrum is the cosine transform
+    of its correlation function (Wiener-Khinchin, one-sided: Phi(Omega) = (2 / pi) int_0^inf
+    R(xi) cos(Omega xi) d xi), integrates to sigma^2, and flexlv's own
+    ``dryden_*_psd`` are the same formulas (quadrature to 1e-9)."""
+    from scipy.integrate import quad
+
+    phi, r = SPECTRA[kind]
+    L, sigma = 533.4, 1.0
+    for om in (0.0, 0.3 / L, 1.0 / L, 4.0 / L):
+        val = 2.0 / np.pi * quad(lambda x: r(x, L), 0.0, np.inf, weight="cos", wvar=om)[0] \
+            if om > 0 else 2.0 / np.pi * quad(lambda x: r(x, L), 0.0, np.inf)[0]
+        assert phi(om, sigma, L) == pytest.approx(val, rel=1e-9, abs=1e-12 * L)
+    assert quad(lambda o: phi(o, sigma, L), 0.0, np.inf)[0] == pytest.approx(sigma**2, rel=1e-9)
+    mine = {"longitudinal": dryden_longitudinal_psd, "transverse": dryden_transverse_psd}[kind]
+    om = np.geomspace(1e-4, 1.0, 50)
+    np.testing.assert_allclose(mine(om, 2.0, L), phi(om, 2.0, L), rtol=1e-12)
+
 
 N_SAMPLES = 2 ** 21
 STEP = 0.05  # dx / L: 20 samples per scale length, Nyquist at Omega L = 62.8
 NPERSEG = 4096  # 204.8 L per segment: resolution 0.031 / L
 
 
-@pytest.mark.parametrize("kind, psd, r2_integral", [
+@pytest.mark.parametrize("kind, r2_integral", [
     # integral of R(xi)^2 / sigma^4 over all lags, in units of L: exp(-|x|) -> 1,
     # exp(-|x|)(1 - |x|/2) -> 2 * (1/2 - 1/4 + 1/16) = 0.625
-    ("longitudinal", dryden_longitudinal_psd, 1.0),
-    ("transverse", dryden_transverse_psd, 0.625),
+    ("longitudinal", 1.0),
+    ("transverse", 0.625),
 ])
-def test_dryden_record_has_the_mil_f_8785c_spectrum_and_variance(kind, psd, r2_integral):
+def test_dryden_record_has_the_mil_f_8785c_spectrum_and_variance(kind, r2_integral):
     x = dryden_unit(kind, np.full(N_SAMPLES - 1, STEP), stream_rng(11, 0, 1))
     # variance: the sample variance of a Gaussian process over a record of X scale lengths
     # has relative standard deviation sqrt(2 int R^2 / (sigma^4 X)) (Bendat & Piersol,
@@ -66,14 +124,17 @@ def test_dryden_record_has_the_mil_f_8785c_spectrum_and_variance(kind, psd, r2_i
                           detrend=False)
     omega = 2.0 * np.pi * f  # rad per L
     band = (omega >= 0.1) & (omega <= 5.0)  # aliasing < 0.2 %, window bias < 1 % here
-    ratio = (pxx[band] / (2.0 * np.pi)) / psd(omega[band], 1.0, 1.0)
+    ratio = (pxx[band] / (2.0 * np.pi)) / SPECTRA[kind][0](omega[band], 1.0, 1.0)
     nu = 2 * (N_SAMPLES // NPERSEG)
     n_bins = int(band.sum())
     # every bin within the chi-square interval of false-alarm 1e-3 over all bins
     lo, hi = stats.chi2.ppf([0.5e-3 / n_bins, 1.0 - 0.5e-3 / n_bins], nu) / nu
     assert np.all((ratio > lo) & (ratio < hi)), (ratio.min(), ratio.max(), lo, hi)
-    # and their mean within 4 standard errors sqrt(2 / nu / n_bins) (bins independent)
-    assert abs(ratio.mean() - 1.0) < 4.0 * np.sqrt(2.0 / nu / n_bins)
+    # and their mean within 4 standard errors sqrt(1.94 * 2 / nu / n_bins): neighbouring
+    # bins of a Hann segment correlate by 4/9 in power, second neighbours by 1/36 (the
+    # window's DFT at one and two bins is -2/3 and 1/6 of its sum), so the variance of a
+    # mean over n_bins is 1 + 2 (4/9 + 1/36) = 1.94 times that of independent bins
+    assert abs(ratio.mean() - 1.0) < 4.0 * np.sqrt(1.94 * 2.0 / nu / n_bins)
 
 
 def test_wrong_spectrum_is_told_apart():
@@ -82,8 +143,122 @@ def test_wrong_spectrum_is_told_apart():
     f, pxx = signal.welch(x, fs=1.0 / STEP, window="hann", nperseg=NPERSEG, noverlap=0)
     omega = 2.0 * np.pi * f
     band = (omega >= 0.1) & (omega <= 5.0)
-    ratio = (pxx[band] / (2.0 * np.pi)) / dryden_longitudinal_psd(omega[band], 1.0, 1.0)
+    ratio = (pxx[band] / (2.0 * np.pi)) / phi_longitudinal(omega[band], 1.0, 1.0)
     assert ratio.max() > 1.3 or ratio.min() < 0.7
+
+
+# MIL-F-8785C Figure 7, "severe" (probability of exceedance 1e-5): the medium/high-
+# altitude turbulence intensity [ft/s] against altitude [ft] (the curve's tabulated points,
+# as MIL-HDBK-1797 and MATLAB's Dryden Wind Turbulence Model block list them; linear in
+# between); above 2000 ft the scale lengths are L_u = L_v = L_w = 1750 ft and
+# sigma_u = sigma_v = sigma_w (MIL-F-8785C 3.7.2.3).
+FIG7_ALT_FT = np.array([500, 1750, 3750, 7500, 15000, 25000, 35000, 45000, 55000, 65000,
+                        75000, 80000], float)
+FIG7_SEVERE_FTPS = np.array([15.6, 17.6, 23.0, 23.6, 22.1, 20.0, 16.0, 15.1, 12.1, 7.9, 6.2,
+                             5.1])
+FT = 0.3048
+L_HIGH = 1750.0 * FT  # [m]
+# The record: the band 3750 .. 75000 ft (21.7 km, 40 scale lengths) of the wind table a
+# flight gets, sampled at the flight computer's 100 Hz while climbing through it at
+# CLIMB_MPS (a frozen field in altitude, docs/decisions.md #47: the vehicle crosses it at
+# its climb rate, the V of the standard's Omega = omega / V; any constant V gives the same
+# check, 400 m/s is Falcon 9's climb rate around 20 km), 4 m per sample.
+CLIMB_MPS, DT_S = 400.0, 0.01
+H0_M, H1_M = 3750.0 * FT, 75000.0 * FT
+N_SEEDS, SEG = 100, 2048  # 2 segments of 8.2 km (15.4 L) per seed and component
+
+
+def _welch_expectation(kind: str, f_hz: np.ndarray, window: np.ndarray) -> np.ndarray:
+    """E[Welch estimate] [(m/s)^2 / Hz] of a unit-sigma Dryden record sampled every
+    DT_S while crossing the field at CLIMB_MPS, for the given window, exactly: E|X(f)|^2 =
+    sum_tau c_w(tau) R(V tau dt) e^{-j 2 pi f tau dt}, c_w the window's autocorrelation,
+    scaled as scipy's one-sided density (2 / (fs sum w^2)). It carries the window's
+    leakage and the sampling's aliasing, which a comparison with Phi itself would not."""
+    n = window.size
+    c = np.correlate(window, window, "full")[n - 1:]  # c_w(tau), tau = 0 .. n - 1
+    r = SPECTRA[kind][1](CLIMB_MPS * DT_S * np.arange(n), L_HIGH)
+    tau = np.arange(n)
+    cos = np.cos(2.0 * np.pi * np.outer(f_hz, tau) * DT_S)
+    s2 = c[0] * r[0] + 2.0 * (cos[:, 1:] @ (c[1:] * r[1:]))
+    return 2.0 * DT_S * s2 / np.sum(window**2)
+
+
+def test_the_turbulence_flexlv_flies_has_the_mil_f_8785c_spectra():
+    """Independent check of what flies: the wind table a flight's compiled core receives
+    (``disturbed_records``, the function ``simulate`` builds it with: the file's 10-kt
+    wind plus ``turbulence_profile``; looked up linearly in altitude as
+    ``core.dynamics.wind_velocity`` does, checked to 1e-12 on one seed), severe
+    turbulence, N_SEEDS seeds. In 3750 .. 75000 ft, each component divided by Figure 7's
+    sigma at its altitude and sampled in time while climbing at CLIMB_MPS, must have the
+    standard's temporal spectrum: north and east transverse, down longitudinal (the
+    component along the vehicle's path through the altitude-frozen field), L = 1750 ft.
+
+    Welch (Hann, 2048 samples = 15.4 L, no overlap) on every seed's record; each bin is
+    E[P] chi^2_nu / nu with nu = 2 K, K the segments of that component (Bendat & Piersol,
+    Random Data, 4th ed., 11.5.2), E[P] the exact expectation of the standard's process
+    (:func:`_welch_expectation`). Band Omega L in [0.5, 4]: above, the table's linear
+    interpolation between its 25-m nodes lowers the spectrum by sinc^4(Omega 25 m / 2),
+    0.6 % at Omega L = 4 (far inside the statistical bounds; below it, less). Every bin
+    within its chi-square interval at a false-alarm 1e-3 over all bins, and the band mean
+    within 4 standard errors sqrt(1.94 * 2 / nu / n_bins) (neighbouring Hann bins
+    correlate by 4/9 in power, their second neighbours by 1/36: 1 + 2 (4/9 + 1/36) =
+    1.94). A scale length off by a factor 2 moves the bins by up to -48 % (longitudinal)
+    and +79 % (transverse), a transverse spectrum in place of the longitudinal one by -30
+    to +44 %, an intensity off by 10 % every bin by 21 %: all outside (the per-bin
+    intervals are 0.74 .. 1.32 for the longitudinal component and 0.81 .. 1.22 for the
+    transverse, the band means +-14 % and +-10 %)."""
+    from flexlv.core.dynamics import wind_velocity
+    from flexlv.flight.simulate import disturbed_records
+    from flexlv.model.prepared import prepare_vehicle
+
+    doc = tomllib.loads(FALCON9.read_text())["environment"]["wind"]
+    knot = 1852.0 / 3600.0
+    base = np.array([doc["north_knots"][0], doc["east_knots"][0],
+                     doc.get("down_knots", [0.0])[0]]) * knot
+    assert len(doc["altitude_m"]) == 1  # the file's wind is one constant row
+    vehicle = prepare_vehicle(FALCON9)
+    plant, fcp = vehicle.plant(rigid=True), vehicle.flight_computer("none")
+    t = np.arange(0.0, (H1_M - H0_M) / CLIMB_MPS, DT_S)
+    h = H0_M + CLIMB_MPS * t
+    sigma = np.interp(h / FT, FIG7_ALT_FT, FIG7_SEVERE_FTPS) * FT
+    window = signal.get_window("hann", SEG)
+    records = {"transverse": [], "longitudinal": []}
+    for seed in range(N_SEEDS):
+        p, _ = disturbed_records(vehicle.file, plant, fcp, SimulationOptions(
+            turbulence="dryden", turbulence_intensity="severe", seed=seed))
+        wind = np.column_stack([np.interp(h, p.wind_alt, p.wind_ned[:, j]) for j in range(3)])
+        if seed == 0:  # the core's own look-up gives the same samples
+            for k in range(0, h.size, 97):
+                assert wind_velocity(h[k], p.wind_alt, p.wind_ned) == pytest.approx(
+                    tuple(wind[k]), abs=1e-12)
+        unit = (wind - base) / sigma[:, None]
+        records["transverse"] += [unit[:, 0], unit[:, 1]]
+        records["longitudinal"].append(unit[:, 2])
+    fs = 1.0 / DT_S
+    f = np.fft.rfftfreq(SEG, DT_S)
+    omega_l = 2.0 * np.pi * f / CLIMB_MPS * L_HIGH
+    band = (omega_l >= 0.5) & (omega_l <= 4.0)
+    n_bins = int(band.sum())
+    for kind, recs in records.items():
+        pxx, k_seg = np.zeros(f.size), 0
+        for x in recs:
+            n_seg = x.size // SEG
+            fw, pw = signal.welch(x[:n_seg * SEG], fs=fs, window=window, nperseg=SEG,
+                                  noverlap=0, detrend=False)
+            pxx += n_seg * pw
+            k_seg += n_seg
+        pxx /= k_seg
+        expected = _welch_expectation(kind, fw[band], window)
+        ratio = pxx[band] / expected
+        nu = 2 * k_seg
+        lo, hi = stats.chi2.ppf([0.5e-3 / (3 * n_bins), 1.0 - 0.5e-3 / (3 * n_bins)], nu) / nu
+        assert np.all((ratio > lo) & (ratio < hi)), (kind, ratio, lo, hi)
+        assert abs(ratio.mean() - 1.0) < 4.0 * np.sqrt(1.94 * 2.0 / nu / n_bins), (kind, ratio)
+        # the expectation is the standard's temporal spectrum Phi(omega / V) / V [per
+        # rad/s], blurred by the window: by 1/2 (Phi'' / Phi) (2 pi / T)^2 / 3 (the Hann
+        # window's second spectral moment, T = 15.4 L), at most 3 % in this band; 4 %
+        phi_t = SPECTRA[kind][0](2.0 * np.pi * fw[band] / CLIMB_MPS, 1.0, L_HIGH) / CLIMB_MPS
+        np.testing.assert_allclose(expected / (2.0 * np.pi), phi_t, rtol=0.04)
 
 
 def test_mil_f_8785c_scales_and_intensities():

@@ -327,6 +327,57 @@ def test_torque_free_body_with_steady_mass_flow(falcon9, equation):
     assert abs(x[IX_OMEGA]) < 1e-12 and abs(x[IX_OMEGA + 2]) < 1e-12
 
 
+def test_jet_damping_with_engines_on_one_axis_tells_pitch_from_yaw(falcon9):
+    """Falcon 9's ring has sum cos^2 = sum sin^2, so a moment arm with cos and sin swapped
+    would pass the test above. Here the nine engines sit on one axis: one on the roll axis
+    and four at lambda = 0 and four at lambda = 180 deg (body +Z and -Z), radius R, gimbal
+    l aft of the CG. Derived by hand from the exit positions of Eq. ContForces,
+    r_i = (-l, -R sin lambda_i, R cos lambda_i), and the jet-damping moment M = -sum mdot_e
+    r_i x (omega x r_i) = -sum mdot_e (|r_i|^2 omega - r_i (r_i . omega)):
+    with omega = (0, q, r) and r_y = 0, sum r_z = 0 (four up, four down),
+      M_x = mdot_e sum r_x r_z r = -mdot_e l R r sum cos lambda_i = 0,
+      M_y = -mdot_e q sum (l^2 + R^2 cos^2 lambda_i) = -mdot_e (9 l^2 + 8 R^2) q,
+      M_z = -mdot_e r sum (l^2 + R^2 sin^2 lambda_i) = -mdot_e 9 l^2 r;
+    the gyroscopic terms vanish with p = 0 and Jy = Jz, and the undeflected thrusts have no
+    moment (sum r_y = sum r_z = 0). So pitch and yaw decay as in the test above, omega =
+    omega0 (J / J0)^-(1 + c / Jdot), with different c: c_q = mdot_e (9 l^2 + 8 R^2), c_r =
+    mdot_e 9 l^2, and roll stays 0. With l = 10 m and R = 1.8 m the two differ by 2.9 %,
+    the rates after 120 s by 2.6e-3 relative: a swap of cos and sin (or of the pitch and
+    yaw arms) fails the 1e-8 of RK4's error on this smooth decay by five orders."""
+    p = falcon9.plant(rigid=True)
+    m0, m1 = 580e3, 300e3
+    J0, J1 = 2.5e8, 1.9e8
+    burn, R, gimbal = 165.0, 1.8, float(p.gimbal_station)
+    xcg = gimbal - 10.0
+    lam = np.radians([0.0, 0.0, 0.0, 0.0, 0.0, 180.0, 180.0, 180.0, 180.0])
+    radius = np.array([0.0] + [R] * 8)
+    assert p.engine_lambda.shape == lam.shape  # nine engines, as the plant's other arrays
+    p = p._replace(
+        fuel_nodes=np.array([0.0, 1.0]), mass_nodes=np.array([m1, m0]),
+        xcg_nodes=np.array([xcg, xcg]),
+        inertia_nodes=np.array([[1.0e6, J1, J1], [1.5e6, J0, J0]]),
+        burn_time=burn, fuel_start=1.0, fuel_end=0.0, gravity=0.0, ref_area=0.0,
+        rotational_equation=ROTATION_VARIABLE_MASS, engine_lambda=lam,
+        engine_cos_lambda=np.cos(lam), engine_sin_lambda=np.sin(lam), engine_radius=radius)
+    x = _initial_state(p)
+    q0, r0 = 0.05, 0.03
+    x[IX_OMEGA + 1], x[IX_OMEGA + 2] = q0, r0
+    u = np.zeros(18)
+    t, h = 0.0, 0.01
+    while t < 120.0 - 1e-9:
+        x = rk4_step(t, x, u, h, p)
+        t += h
+    Jdot = (J1 - J0) / burn
+    J = J0 + Jdot * t
+    mdot_e = (m0 - m1) / burn / 9
+    l = gimbal - xcg
+    c_q = mdot_e * (9 * l**2 + 8 * R**2)
+    c_r = mdot_e * 9 * l**2
+    assert x[IX_OMEGA + 1] == pytest.approx(q0 * (J / J0) ** (-(1.0 + c_q / Jdot)), rel=1e-8)
+    assert x[IX_OMEGA + 2] == pytest.approx(r0 * (J / J0) ** (-(1.0 + c_r / Jdot)), rel=1e-8)
+    assert abs(x[IX_OMEGA]) < 1e-12
+
+
 def test_jet_damping_makes_the_torque_free_energy_fall(falcon9):
     """With jet damping the torque-free pitch energy of Falcon 9's table falls over the
     burn; with the paper's equation it grows (issue 14 measured +26 % over 40-160 s)."""

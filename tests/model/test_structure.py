@@ -2,25 +2,27 @@
 
 What each check rests on (docs/testing.md): the uniform beam against the textbook
 characteristic equation with the element's known h^4 error; the modes of the vehicles
-against an independent Rayleigh-Ritz solver (tests/beam_oracles.py) at fuel fractions the
-stiffness was not fitted at; the mass model against the paper's table literals. The
+against an independent Rayleigh-Ritz solver of the beam built in the test from the vehicle
+file's raw fields (tests/beam_oracles.py: no flexlv code, no flexlv mass layout) at fuel
+fractions the stiffness was not fitted at; the mass model against the paper's table literals. The
 frequencies at the fit's own fuel fraction are calibration checks (marked).
 """
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from beam_oracles import ritz_modes
+from beam_oracles import beam_totals, ritz_modes, vehicle_beam
 from flexlv.model.beam import free_free_modes, sample
 from flexlv.model.build import vehicle_modes
 from flexlv.model.modal import modal_analysis
 from flexlv.model.structure import (
     beam_mode_set,
     beam_modes,
-    bending_stiffness,
     mass_distribution,
     plane_vectors,
 )
@@ -172,35 +174,75 @@ def test_falcon9_bending_frequencies_hit_the_calibration_targets(falcon9) -> Non
     assert abs(first["phi_sensor"]) < 0.15 * abs(first["phi_nozzle"])
 
 
+FALCON9_TOML = Path(__file__).resolve().parents[2] / "src/flexlv/model/vehicles/falcon9.toml"
+
+
 def _ritz_of(vf, fuel: float, degree: int = 40):
-    modes, md = beam_modes(vf, fuel, n_elastic=2)
-    omega, shape = ritz_modes(md.stations, bending_stiffness(vf, md.stations),
-                              md.line_density, md.point_mass, md.point_inertia, degree)
+    """flexlv's modes of ``vf`` at ``fuel`` and the Ritz solution of the continuous beam
+    built from falcon9.toml's raw fields."""
+    modes, _ = beam_modes(vf, fuel, n_elastic=2)
+    omega, shape = ritz_modes(vehicle_beam(FALCON9_TOML, fuel), degree)
     return modes, omega, shape
 
 
-# Tolerances of the Ritz comparisons, from the two methods' own errors (both converge from
-# above, so the gap is the sum of their errors): on Falcon 9 the first two frequencies
-# differ by at most 3.3e-6 at degree 40, and the gap stays at 2.6e-6 at degree 80, so
-# it is the FE's own discretisation error (h = 0.5 m, with jumps of line density inside
-# elements); the Ritz truncation (degree 40 against 60) is below 7e-7 for those modes.
-# 2e-5 is that budget with a factor 6; a wrong element matrix or a lost point mass moves
-# them by 1e-3 or more. Shapes converge as the square root of the eigenvalue error: the
-# nozzle displacement and sensor slope agree to 1.6e-5 of the mode's largest slope
-# (1e-4 allowed), the slope ratio to 2.9e-5 (1e-4), the nodes to well under 1 mm.
-RITZ_FREQ_RTOL = 2e-5
+def _refined(vf, n_elements: int):
+    """The vehicle file with its beam on ``n_elements`` elements."""
+    return vf.model_copy(update={"structure": vf.structure.model_copy(
+        update={"n_elements": n_elements})})
+
+
+# Tolerances of the Ritz comparisons, from the two methods' own errors. The oracle solves
+# the continuous beam of the file (tests/beam_oracles.py: layout, fill and correction to
+# the table built from the TOML's raw fields); flexlv's 140-element mesh (h = 0.5 m) puts
+# every break of Falcon 9's layout on a node (segment ends on whole metres, the tanks'
+# fill levels at fuel fractions 0, 0.25, ..., 1 on half metres, the engines at 68.5 m),
+# so what separates them is the FE's sampling of the smooth coefficients inside an
+# element (EI's linear taper and the correction factor at the midpoint, the rotary
+# inertia at the nodes): an O(h^2) error, (h / L)^2 = 5.1e-5 with an O(1) constant
+# (measured at most 2.1e-5, at 25 % fuel), plus the Hermite elements' own h^4 error
+# (below 1e-8 here, test_uniform_free_free_beam_matches_textbook) and the Ritz
+# truncation (degree 40 against 60: below 7e-7 at these fuel fractions). 5e-5 allows
+# that sampling error with its constant up to 1; the engines' 4.2 t point mass left out
+# moves the frequencies by 2e-4 to 2e-3, a tank filled from its forward end by more.
+# That the gap is the mesh's, not the layout's, is checked by refining: on 280 elements
+# it must fall as h^2 (by 4; 0.375 of it allowed), to within 2e-6, the round-off of the
+# 562-dof eigenproblem: machine epsilon times the ratio of its largest to its first
+# elastic eigenvalue, ~2e10 (720 EI / (mu h^4) against (2 pi 4.3 Hz)^2), halved for a
+# frequency. Shapes converge as the square root of the eigenvalue error, but the O(h^2)
+# sampling perturbs them at first order, as it does the eigenvalues: the nozzle
+# displacement agrees to 3.5e-5 (1e-4 allowed), the sensor slope to 2.1e-5 of the mode's
+# largest slope (1e-4), the slope ratio to 6e-6 (1e-4), the nodes to well under 1 mm; all
+# fall by about 4 on 280 elements.
+RITZ_FREQ_RTOL = 5e-5
+ROUND_OFF_280 = 2e-6
 
 
 @pytest.mark.parametrize("fuel", [1.0, 0.75, 0.25, 0.0])
 def test_falcon9_off_reference_frequencies_match_an_independent_solver(falcon9, fuel) -> None:
     """Independent check: at fuel fractions the stiffness was not fitted at (only 0.5 was),
-    the first two bending frequencies of flexlv's FE equal a Rayleigh-Ritz solution of
-    the same mass and stiffness model by global Legendre polynomials (tests/beam_oracles.py,
-    no code shared). Reference values for a reader: at 100 % fuel 3.595 and 10.597 Hz, at
-    0 % 5.688 and 22.181 Hz (the heavy nose then dominates the second mode)."""
+    the first two bending frequencies of flexlv's FE equal a Rayleigh-Ritz solution (global
+    Legendre polynomials, tests/beam_oracles.py) of the continuous beam that falcon9.toml's
+    raw ``[structure]`` and ``[mass_properties]`` fields describe, built in the test
+    without flexlv's mass layout; and the gap falls as h^2 when the mesh is refined (the
+    FE's sampling, not a different beam). Reference values for a reader: at 100 % fuel
+    3.595 and 10.597 Hz, at 0 % 5.688 and 22.181 Hz (the heavy nose then dominates the
+    second mode)."""
     modes, omega, _ = _ritz_of(falcon9, fuel)
-    np.testing.assert_allclose(modes.omega[2:4], omega[2:4], rtol=RITZ_FREQ_RTOL)
+    gap = np.abs(modes.omega[2:4] / omega[2:4] - 1.0)
+    assert np.all(gap <= RITZ_FREQ_RTOL), gap
     assert modes.omega[0] == 0.0 and omega[0] < 1e-3 * omega[2]
+    fine, _ = beam_modes(_refined(falcon9, 280), fuel, n_elastic=2)
+    gap_fine = np.abs(fine.omega[2:4] / omega[2:4] - 1.0)
+    assert np.all(gap_fine <= 0.375 * gap + ROUND_OFF_280), (gap, gap_fine)
+
+
+def test_oracle_beam_equals_the_mass_table(falcon9) -> None:
+    """The oracle's own beam meets the table it is corrected to (mass, CG, pitch inertia
+    with Jxx/2 of section rotary inertia): the test's correction is right before it is
+    used as a reference. Round-off of a 3x3 solve: 1e-10."""
+    for fuel, mass, cg_mm, _jxx, jyy in PAPER_INERTIAL_TABLE:
+        m, xcg, j = beam_totals(vehicle_beam(FALCON9_TOML, fuel))
+        assert (m, xcg, j) == pytest.approx((mass, cg_mm / 1000.0, jyy), rel=1e-10)
 
 
 def test_falcon9_mode_shapes_at_nozzle_and_sensor_match_an_independent_solver(falcon9) -> None:
@@ -213,8 +255,7 @@ def test_falcon9_mode_shapes_at_nozzle_and_sensor_match_an_independent_solver(fa
     wn, _ = sample(modes.stations, shapes, slopes, 70.0)
     _, ts = sample(modes.stations, shapes, slopes, 15.0)
     slope_scale = np.max(np.abs(slopes), axis=1)
-    np.testing.assert_allclose(wn / slope_scale, shape(70.0, 0)[0, 2:4] / slope_scale,
-                               atol=1e-4)
+    np.testing.assert_allclose(wn, shape(70.0, 0)[0, 2:4], rtol=1e-4)
     np.testing.assert_allclose(ts / slope_scale, shape(15.0, 1)[0, 2:4] / slope_scale,
                                atol=1e-4)
     np.testing.assert_allclose(ts / wn, shape(15.0, 1)[0, 2:4] / shape(70.0, 0)[0, 2:4],

@@ -19,9 +19,10 @@ evaluation: the crossings are bracketed by sign changes on a dense frequency gri
 around every lightly damped pole and zero (:func:`frequency_grid`) and polished with
 :func:`scipy.optimize.brentq` on the exact response ``L(j omega)``.  The phase crossovers are
 found without unwrapping any phase: they are the roots of ``Im L(j omega) / |L(j omega)|``
-at which ``Re L(j omega) < 0``. The test oracles (tests/margin_oracles.py) give
-python-control's answer in the same form and count the Nyquist encirclements to
-cross-check the closed-loop stability (from the closed-loop poles) with the Nyquist criterion.
+at which ``Re L(j omega) < 0``. The test oracles (tests/margin_oracles.py, which import
+nothing from flexlv) give python-control's answer in a record of their own and count the
+Nyquist encirclements to cross-check the closed-loop stability (from the closed-loop
+poles) with the Nyquist criterion.
 
 Discrete-time loops (a python-control system with a sample time ``dt > 0``, e.g. the
 flight computer's sampled loop) are handled by the same functions: ``L`` is evaluated on
@@ -182,8 +183,8 @@ class LoopMargins:
         ``ln|z| / dt`` of a discrete loop, at most 9.9e-5 1/s); a neutral pole (a drift,
         an integrator) is not an instability and is listed in ``neutral_poles``.
     method : str
-        ``"grid+brentq"`` (:func:`loop_margins`) or ``"python-control"``
-        (``python_control_margins`` in tests/margin_oracles.py).
+        ``"grid+brentq"`` (:func:`loop_margins`; the test oracles' python-control
+        record is their own, tests/margin_oracles.py).
     neutral_poles : tuple of complex
         The closed-loop poles within the neutral tolerance (s or z plane, as the loop).
     """
