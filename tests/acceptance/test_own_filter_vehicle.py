@@ -74,3 +74,13 @@ def test_reproduce_quick_studies_its_own_filter(tmp_path: Path) -> None:
     assert "heavy_notch" in out
     html = (tmp_path / "report.html").read_text()
     assert "heavy_notch" in html
+    # the study judged the file's own filter, not a namesake: the loop analysis's sections
+    # are heavy_notch's coefficients (1e-12: the same numbers written to JSON and read back)
+    f = prepare_vehicle(HEAVY).filter("heavy_notch")
+    rec = json.loads((tmp_path / "margins_heavy_notch.json").read_text())
+    assert rec["filter"]["name"] == "heavy_notch"
+    np.testing.assert_allclose(rec["filter"]["num"], f.num, rtol=1e-12)
+    np.testing.assert_allclose(rec["filter"]["den"], f.den, rtol=1e-12)
+    rob = json.loads((tmp_path / "robustness_heavy_notch.json").read_text())
+    assert rob["bending_filter"] == "heavy_notch"
+    assert (tmp_path / "flight_heavy_notch.csv").exists()

@@ -96,6 +96,8 @@ def test_campaign_summary_reports_the_step_check(falcon9) -> None:
     assert 0.0 <= check["max_metric_change"] < 1e-2
 
 
+# regression: 42.6 deg / 8.92 dB recorded from flexlv's margins.json (e80b4f1)
+@pytest.mark.regression
 def test_margins_json_has_the_flight_loop_and_the_papers_convention(tmp_path) -> None:
     code, out, err = run_in_process("analyze", "--filter", "notch", "--no-flights", "--out",
                                     str(tmp_path))

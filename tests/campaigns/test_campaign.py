@@ -25,8 +25,9 @@ import pytest
 from flexlv.campaigns.campaign import run_campaign
 from flexlv.campaigns.campaign_file import read_campaign_file
 from flexlv.campaigns.factors import apply_factors, dispersion_factors, draw_factors, mode_numbers
-from flexlv.campaigns.runs import run_member
+from flexlv.campaigns.runs import campaign_setup_of, fly_dispersed, run_member
 from flexlv.campaigns.spec import DISPERSIONS, CampaignSpec, Dispersion, paper_dispersions
+from flexlv.core.params import IX_GIMBAL
 from flexlv.model.build import vehicle_modes, vehicle_params
 from flexlv.model.vehicle import load_vehicle
 
@@ -85,20 +86,42 @@ def test_dispersions_act_on_the_parameters_they_name() -> None:
     assert np.all(p.gimbal_offset == 0.0)
 
 
-def test_misalignment_and_gyro_bias_change_the_flight() -> None:
-    # a 0.2-deg misalignment of every engine's pitch axis needs a steady delta_E to trim;
-    # a pitch-rate gyro bias b is seen by the loop as an attitude offset K_rate b / K_att
-    # (2/3.74 x 0.05 = 0.027 deg) until the integrator takes it out: the errors change by
-    # about that much
+def test_misalignment_is_trimmed_out_and_gyro_bias_changes_the_flight() -> None:
+    """A 0.2-deg misalignment of every gimbal axis (mu and eta of all nine engines: the
+    ``misalign_*`` columns) turns every thrust line by 0.2 deg; the flight computer's
+    integral action must trim it out: in steady state the engines' effective angles
+    (gimbal + offset) give the nominal flight's commands, i.e. the commands of the
+    difference, G (delta_tilted - delta_nominal + offset) with G = (G^+)^+ the inverse of
+    the allocation (Eq. G-dagger), vanish, while the offset alone is G offset = (-0.2, 0.022,
+    0.022) deg in (delta_A, delta_E, delta_R). Checked 15 s and 20 s after lift-off: the
+    residual must be below 2 % of G offset in each channel (a transient of the PI loop that
+    decays with the integrator; measured 0.02 % roll, 0.7 % pitch and yaw at 20 s), where a
+    loop that did not trim (or applied the offset with the wrong sign) leaves 100 % (200 %).
+    A 0.05-deg/s bias of every gyro axis changes the flight's errors (max pitch error
+    0.253 -> 0.244 deg)."""
     base = dict(runs=1, seed=0, t_final_s=20.0)
-    nominal = run_member(CampaignSpec(**base).to_dict(), 0)
-    tilted = run_member(CampaignSpec(dispersions=(Dispersion(
-        "engine_misalignment_deg", "list", values=(0.2,)),), **base).to_dict(), 0)
+
+    def fly(spec: CampaignSpec):
+        setup = campaign_setup_of(spec.to_dict())
+        _, factors = draw_factors(setup.spec, 0, setup.n_modes_per_plane, setup.n_engines)
+        return fly_dispersed(setup, factors, 0), setup
+
+    nominal, setup = fly(CampaignSpec(**base))
+    tilted, _ = fly(CampaignSpec(dispersions=(Dispersion(
+        "engine_misalignment_deg", "list", values=(0.2,)),), **base))
+    offset = tilted.params.gimbal_offset
+    np.testing.assert_allclose(offset, np.radians(0.2), rtol=1e-15)
+    G = np.linalg.pinv(setup.flight_computer.allocation)  # gimbal angles -> (dA, dE, dR)
+    g_offset = G @ offset
+    gimbals = slice(IX_GIMBAL, IX_GIMBAL + offset.size)
+    for t in (15.0, 20.0):
+        k = int(np.argmin(np.abs(nominal.times - t)))
+        shift = tilted.states[k, gimbals] - nominal.states[k, gimbals]
+        assert np.all(np.abs(G @ (shift + offset)) < 0.02 * np.abs(g_offset)), t
+    nominal_rec = run_member(CampaignSpec(**base).to_dict(), 0)
     biased = run_member(CampaignSpec(dispersions=(Dispersion(
         "gyro_bias_deg_s", "list", values=(0.05,)),), **base).to_dict(), 0)
-    assert tilted["misalign_eta8_deg"] == 0.2
-    assert tilted["max_gimbal_deg"] > nominal["max_gimbal_deg"] + 0.1
-    assert abs(biased["max_pitch_error_deg"] - nominal["max_pitch_error_deg"]) > 0.005
+    assert abs(biased["max_pitch_error_deg"] - nominal_rec["max_pitch_error_deg"]) > 0.005
 
 
 def test_a_run_is_identical_at_one_and_two_substeps_in_outcome() -> None:

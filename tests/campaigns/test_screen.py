@@ -120,6 +120,8 @@ def test_coarse_grid_gives_the_verdicts_of_every_time(falcon9) -> None:
     assert coarse.grid_check["missed"] == 0
 
 
+# regression: 4.7 % / 35.6 % are flexlv's recorded nonlinear thresholds (35d8894)
+@pytest.mark.regression
 @pytest.mark.parametrize(("name", "nonlinear"), [("notch", 0.047), ("elliptic", 0.356)])
 def test_screen_threshold_is_within_two_points_of_the_nonlinear_one(falcon9, name,
                                                                     nonlinear) -> None:
@@ -146,15 +148,25 @@ def test_dispersions_the_linear_models_cannot_carry_are_refused(falcon9) -> None
 
 
 def test_confirmation_flies_the_screens_cases(falcon9) -> None:
+    """The confirmation must fly cases on both sides of the screen's boundary, so that it
+    could disagree: the double notch's threshold is +-4.7 % (docs/decisions.md #29), so the
+    nominal modes (0 %) are stable and +15 % on every modal frequency, three times beyond
+    it, moves the notches off the modes and is unstable, both in the screen and in flight
+    (the flight ends in a limit cycle on the actuator's rate limit). Each case's
+    ``agree`` is the comparison of the two verdicts."""
     v, lin = falcon9
-    spec = CampaignSpec(vehicle=v, bending_filter="elliptic", runs=64,
-                        dispersions=paper_dispersions(0.3))
+    spec = CampaignSpec(vehicle=v, bending_filter="notch", runs=2, dispersions=(
+        Dispersion("mode_frequencies", "list", values=(0.0, 0.15)),))
     res = run_screen(spec, linearization=lin)
+    assert res.stable.tolist() == [True, False]  # one case on each side
     conf = confirm(res, boundary=1, random=1, workers=1)
     assert conf["flown"] == 2 and conf["boundary_flown"] == 1
-    # +-30 %: below both thresholds, every flight and every screened case is stable
+    by_index = {c["index"]: c for c in conf["cases"]}
+    assert by_index[0]["screen"] == "ok" and by_index[0]["flight"] == "ok"
+    assert by_index[1]["screen"] == "unstable" and by_index[1]["flight"] != "ok"
+    for c in conf["cases"]:
+        assert c["agree"] == ((c["screen"] == "ok") == (c["flight"] == "ok"))
     assert conf["agreed"] == 2 and not conf["disagreements"]
-    assert {c["flight"] for c in conf["cases"]} == {"ok"}
 
 
 def test_cli_screen_writes_screen_json_and_every_case(falcon9, tmp_path, monkeypatch) -> None:

@@ -313,6 +313,8 @@ def falcon9_analyses(falcon9_linear):
     return {f: analyze(vf, f, linearization=falcon9_linear) for f in ("notch", "elliptic")}
 
 
+# regression: the flight loop's 38.1 / 15.8 deg are flexlv's recorded values (49dd4ff)
+@pytest.mark.regression
 def test_margins_json_has_the_flight_loop_on_top_and_the_paper_convention_beside(
         falcon9_analyses, falcon9_linear) -> None:
     rec = {f: a.margins_record() for f, a in falcon9_analyses.items()}

@@ -96,7 +96,6 @@ def test_third_rigid_pole_is_gravity_turning_the_velocity(falcon9_linear) -> Non
     dp = falcon9_linear.design_point()
     rigid = sorted(p[0] for p in dp["rigid"]["poles"])
     p3 = rigid[1]  # the slow one between the short-period pair
-    assert p3 == pytest.approx(0.0248, abs=5e-4)  # as measured: +0.02481
     c = falcon9_linear.pitch_coefficients[falcon9_linear.design_index]
     A, _, _, _ = channel_state_space(c, gravity=False)
     paper_form = np.sort(np.linalg.eigvals(A[:3, :3]).real)
@@ -120,13 +119,25 @@ def test_low_zero_is_the_incidence_zero(falcon9_linear) -> None:
     flexible TF has the same zero (the paper's -0.02848 vs its rigid -0.02853)."""
     dp = falcon9_linear.design_point()
     (z_rigid,) = [z[0] for z in dp["rigid"]["zeros"]]
-    assert z_rigid == pytest.approx(-0.0184, abs=2e-4)  # as measured: -0.01836
     c = falcon9_linear.pitch_coefficients[falcon9_linear.design_index]
     V = c.airspeed_mps
     closed_form = c.z_alpha / V - c.m_alpha * c.z_delta / (V * c.m_delta)
     assert z_rigid == pytest.approx(closed_form, rel=0.01)
     (z_flex,) = [z[0] for z in dp["flexible"]["zeros"] if abs(z[0]) < 1.0]
     assert z_flex == pytest.approx(z_rigid, rel=0.01)
+
+
+# regression values: p3 recorded in a8ca9e6, the low zero in 203a56f (after the smooth tables)
+@pytest.mark.regression
+def test_third_rigid_pole_and_low_zero_as_recorded(falcon9_linear) -> None:
+    """Regression: flexlv's third rigid pole +0.02481 1/s and low zero -0.01836 1/s at the
+    design point (their closed forms are checked in the two tests above; these record the
+    values, to 5e-4 and 2e-4 1/s, so that a change shows)."""
+    dp = falcon9_linear.design_point()
+    rigid = sorted(p[0] for p in dp["rigid"]["poles"])
+    assert rigid[1] == pytest.approx(0.0248, abs=5e-4)  # as measured: +0.02481
+    (z_rigid,) = [z[0] for z in dp["rigid"]["zeros"]]
+    assert z_rigid == pytest.approx(-0.0184, abs=2e-4)  # as measured: -0.01836
 
 
 def test_papers_rigid_tf_implies_flexlvs_pitch_damping(falcon9_linear) -> None:
@@ -298,8 +309,28 @@ def test_analytic_roll_model_agrees_with_the_numerical_one(falcon9_linear) -> No
 
 
 def test_m_delta_is_the_thrust_moment_of_eq_contforces(falcon9_linear) -> None:
-    # M_delta = -9 T (L - x_cg) / Jyy for a pure delta_E through G^+ (paper, Eq. G-dagger,
-    # Lambda_22 = -9 (L - x_cg)); it is about -1.0 1/s^2 at the design point (reference note).
+    """M_delta = -9 T (L - x_cg) / J_yy for a pure delta_E through G^+ (paper, Eq. G-dagger,
+    Lambda_22 = -9 (L - x_cg)), derived here from the vehicle file's literals alone, at the
+    design point's time, Mach and dynamic pressure: the fuel fraction f = 1 - t / 165 s
+    (``[fuel_schedule]``: the paper's table burnt linearly over 165 s) interpolated
+    linearly in the paper's Table "Estimated inertial data" (x_cg 38,939.239 mm at 75 %,
+    38,542.382 mm at 50 %; J_yy 2.516e8 and 2.506e8 kg m^2), L = 70 m (nozzle station,
+    the paper's 70 m), the ambient pressure from the design point's own q and Mach
+    (q = gamma/2 P M^2, gamma = 1.4: no atmosphere model) and Eq. thrust,
+    T = 914.11 - 0.68 P [kN, P in kPa]. The same arithmetic as flexlv's, so 1e-6 (q and
+    Mach are printed to double precision; the table interpolation is exact): about
+    -1.0103 1/s^2. The paper's own value is its rigid gain x 57.3: -0.017725 x 180/pi =
+    -1.0156 1/s^2 (Eq. TFrigid), within 1 % (its unprinted design time: a 1-s shift moves
+    J and x_cg by 0.1 %, the budget of the short-period test; measured 0.52 %)."""
     c = falcon9_linear.pitch_coefficients[falcon9_linear.design_index]
-    assert c.m_delta == pytest.approx(-1.0, rel=0.05)
+    f = 1.0 - c.t_s / 165.0
+    w = (f - 0.5) / 0.25
+    assert 0.0 <= w <= 1.0  # between the table's 50 % and 75 % rows
+    xcg = (38542.382 + w * (38939.239 - 38542.382)) * 1e-3
+    jyy = 2.506e8 + w * (2.516e8 - 2.506e8)
+    p_kpa = c.qbar_pa / (0.7 * c.mach**2) * 1e-3
+    thrust = (914.11 - 0.68 * p_kpa) * 1e3
+    m_delta = -9.0 * thrust * (70.0 - xcg) / jyy
+    assert c.m_delta == pytest.approx(m_delta, rel=1e-6)
+    assert c.m_delta == pytest.approx(-0.017725 * 180.0 / np.pi, rel=0.01)
     assert c.z_delta < 0.0 and c.m_alpha > 0.0  # tail control; aerodynamically unstable

@@ -130,6 +130,8 @@ PAPER_INERTIAL_TABLE = (
 )
 
 
+# calibration: the 3x3 correction forces mass, CG and inertia to this table
+@pytest.mark.calibration
 @pytest.mark.parametrize("row", PAPER_INERTIAL_TABLE, ids=lambda r: f"fuel{r[0]:g}")
 def test_mass_model_matches_the_paper_table(falcon9, row: tuple) -> None:
     """The beam's mass, CG and pitch inertia (line and point masses about the CG plus the
