@@ -51,11 +51,13 @@ def test_every_plot_function_takes_ax_or_fig(name: str) -> None:
 @pytest.fixture(scope="module")
 def inputs() -> dict[str, object]:
     from flexlv.control.loop_analysis import analyze
+    from flexlv.control.requirements import LoopSet, Requirements
     from flexlv.flight.simulate import SimulationOptions, simulate
     from flexlv.linear.linearize import linearize_trajectory
     from flexlv.linear.slosh import slosh_analysis
     from flexlv.model.modal import modal_analysis
     from flexlv.model.prepared import prepare_vehicle
+    from flexlv.studies.design import LoopShapes, TradeoffPoint, margins_along
 
     v = prepare_vehicle("falcon9")
     lin = linearize_trajectory(v, times=np.array([40.0, 71.0]))
@@ -68,7 +70,18 @@ def inputs() -> dict[str, object]:
                          "shape_scale": rng.uniform(0.9, 1.1, 8),
                          **{m: rng.uniform(0.0, 1.0, 8) for m in METRIC_NAMES}})
     times = np.linspace(0.0, 3.0, 31)
+    req = Requirements(qbar_fraction=0.0)
+    judged = LoopSet(v, lin, req)
+    ell, notch = v.filter("elliptic"), v.filter("notch")
+    w, l_ell, bend = judged.response(ell, 1)
+    _, l_notch, _ = judged.response(notch, 1)
+    design = {"along": (margins_along(judged, ell, judged.gains()),
+                        margins_along(judged, notch, judged.gains()), req),
+              "shapes": (LoopShapes(71.0, "pitch", w, l_ell, l_notch, bend), req),
+              "front": ([TradeoffPoint(40.0, 0.3), TradeoffPoint(30.0, 0.44)], req,
+                        (31.0, 0.42))}
     return {
+        "design": design,
         "flight": flight, "lin": lin, "loops": loops, "modes": modal_analysis(v),
         "slosh": slosh_analysis(v, dt_s=20.0), "runs": runs,
         "envelope": (times, rng.normal(size=(4, times.shape[0], 3))),
@@ -102,6 +115,9 @@ def _call(name: str, fn, inputs: dict, **where):  # noqa: ANN001, ANN202
         "campaign.plot_robustness_levels": (d["levels"],),
         "campaign.plot_sensitivity": (d["ranking"],),
         "campaign.plot_failure_boundary": (d["runs"], "freq_scale", "shape_scale"),
+        "design.plot_margins_along": d["design"]["along"],
+        "design.plot_design_loop_shapes": d["design"]["shapes"],
+        "design.plot_tradeoff": d["design"]["front"],
     }
     if name not in args:
         pytest.skip(f"{name}: no input in this test yet")

@@ -18,7 +18,8 @@ from cli_helpers import run_in_process
 from flexlv.control.requirements import filter_response
 from flexlv.model.filters import elliptic_lowpass
 from flexlv.model.vehicle import resolve_vehicle_path
-from flexlv.studies.design import design_filter, design_problem
+from flexlv.studies.design import design_filter
+from flexlv.studies.design_problem import design_problem
 
 
 @pytest.fixture(scope="module")
@@ -224,7 +225,7 @@ def test_cascades_and_lead_lag_sections() -> None:
     sec. 7-11) and its DC gain 1; a cascade's response is the product of its blocks'."""
     import math
 
-    from flexlv.studies.design import lead_lag, structure_blocks
+    from flexlv.studies.design_problem import lead_lag, structure_blocks
 
     f = lead_lag(3.0, 4.0)
     w = np.array([1e-4, 3.0])
