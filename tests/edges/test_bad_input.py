@@ -396,18 +396,48 @@ def test_resume_of_another_commands_folder_is_refused(tmp_path: Path) -> None:
 def test_campaign_figures_without_factor_columns_or_rows(tmp_path: Path) -> None:
     # issue 13: a campaign whose dispersions give no factor column (none at all), or a
     # frame without runs, raised IndexError in plots/campaign.py; one whose runs all raised
-    # (no metric columns, as here) a KeyError
+    # (no metric columns, as here) a KeyError. The figures drawn must hold the frame's
+    # values: the outcome against the run index, the stable runs' metric histogram
+    import numpy as np
     import pandas as pd
 
+    from flexlv.core.outputs import METRIC_NAMES
     from flexlv.plots.campaign import plot_metric_histograms, plot_outcome_scatter
     from flexlv.plots.flight import save_figure
 
     plain = pd.DataFrame({"index": [0, 1], "status": ["ok", "diverged"],
                           "max_pitch_error_deg": [0.2, 40.0]})
     for df in (plain, plain.iloc[:0]):
-        save_figure(plot_outcome_scatter(df), str(tmp_path / "scatter.png"))
-        save_figure(plot_metric_histograms(df), str(tmp_path / "hist.png"))
+        ok = df["status"] == "ok"
+        fig = plot_outcome_scatter(df)
+        ax = fig.axes[0]
+        stable, diverged = (c.get_offsets() for c in ax.collections[:2])
+        run = df["index"].to_numpy(float)
+        np.testing.assert_array_equal(np.reshape(stable, (-1, 2)),
+                                      np.column_stack([run[ok], run[ok]]))
+        np.testing.assert_array_equal(np.reshape(diverged, (-1, 2)),
+                                      np.column_stack([run[~ok], run[~ok]]))
+        assert ax.get_xlabel() == "run" == ax.get_ylabel()
+        assert fig._suptitle.get_text() == (
+            f"Outcome of {len(df)} runs: {int(ok.sum())} stable, {int((~ok).sum())} diverged")
+        save_figure(fig, str(tmp_path / "scatter.png"))
+
+        fig = plot_metric_histograms(df)
+        counts = {a.get_xlabel(): sum(b.get_height() for b in a.patches) for a in fig.axes}
+        assert set(counts) == set(METRIC_NAMES)
+        # the one stable run's 0.2 deg in its metric's histogram, nothing elsewhere
+        assert counts == {n: float(ok.sum()) if n == "max_pitch_error_deg" else 0
+                          for n in METRIC_NAMES}
+        if ok.any():
+            ax = next(a for a in fig.axes if a.get_xlabel() == "max_pitch_error_deg")
+            lo = min(b.get_x() for b in ax.patches)
+            hi = max(b.get_x() + b.get_width() for b in ax.patches)
+            assert lo <= 0.2 <= hi  # the diverged run's 40 deg is not drawn
+            assert hi < 40.0
+        assert fig._suptitle.get_text() == f"Metrics of the {int(ok.sum())} stable runs"
+        save_figure(fig, str(tmp_path / "hist.png"))
         assert (tmp_path / "scatter.png").stat().st_size > 0
+        assert (tmp_path / "hist.png").stat().st_size > 0
 
 
 @pytest.mark.parametrize("kwargs,needle", [({"vehicle": "nosuch"}, "nosuch"),

@@ -20,7 +20,9 @@ from flexlv.model.prepared import prepare_vehicle
 
 CRIT = OutcomeCriteria()
 DT = 0.01
-REF = 2.18e-3  # trailing-20-s modal amplitude of the nominal Falcon 9 flights
+# trailing-20-s modal amplitude of the nominal Falcon 9 flights, recorded from flexlv's output
+# in e34b5e3; the constructed cases use it only as a scale (their answers follow from it)
+REF = 2.18e-3
 
 
 @pytest.fixture(scope="module")
@@ -270,6 +272,7 @@ def nominal_notch(falcon9):
     return p, classify_flight(t, x, p, CRIT, st)
 
 
+@pytest.mark.regression  # its numbers recorded from flexlv's flights in e34b5e3
 def test_nominal_flights_are_ok(falcon9, nominal_notch):
     p, o = nominal_notch
     assert o.status == "ok" and o.rate_limited_fraction == 0.0
@@ -279,20 +282,33 @@ def test_nominal_flights_are_ok(falcon9, nominal_notch):
     assert classify_flight(t, x, p, CRIT, st, o.oscillation_amplitude).status == "ok"
 
 
-def test_unfiltered_flight_is_caught_within_seconds(falcon9, nominal_notch):
-    # the servo first rides its rate limit at 2.6 s; the flight flies on to 165 s
+@pytest.fixture(scope="module")
+def unfiltered(falcon9, nominal_notch):
     p, ref = nominal_notch
     t, x, st = fly(falcon9, p, "none")
+    return p, t, x, st, classify_flight(t, x, p, CRIT, st, ref.oscillation_amplitude)
+
+
+def test_unfiltered_flight_rides_its_rate_limit_to_burnout(unfiltered):
+    # the unfiltered loop is unstable; the servo's rate is held at its limit (never past
+    # it) and the flight flies on to burnout, judged a limit cycle on the rate limit
+    p, t, x, st, o = unfiltered
     assert st == STATUS_OK and t[-1] == pytest.approx(p.burn_time)
-    o = classify_flight(t, x, p, CRIT, st, ref.oscillation_amplitude)
     assert o.status == "limit_cycle" and "rate limit" in o.cause
-    assert 2.0 < o.onset_s <= 8.0
-    assert o.rate_limited_fraction > 0.8
     n_ax = 2 * p.engine_lambda.shape[0]
     rates = x[:, IX_GIMBAL + n_ax : IX_GIMBAL + 2 * n_ax]
     assert np.max(np.abs(rates)) <= p.act_rate_limit  # never past its limit
 
 
+@pytest.mark.regression  # its numbers recorded from flexlv's flights in e34b5e3
+def test_unfiltered_flight_is_caught_within_seconds(unfiltered):
+    # the servo first rides its rate limit at 2.6 s; the flight flies on to 165 s
+    *_, o = unfiltered
+    assert 2.0 < o.onset_s <= 8.0
+    assert o.rate_limited_fraction > 0.8
+
+
+@pytest.mark.regression  # its numbers recorded from flexlv's flights in e34b5e3
 def test_notch_corner_beyond_its_margin_is_a_limit_cycle(falcon9, nominal_notch):
     # +5.6 % mode-1 frequency, -5.6 % mode-2 frequency, +5.6 % mode-1 shape: the servo
     # rides its rate limit about half the time from ~136 s, 6,300 x the nominal amplitude
@@ -326,6 +342,7 @@ def gusty_wind() -> tuple[np.ndarray, np.ndarray]:
     return alt, np.ascontiguousarray(wind)
 
 
+@pytest.mark.regression  # its numbers recorded from flexlv's flights in e34b5e3
 def test_rigid_flight_with_wind_gusts_is_ok(falcon9):
     alt, wind = gusty_wind()
     p = falcon9.plant(rigid=True)._replace(wind_alt=alt, wind_ned=wind)
