@@ -6,7 +6,9 @@ from __future__ import annotations
 import math
 import numbers
 
-__all__ = ["is_finite_number", "is_integer"]
+from flexlv.errors import FlexlvInputError
+
+__all__ = ["count_argument", "is_finite_number", "is_integer"]
 
 
 def is_finite_number(value: object) -> bool:
@@ -35,3 +37,27 @@ def is_integer(value: object) -> bool:
         The value to check.
     """
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
+
+
+def count_argument(value: object, name: str, minimum: int = 1) -> int:
+    """``value`` as an ``int`` when it is an integer ``>= minimum``; otherwise the public
+    function's argument is refused with its name (``workers="2"`` -> "workers: expected an
+    integer >= 1, got '2'"), not with a ``TypeError`` from deep inside.
+
+    Parameters
+    ----------
+    value : object
+        The argument.
+    name : str
+        Its name, as the caller wrote it.
+    minimum : int, optional
+        The smallest value allowed (default 1).
+
+    Raises
+    ------
+    FlexlvInputError
+        Naming the argument and what it got.
+    """
+    if not is_integer(value) or value < minimum:
+        raise FlexlvInputError(f"{name}: expected an integer >= {minimum}, got {value!r}")
+    return int(value)

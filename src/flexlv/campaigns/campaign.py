@@ -28,6 +28,7 @@ from flexlv.core.outputs import METRIC_NAMES
 from flexlv.errors import FlexlvInputError
 from flexlv.flight.outcome import Outcome
 from flexlv.model.prepared import Vehicle
+from flexlv.validation import count_argument
 
 if TYPE_CHECKING:
     pass
@@ -186,7 +187,10 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
         Resuming a store made for another spec or from other input files (named).
     StoreInUseError
         The store exists without ``resume``, or another campaign holds it.
+    FlexlvInputError
+        ``workers`` not an integer >= 1 (named).
     """
+    workers = count_argument(workers, "workers")
     if isinstance(spec.vehicle, Vehicle):
         register_vehicle(spec.vehicle)
     vehicle = campaign_vehicle(spec)

@@ -18,6 +18,7 @@ import numpy as np
 
 from flexlv.model.filters import BendingFilter
 from flexlv.model.prepared import Vehicle, as_vehicle
+from flexlv.validation import count_argument
 
 if TYPE_CHECKING:
     from flexlv.campaigns.linear_robustness import LinearRobustnessResult
@@ -173,6 +174,8 @@ def robustness_threshold(vehicle: Vehicle | str = "falcon9",
     """
     start = time.perf_counter()
     levels: list[dict] = []
+    workers = count_argument(workers, "workers")
+    runs_per_level = count_argument(runs_per_level, "runs_per_level", minimum=0)
     v = as_vehicle(vehicle)
     register_vehicle(v)
     filt = v.filter(bending_filter)
