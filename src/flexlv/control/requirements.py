@@ -568,12 +568,20 @@ class LoopSet:
         omega_scale, shape_scale : ndarray (n_corners, n_modes), optional
             Corners to judge (default: the requirements' own, nominal first).
         """
-        g = self._gains(gain_scale, gains)
         if omega_scale is None:
             omega_scale, shape_scale = self.omega_scale, self.shape_scale
+        return self._unstable_in(self._stacks(bending_filter, self._gains(gain_scale, gains)),
+                                 omega_scale, shape_scale)
+
+    def _stacks(self, bending_filter: BendingFilter, gains: np.ndarray) -> list:
+        """The stacked closed loops of every channel (they do not depend on the corner)."""
+        return [stack_loops(models, self.elements, gains, bending_filter)
+                for models in self.models.values()]
+
+    def _unstable_in(self, stacks: list, omega_scale, shape_scale) -> set[float]:
+        """The judged times at which a corner of ``stacks`` is unstable."""
         bad: set[float] = set()
-        for models in self.models.values():
-            st = stack_loops(models, self.elements, g, bending_filter)
+        for st in stacks:
             z = eigenvalues_of_stack(st, omega_scale, shape_scale)
             for c in range(z.shape[0]):
                 for j in range(z.shape[1]):
@@ -606,18 +614,18 @@ class LoopSet:
         resolution : float, optional
             Bisection width [-] (default 0.01).
         """
-        g = self._gains(gain_scale, gains)
         if not self.mode_numbers:
             return upper
+        # the stacked loops are the same at every level: built once, dispersed per level
+        stacks = self._stacks(bending_filter, self._gains(gain_scale, gains))
         one = np.ones((1, len(self.mode_numbers)))
-        if self.unstable_times(bending_filter, gains=g, omega_scale=one, shape_scale=one):
+        if self._unstable_in(stacks, one, one):
             return -1.0
         signs = corner_signs(max(self.mode_numbers))
 
         def stable(level: float) -> bool:
             f, s = corner_scales(signs, level, self.mode_numbers)
-            return not self.unstable_times(bending_filter, gains=g, omega_scale=f,
-                                           shape_scale=s)
+            return not self._unstable_in(stacks, f, s)
 
         if stable(upper):
             return upper
