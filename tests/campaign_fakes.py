@@ -91,3 +91,16 @@ def run_member_reporting_imports(spec: dict, index: int) -> dict:
     record["imported_scipy_signal"] = "scipy.signal" in sys.modules
     record["imported_pandas"] = "pandas" in sys.modules
     return record
+
+
+def dies_on_start(marker_dir: str, times: int) -> None:
+    """Worker initializer: the first ``times`` worker processes to start kill themselves, as
+    if killed (by an operator, the OOM killer) while the pool starts. Each takes a ticket
+    ``start-k`` created exclusively (atomic), so exactly ``times`` die, whatever the order."""
+    for k in range(int(times)):
+        try:
+            fd = os.open(Path(marker_dir) / f"start-{k}", os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            continue
+        os.close(fd)
+        os._exit(1)

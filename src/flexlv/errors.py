@@ -55,3 +55,13 @@ class CampaignFileError(InputFileError):
 class RequirementsFileError(InputFileError):
     """A requirements file (``flexlv design --requirements``) that cannot be read or holds
     an impossible requirement (attributes as :class:`InputFileError`)."""
+
+
+class JobStoppedError(Exception):
+    """A job that stopped for a cause outside its input: the disk filled, the file system
+    became read-only, worker processes that cannot be started. What was finished is kept
+    (a campaign's committed runs); the message says what to fix, and ``--resume``
+    continues. The command line prints it on one line and exits with status 3."""
+
+    def __str__(self) -> str:
+        return one_line(super().__str__())

@@ -187,6 +187,8 @@ def test_a_damaged_store_is_refused_and_left_untouched(tmp_path: Path, content: 
     code, _, err = run_in_process("montecarlo", "--resume", "--runs", "2", "--spread", "0.1",
                                   "--out", str(tmp_path))
     _clear(code, err, "campaign.sqlite", "not a readable flexlv campaign store")
+    # the store is checked before the progress bar is drawn: the error line only
+    assert err.strip().startswith("error:") and "\n" not in err.strip(), err
     assert store.read_bytes() == content
 
 

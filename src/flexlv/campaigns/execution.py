@@ -39,12 +39,21 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-__all__ = ["WorkerPool", "default_workers", "error_record", "execute"]
+from flexlv.errors import JobStoppedError
+
+__all__ = ["WorkerPool", "WorkerStartError", "default_workers", "error_record", "execute"]
 
 RunFn = Callable[[dict, int], dict]
 IN_FLIGHT_PER_WORKER = 4
-#: Tries to start a local pool whose workers keep being killed while it starts.
-POOL_START_ATTEMPTS = 3
+#: Consecutive tries to start a local pool whose workers keep being killed while it starts
+#: (each after a pause of 0.1 s doubling to at most 2 s, about 10 s in all: an operator's or
+#: the OOM killer's kills rarely outlast that; a start that succeeds resets the count).
+POOL_START_ATTEMPTS = 8
+
+
+class WorkerStartError(JobStoppedError, RuntimeError):
+    """Local worker processes that cannot be started (killed as they start, every time),
+    or that cannot import the run function. The runs finished before are kept."""
 
 
 def default_workers() -> int:
@@ -325,12 +334,14 @@ class _PoolRunner:
                 if isinstance(exc, KeyboardInterrupt):
                     raise
                 if isinstance(exc, BrokenProcessPool) and attempt < POOL_START_ATTEMPTS:
+                    time.sleep(min(2.0, 0.1 * 2 ** (attempt - 1)))
                     continue
-                raise RuntimeError(
+                raise WorkerStartError(
                     f"campaign worker processes could not start or import the run function "
                     f"{getattr(self.run_fn, '__module__', '?')}."
                     f"{getattr(self.run_fn, '__qualname__', self.run_fn)!s} ({attempt} "
-                    f"attempts): {_describe(exc)}"
+                    f"attempts): {_describe(exc)}; the runs finished before are kept (a "
+                    "campaign: --resume continues)"
                 ) from exc
         raise AssertionError("unreachable")
 
@@ -435,7 +446,7 @@ class _PoolRunner:
                 else:
                     idle_breaks += 1
                     if idle_breaks > 3:
-                        raise RuntimeError(
+                        raise WorkerStartError(
                             f"campaign worker processes keep dying while idle: {_describe(cause)}"
                         )
         except BaseException:

@@ -34,10 +34,11 @@ from typing import Any
 import numpy as np
 
 from flexlv import __version__
-from flexlv.errors import FlexlvInputError
+from flexlv.errors import FlexlvInputError, JobStoppedError
 
-__all__ = ["CampaignMismatchError", "CampaignStore", "DamagedStoreError", "canonical_spec",
-           "input_record", "record_columns", "verify_store", "write_runs_csv"]
+__all__ = ["CampaignMismatchError", "CampaignStore", "DamagedStoreError", "StoreWriteError",
+           "canonical_spec", "input_record", "record_columns", "verify_store",
+           "write_runs_csv"]
 
 _SCHEMA = (
     "CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT)",
@@ -55,6 +56,41 @@ class DamagedStoreError(FlexlvInputError):
         super().__init__(f"{path}: not a readable flexlv campaign store ({reason}); it was "
                          "left untouched: move it away (its finished runs may still be "
                          "recoverable with sqlite3) and start the campaign again")
+
+
+class StoreWriteError(JobStoppedError):
+    """The store could not take a finished run: the disk is full, the file system became
+    read-only, or an I/O error. The runs committed before are kept (each was its own
+    transaction); the failed transaction left nothing behind.
+
+    Attributes
+    ----------
+    path : str
+        The store.
+    committed : int or None
+        Runs committed in the store (None if it could not be read either).
+    """
+
+    def __init__(self, path: str, reason: str, committed: int | None) -> None:
+        self.path = path
+        self.committed = committed
+        kept = ("its committed runs are kept" if committed is None else
+                f"the {committed} runs committed are kept")
+        super().__init__(f"{path}: cannot write the campaign store ({reason}); {kept}: "
+                         "free space or make the folder writable, then continue with "
+                         "--resume")
+
+
+#: SQLite's primary result codes of a write the file system refused (sqlite3.h): a full
+#: disk, a read-only database or file system, an I/O error, a file that cannot be opened.
+_WRITE_FAILURES = {13: "SQLITE_FULL", 8: "SQLITE_READONLY", 10: "SQLITE_IOERR",
+                   14: "SQLITE_CANTOPEN"}
+
+
+def _write_failure(exc: sqlite3.Error) -> bool:
+    """Whether ``exc`` is the file system refusing a write (not a bug or a lock)."""
+    code = getattr(exc, "sqlite_errorcode", None)
+    return code is not None and (code & 0xFF) in _WRITE_FAILURES
 
 
 def verify_store(path: Path) -> tuple[str, dict | None] | None:
@@ -444,6 +480,8 @@ class CampaignStore:
                 _refuse_mismatch(path, row[0], recorded, text, inputs)
         except sqlite3.DatabaseError as exc:
             conn.close()
+            if _write_failure(exc):
+                raise StoreWriteError(str(path), str(exc), None) from None
             if not existed or "locked" in str(exc) or "busy" in str(exc):
                 raise
             # damage the read-only check could not see (e.g. a header that makes the file
@@ -502,17 +540,21 @@ class CampaignStore:
         """
         conn = self.conn
         idx = int(record["index"])
-        conn.execute("BEGIN IMMEDIATE")
         try:
-            row = conn.execute("SELECT record FROM runs WHERE idx = ?", (idx,)).fetchone()
-            replace = row is None or json.loads(row[0]).get("status") == "error"
-            if replace:
-                conn.execute("INSERT OR REPLACE INTO runs (idx, record) VALUES (?, ?)",
-                             (idx, _dumps(record)))
-            conn.execute("COMMIT")
-        except BaseException:
-            _rollback(conn)
-            raise
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                row = conn.execute("SELECT record FROM runs WHERE idx = ?",
+                                   (idx,)).fetchone()
+                replace = row is None or json.loads(row[0]).get("status") == "error"
+                if replace:
+                    conn.execute("INSERT OR REPLACE INTO runs (idx, record) VALUES (?, ?)",
+                                 (idx, _dumps(record)))
+                conn.execute("COMMIT")
+            except BaseException:
+                _rollback(conn)
+                raise
+        except sqlite3.OperationalError as exc:
+            self._refuse_write(exc)
         return replace
 
     def add_many(self, records: Iterable[dict]) -> int:
@@ -533,14 +575,28 @@ class CampaignStore:
             return 0
         conn = self.conn
         before = conn.total_changes
-        conn.execute("BEGIN IMMEDIATE")
         try:
-            conn.executemany("INSERT OR IGNORE INTO runs (idx, record) VALUES (?, ?)", rows)
-            conn.execute("COMMIT")
-        except BaseException:
-            _rollback(conn)
-            raise
+            conn.execute("BEGIN IMMEDIATE")
+            try:
+                conn.executemany("INSERT OR IGNORE INTO runs (idx, record) VALUES (?, ?)",
+                                 rows)
+                conn.execute("COMMIT")
+            except BaseException:
+                _rollback(conn)
+                raise
+        except sqlite3.OperationalError as exc:
+            self._refuse_write(exc)
         return conn.total_changes - before
+
+    def _refuse_write(self, exc: sqlite3.OperationalError) -> None:
+        """Re-raise a write the file system refused as :class:`StoreWriteError`."""
+        if not _write_failure(exc):
+            raise exc
+        try:
+            committed: int | None = self.count()
+        except sqlite3.Error:
+            committed = None
+        raise StoreWriteError(str(self.path), str(exc), committed) from None
 
     # -- reading -----------------------------------------------------------------------
     def finished(self) -> set[int]:

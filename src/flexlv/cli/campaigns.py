@@ -116,37 +116,39 @@ def montecarlo(
     if store.exists() and not resume:
         fail(f"{store} exists: add --resume to continue that campaign, or use another --out")
     n_workers = worker_count(workers, spec.runs) if scheduler is None else 1
-    stable = [0]
-    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TextColumn("stable {task.fields[stable]}"), TimeRemainingColumn(),
-                  console=err_console) as progress:
-        task = progress.add_task("runs", total=spec.runs, stable=0)
-        extra_inputs = {"campaign": campaign} if campaign is not None else None
-        if store.exists():
-            # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
-            from flexlv.campaigns.campaign import campaign_inputs
-            from flexlv.campaigns.store import CampaignStore
+    extra_inputs = {"campaign": campaign} if campaign is not None else None
+    done: list[dict] = []
+    if store.exists():
+        # the store is checked before any progress is drawn: a damaged or foreign store
+        # ends with its one line only
+        # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
+        from flexlv.campaigns.campaign import campaign_inputs
+        from flexlv.campaigns.store import CampaignStore
 
-            try:
-                with CampaignStore.open(store, spec.to_dict(),
-                                        campaign_inputs(spec, extra_inputs)) as st:
-                    done = st.records()
-            except CampaignMismatchError as exc:
-                fail(str(exc))
-            stable[0] = sum(r["status"] == "ok" for r in done)
-            progress.update(task, completed=len(done), stable=stable[0])
+        try:
+            with CampaignStore.open(store, spec.to_dict(),
+                                    campaign_inputs(spec, extra_inputs)) as st:
+                done = st.records()
+        except CampaignMismatchError as exc:
+            fail(str(exc))
+    stable = [sum(r["status"] == "ok" for r in done)]
+    # the cluster is reached before the progress bar too (a bad address: one line)
+    with cluster_client(scheduler, tls_ca, tls_cert, tls_key) as cluster, Progress(
+            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TextColumn("stable {task.fields[stable]}"), TimeRemainingColumn(),
+            console=err_console) as progress:
+        task = progress.add_task("runs", total=spec.runs, completed=len(done),
+                                 stable=stable[0])
 
         def tick(rec: dict) -> None:
             stable[0] += rec["status"] == "ok"
             progress.update(task, advance=1, stable=stable[0])
 
         try:
-            with cluster_client(scheduler, tls_ca, tls_cert, tls_key) as cluster:
-                result = run_campaign(spec, store, workers=n_workers, scheduler=cluster,
-                                      resume=resume, on_record=tick,
-                                      input_files=extra_inputs,
-                                      keep_histories=(out / "histories" if keep_histories
-                                                      else None))
+            result = run_campaign(spec, store, workers=n_workers, scheduler=cluster,
+                                  resume=resume, on_record=tick, input_files=extra_inputs,
+                                  keep_histories=(out / "histories" if keep_histories
+                                                  else None))
         except KeyboardInterrupt:
             alert_console.print(f"interrupted: the finished runs are in {escape(str(store))}; "
                               "continue with --resume", highlight=False)

@@ -51,9 +51,18 @@ def fail(message: str) -> None:
     raise typer.Exit(code=2)
 
 
+def stop(message: str) -> None:
+    """The job stopped for a cause outside its input (a full or read-only disk): one line,
+    exit status 3 (what was finished is kept)."""
+    alert_console.print(f"[bold red]error:[/bold red] {escape(one_line(message))}",
+                      highlight=False)
+    raise typer.Exit(code=3)
+
+
 @contextmanager
 def writing(out: Path) -> Iterator[None]:
-    """Turn a failure to write results into the one-line message and exit status 2; once
+    """Turn a failure to write results into the one-line message and exit status 3 (the
+    folder took the job's manifest when it started, so the disk failed mid-job); once
     they are all written, mark the job in ``out`` complete."""
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
     from flexlv.cli.outdir import finish_output_folder
@@ -62,7 +71,9 @@ def writing(out: Path) -> Iterator[None]:
         yield
         finish_output_folder(out)
     except OSError as exc:
-        fail(f"--out {out}: cannot write results ({exc.strerror})")
+        stop(f"--out {out}: cannot write results ({exc.strerror or exc}); the job's folder "
+             "keeps what was written: free space or make it writable and run the command "
+             "again with --overwrite (a campaign: --resume)")
 
 
 def prepare(vehicle: str):
@@ -131,12 +142,27 @@ def out_dir(path: Path, command: str, overwrite: bool, *, resume: bool = False) 
     raise AssertionError("unreachable")  # fail raises
 
 
+def check_scheduler_address(address: str) -> None:
+    """Refuse a ``--scheduler`` that is not ``tcp://HOST:PORT`` or ``tls://HOST:PORT`` (one
+    line, exit 2) before any client is made: a client built on a malformed address fails
+    late and leaves a thread that times out after the command ends."""
+    scheme, sep, location = address.partition("://")
+    host, colon, port = location.rpartition(":")
+    if (not sep or scheme not in ("tcp", "tls") or not colon or not host
+            or any(c.isspace() or c in "/?#@" for c in host)
+            or not port.isdigit() or not 0 < int(port) < 65536):
+        fail(f"--scheduler {address}: expected tcp://HOST:PORT or tls://HOST:PORT (e.g. "
+             "tcp://127.0.0.1:8786)")
+
+
 @contextmanager
 def cluster_client(scheduler: str | None, ca: Path | None, cert: Path | None,
                     key: Path | None) -> Iterator:
     """``--scheduler`` as what the campaign functions take: None (local), the address
     (tcp://), or a ``distributed.Client`` over TLS (tls:// with the three PEM files)."""
     given = [x for x in (ca, cert, key) if x is not None]
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
     if scheduler is None:
         if given:
             fail("--tls-ca/--tls-cert/--tls-key need --scheduler tls://HOST:PORT")

@@ -15,14 +15,15 @@ from rich.markup import escape
 from flexlv.cli import campaigns, design, flight, linear, studies
 from flexlv.cli.common import alert_console, console, err_console
 from flexlv.cli.screen import screen
-from flexlv.errors import FlexlvInputError, one_line
+from flexlv.errors import FlexlvInputError, JobStoppedError, one_line
 
 app = typer.Typer(
     name="flexlv",
     help="Flight dynamics and attitude control of flexible launch vehicles.",
     epilog="Exit status: 0 done; 1 with --strict when a flight or a run does not end ok; "
-    "2 bad input (one line naming the file, field or option); 130 interrupted (every "
-    "finished run kept).",
+    "2 bad input (one line naming the file, field or option); 3 stopped by the machine "
+    "(a full or read-only disk, workers that cannot start: one line, every finished run "
+    "kept, --resume continues); 130 interrupted (every finished run kept).",
     no_args_is_help=True,
     add_completion=True,
     pretty_exceptions_enable=False,
@@ -59,7 +60,9 @@ def _root(version: Annotated[bool, typer.Option(
     """flexlv: ascent flight dynamics and attitude control of flexible launch vehicles.
 
     Exit status: 0 done; 1 with --strict when a flight or a run is not ok; 2 bad input
-    (one line naming the file, field or option); 130 interrupted (finished runs kept).
+    (one line naming the file, field or option); 3 stopped by the machine (a full or
+    read-only disk, workers that cannot start; finished runs kept); 130 interrupted
+    (finished runs kept).
     """
     console.quiet = err_console.quiet = quiet
 
@@ -90,6 +93,10 @@ def main() -> None:
         alert_console.print(f"[bold red]error:[/bold red] {escape(one_line(str(exc)))}",
                           highlight=False)
         sys.exit(2)
+    except JobStoppedError as exc:
+        alert_console.print(f"[bold red]error:[/bold red] {escape(one_line(str(exc)))}",
+                          highlight=False)
+        sys.exit(3)
 
 
 if __name__ == "__main__":

@@ -146,7 +146,7 @@ def claim_output_folder(path: Path, command: str, *, overwrite: bool = False,
                 f"--out {path}: holds the results of `flexlv {manifest['command']}`, not a "
                 f"{command} job to resume")
         preexisting = (manifest.get("preexisting", []) if manifest is not None else [])
-        _write_manifest(path, _new_manifest(command, preexisting))
+        _claim(path, _new_manifest(command, preexisting))
         return path
     job = _job_files(manifest, present) if manifest is not None else set()
     if present and not overwrite:
@@ -158,9 +158,25 @@ def claim_output_folder(path: Path, command: str, *, overwrite: bool = False,
             f"--out {path}: already holds {what}; add --overwrite to replace them, or choose "
             "another folder")
     if overwrite:
-        _remove(path, job)
-    _write_manifest(path, _new_manifest(command, sorted(_entries(path))))
+        try:
+            _remove(path, job)
+        except OSError as exc:
+            raise OutputFolderError(f"--out {path}: cannot remove the earlier job's files "
+                                    f"({exc.strerror or exc})") from None
+    _claim(path, _new_manifest(command, sorted(_entries(path))))
     return path
+
+
+def _claim(path: Path, manifest: dict) -> None:
+    """Write the job's manifest: the first write of the job, so an unwritable folder (a
+    read-only file system, a full disk) is refused here, before any work."""
+    try:
+        _write_manifest(path, manifest)
+    except OSError as exc:
+        with contextlib.suppress(OSError):
+            (path / f".{MANIFEST}.tmp").unlink(missing_ok=True)
+        raise OutputFolderError(f"--out {path}: cannot write in the folder "
+                                f"({exc.strerror or exc})") from None
 
 
 def _new_manifest(command: str, preexisting: list[str]) -> dict:
