@@ -65,3 +65,10 @@ class JobStoppedError(Exception):
 
     def __str__(self) -> str:
         return one_line(super().__str__())
+
+
+class ArgumentError(FlexlvInputError, TypeError, ValueError):
+    """A public function's argument of the wrong kind or out of its range, named
+    (``workers: expected an integer >= 1, got '2'``). Also a ``TypeError`` and a
+    ``ValueError``, so that code catching what Python raises for a bad argument still
+    catches it."""

@@ -5,6 +5,7 @@ growth rate with a tolerance derived from the flight's time scale, and every lin
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import control
 import numpy as np
@@ -84,28 +85,41 @@ def test_frozen_time_record_lists_neutral_and_unstable_times() -> None:
     assert rec["max_growth_rate_per_s"] == pytest.approx(math.log(1.0 + 0.02 * DT) / DT)
 
 
+DATA = Path(__file__).resolve().parents[1] / "data"
+#: Every test vehicle, unfiltered (unstable bending near lift-off, neutral drift roots
+#: near burnout where there are any): the bundled two and the three of tests/data.
+VEHICLES = {"falcon9": "falcon9", "titan2": "titan2", "heavy": str(DATA / "heavy_1hz.toml"),
+            "small": str(DATA / "small_launcher.toml")}
+
+
 @pytest.mark.slow
-def test_analyze_and_the_batched_eigenvalues_agree_at_every_time() -> None:
+@pytest.mark.parametrize("vehicle", list(VEHICLES))
+def test_analyze_and_the_batched_eigenvalues_agree_at_every_time(vehicle) -> None:
     """analyze (python-control's closed loop, loop_margins) and the linear robustness /
-    screen (the batched closed-loop matrices) give the same verdict at every time on
-    Falcon 9, neutral drift roots near burnout included (one stability decision)."""
+    screen (the batched closed-loop matrices) give the same verdict, unstable or neutral,
+    at every time in both channels on every test vehicle (one stability decision, issue 28:
+    Falcon 9 and the small launcher with neutral drift roots near burnout)."""
     import flexlv
 
-    name = "none"  # unstable at lift-off, neutral drift roots near burnout
-    v = flexlv.prepare_vehicle("falcon9")
+    name = "none"
+    v = flexlv.prepare_vehicle(VEHICLES[vehicle])
     lin = flexlv.linearize_trajectory(v)
-    loops = flexlv.analyze(v, name, linearization=lin)
+    loops = flexlv.analyze(v, name, linearization=lin, actuator_loops=False,
+                           axes=("pitch", "yaw"))
     bf = v.filter(name)
     el = flight_loop_elements(v.file)
     times = np.asarray(lin.times, float)
     gains = np.array([[c.k_att, c.k_int, c.k_rate] for c in
                       (vehicle_pitch_controller(v.file, bf, float(t)) for t in times)])
-    rec = frozen_time_stability(times, closed_loop_eigenvalues(lin.pitch, bf, el, gains)[0],
-                                el.sample_time_s)
-    unstable = [p.t_s for p in loops.along_trajectory if not p.closed_loop_stable]
-    neutral = [p.t_s for p in loops.along_trajectory if p.neutral_poles]
-    assert unstable == rec["unstable_times_s"]
-    assert neutral == rec["neutral_times_s"]
-    # Falcon 9 near burnout has drift roots within the tolerance: listed, not unstable
-    assert neutral and min(neutral) > 100.0
-    assert unstable and min(unstable) < 5.0
+    for axis, models in (("pitch", lin.pitch), ("yaw", lin.yaw)):
+        rec = frozen_time_stability(times, closed_loop_eigenvalues(models, bf, el, gains)[0],
+                                    el.sample_time_s)
+        along = (loops if axis == "pitch" else loops.axes[axis]).along_trajectory
+        unstable = [p.t_s for p in along if not p.closed_loop_stable]
+        neutral = [p.t_s for p in along if p.neutral_poles]
+        assert unstable == rec["unstable_times_s"], (vehicle, axis)
+        assert neutral == rec["neutral_times_s"], (vehicle, axis)
+        if vehicle in ("falcon9", "small") and axis == "yaw":
+            # drift roots within the tolerance near burnout: listed, not unstable
+            assert neutral and min(neutral) > 100.0, (vehicle, neutral)
+        assert unstable and min(unstable) < 5.0, (vehicle, axis)  # unfiltered bending

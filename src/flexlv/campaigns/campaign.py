@@ -28,7 +28,7 @@ from flexlv.core.outputs import METRIC_NAMES
 from flexlv.errors import FlexlvInputError
 from flexlv.flight.outcome import Outcome
 from flexlv.model.prepared import Vehicle
-from flexlv.validation import count_argument
+from flexlv.validation import checked_arguments, count_argument
 
 if TYPE_CHECKING:
     pass
@@ -147,6 +147,7 @@ _NON_FACTORS = {"index", "seed", "status", "cause", "t_end_s", "substeps", *METR
                 *Outcome._fields}
 
 
+@checked_arguments(minimum={"workers": 1})
 def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
                  workers: int = 1, scheduler=None, resume: bool = False,
                  on_record: Callable[[dict], None] | None = None,

@@ -48,6 +48,7 @@ from flexlv.campaigns.spec import CampaignSpec, Dispersion
 from flexlv.errors import CampaignFileError, FlexlvInputError
 from flexlv.model.vehicle import bundled_vehicles, validation_error
 from flexlv.tomlfile import load_toml
+from flexlv.validation import checked_arguments
 
 __all__ = ["MAX_CAMPAIGN_FILE_BYTES", "read_campaign_file"]
 
@@ -124,6 +125,7 @@ def _vehicle_reference(text: str, base: Path) -> str:
     return str((base / text).resolve())
 
 
+@checked_arguments
 def read_campaign_file(path: str | Path):
     """Read, validate and check a campaign file.
 

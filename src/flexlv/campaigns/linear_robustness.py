@@ -36,6 +36,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -56,6 +57,13 @@ from flexlv.control.stability import NEUTRAL_GROWTH_RATE_PER_S, growth_rates, is
 from flexlv.linear.linearize import TrajectoryLinearization, linearize_trajectory
 from flexlv.model.filters import BendingFilter
 from flexlv.model.prepared import as_vehicle
+from flexlv.validation import checked_arguments
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from flexlv.model.prepared import Vehicle
+    from flexlv.model.vehicle import VehicleFile
 
 __all__ = ["LinearRobustnessResult", "linear_robustness_threshold"]
 
@@ -129,11 +137,11 @@ class LinearRobustnessResult:
                 "wall_time_s": self.wall_time_s}
 
 
-def linear_robustness_threshold(vehicle="falcon9", bending_filter: BendingFilter | str
-                                = "elliptic", *,
+@checked_arguments
+def linear_robustness_threshold(vehicle: Vehicle | VehicleFile | str | Path = "falcon9",
+                                bending_filter: BendingFilter | str = "elliptic", *,
                                 linearization: TrajectoryLinearization | None = None,
-                                lower: float = 0.0, upper: float = 0.6,
-                                tolerance: float = 0.0025,
+                                lower: float = 0.0, upper: float = 0.6, tolerance: float = 0.0025,
                                 channels: Sequence[str] = CHANNELS,
                                 elements: LoopElements | None = None,
                                 neutral_rate_per_s: float = NEUTRAL_GROWTH_RATE_PER_S

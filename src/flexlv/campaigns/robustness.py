@@ -18,10 +18,11 @@ import numpy as np
 
 from flexlv.model.filters import BendingFilter
 from flexlv.model.prepared import Vehicle, as_vehicle
-from flexlv.validation import count_argument
+from flexlv.validation import checked_arguments, count_argument
 
 if TYPE_CHECKING:
     from flexlv.campaigns.linear_robustness import LinearRobustnessResult
+    from flexlv.linear.linearize import TrajectoryLinearization
 from flexlv.campaigns.campaign import run_campaign, step_check
 from flexlv.campaigns.factors import factor_columns, mode_numbers
 from flexlv.campaigns.linear_robustness import linear_robustness_threshold
@@ -120,14 +121,14 @@ def failure_drivers(flown: dict[float, tuple[CampaignSpec, tuple]]) -> dict:
     return sensitivity_record(pooled, columns) | {"levels": [float(x) for x, _, _ in failing]}
 
 
+@checked_arguments(minimum={"runs_per_level": 0, "workers": 1, "seed": 0})
 def robustness_threshold(vehicle: Vehicle | str = "falcon9",
                          bending_filter: BendingFilter | str = "elliptic", *,
                          runs_per_level: int = 16, seed: int = 0, lower: float = 0.0,
                          upper: float = 0.6, tolerance: float = 0.01, workers: int = 1,
                          scheduler=None, on_level: Callable[[dict], None] | None = None,
-                         linear: bool = True, linearization=None,
-                         on_dashboard: Callable[[str], None] | None = None
-                         ) -> RobustnessResult:
+                         linear: bool = True, linearization: TrajectoryLinearization | None = None,
+                         on_dashboard: Callable[[str], None] | None = None) -> RobustnessResult:
     """Bisection on the spread X of the paper's campaign (modal frequencies and mode shapes
     uniform in +-X, varied together) for the largest X whose runs are all stable.
 

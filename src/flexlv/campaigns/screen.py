@@ -39,6 +39,7 @@ import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -69,6 +70,14 @@ from flexlv.control.stability import (
 from flexlv.flight.outcome import OutcomeCriteria, classify_flight
 from flexlv.linear.linearize import linearize_trajectory
 from flexlv.model.prepared import Vehicle, as_vehicle
+from flexlv.validation import checked_arguments
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from flexlv.linear.linearize import TrajectoryLinearization
+    from flexlv.model.filters import BendingFilter
+    from flexlv.model.vehicle import VehicleFile
 
 __all__ = [
     "CARRIED",
@@ -453,8 +462,9 @@ def _setup(vehicle, bending_filter, linearization):
     return v, bf, lin, el, times, gains
 
 
-def run_screen(spec, *, linearization=None, coarse_step_s: float = 80.0,
-               pilot_cases: int = 256, refine_fraction: float = 0.25,
+@checked_arguments(minimum={"pilot_cases": 0, "threads": 1})
+def run_screen(spec: CampaignSpec, *, linearization: TrajectoryLinearization | None = None,
+               coarse_step_s: float = 80.0, pilot_cases: int = 256, refine_fraction: float = 0.25,
                amplitude_ratio: float | None = None, threads: int | None = None,
                channel: str = "pitch", on_stage: Callable[[str], None] | None = None
                ) -> ScreenResult:
@@ -629,7 +639,10 @@ def run_screen(spec, *, linearization=None, coarse_step_s: float = 80.0,
         nominal_stability=nominal)
 
 
-def screen_threshold(vehicle, bending_filter, *, linearization=None, random_cases: int = 16,
+@checked_arguments(minimum={"random_cases": 0, "threads": 1, "seed": 0})
+def screen_threshold(vehicle: Vehicle | VehicleFile | str | Path,
+                     bending_filter: BendingFilter | str, *,
+                     linearization: TrajectoryLinearization | None = None, random_cases: int = 16,
                      seed: int = 0, lower: float = 0.0, upper: float = 0.6,
                      tolerance: float = 0.0025, amplitude_ratio: float | None = None,
                      threads: int | None = None) -> dict:

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 from flexlv.flight.step import INTEGRATORS
 from flexlv.model.filters import BendingFilter
 from flexlv.model.prepared import Vehicle
-from flexlv.validation import is_finite_number, is_integer
+from flexlv.validation import checked_arguments, is_finite_number, is_integer
 
 if TYPE_CHECKING:
     pass
@@ -256,6 +256,7 @@ class CampaignSpec:
 
 
 
+@checked_arguments
 def paper_dispersions(spread: float) -> tuple[Dispersion, ...]:
     """The paper's campaign: modal frequencies and mode shapes uniform within +-spread
     (relative), varied together, with the corners of the box first.

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import control
 import numpy as np
@@ -45,6 +46,13 @@ from flexlv.linear.linearize import (
 )
 from flexlv.model.filters import BendingFilter
 from flexlv.model.prepared import as_vehicle
+from flexlv.validation import checked_arguments
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from flexlv.model.prepared import Vehicle
+    from flexlv.model.vehicle import VehicleFile
 
 
 @dataclass(frozen=True)
@@ -334,9 +342,11 @@ def analyze_loops(lin: TrajectoryLinearization, ctrl: ChannelController,
         disk=disk)
 
 
-def analyze(vehicle, bending_filter: BendingFilter | str = "elliptic", *,
-            with_actuator: bool = False, linearization: TrajectoryLinearization | None = None,
-            actuator_loops: bool = True, axes: tuple[str, ...] = AXES) -> LoopAnalysis:
+@checked_arguments
+def analyze(vehicle: Vehicle | VehicleFile | str | Path,
+            bending_filter: BendingFilter | str = "elliptic", *, with_actuator: bool = False,
+            linearization: TrajectoryLinearization | None = None, actuator_loops: bool = True,
+            axes: tuple[str, ...] = AXES) -> LoopAnalysis:
     """Loop analysis of a vehicle's controller with a bending filter (one entry point): the
     pitch, yaw and roll loops as they fly, with the paper's convention beside each, and the
     loop broken at each engine's gimbal.

@@ -77,6 +77,7 @@ from flexlv.control.stability import (
     classify_roots,
     growth_rates,
 )
+from flexlv.validation import checked_arguments
 
 __all__ = [
     "DiskMargin",
@@ -748,6 +749,7 @@ def frequency_grid(
     return np.unique(np.concatenate(parts))
 
 
+@checked_arguments
 def loop_margins(
     L: control.LTI,
     omega: np.ndarray | None = None,
@@ -884,6 +886,7 @@ def _assemble(
     )
 
 
+@checked_arguments
 def disk_margin(L: control.LTI, omega: np.ndarray | None = None, *, skew: float = 0.0,
                 neutral_rate_per_s: float = NEUTRAL_GROWTH_RATE_PER_S) -> DiskMargin:
     """Disk margin of a SISO loop broken where ``L`` is, by grid and polish (the same exact

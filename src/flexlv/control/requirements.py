@@ -37,7 +37,7 @@ import copy
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal, NamedTuple
+from typing import TYPE_CHECKING, Literal, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -62,6 +62,12 @@ from flexlv.linear.linearize import pitch_channel, yaw_channel
 from flexlv.model.filters import BendingFilter
 from flexlv.model.vehicle import validation_error
 from flexlv.tomlfile import load_toml
+from flexlv.validation import checked_arguments
+
+if TYPE_CHECKING:
+    from flexlv.linear.linearize import TrajectoryLinearization
+    from flexlv.model.prepared import Vehicle
+    from flexlv.model.vehicle import VehicleFile
 
 
 class Requirements(BaseModel):
@@ -100,6 +106,7 @@ class _File(BaseModel):
     requirements: Requirements
 
 
+@checked_arguments
 def load_requirements(path: str | Path) -> Requirements:
     """Read and validate a requirements file (one ``[requirements]`` table).
 
@@ -742,7 +749,9 @@ class LoopSet:
                                 times_s=tuple(float(t) for t in self.times))
 
 
-def requirement_table(vehicle, bending_filter: BendingFilter | str, lin,
+@checked_arguments
+def requirement_table(vehicle: Vehicle | VehicleFile | str | Path,
+                      bending_filter: BendingFilter | str, lin: TrajectoryLinearization,
                       req: Requirements = DEFAULT_REQUIREMENTS,
                       gain_scale: tuple[float, float] = (1.0, 1.0)) -> RequirementTable:
     """The requirements' verdict on a vehicle's filter and gains along its flight.

@@ -73,6 +73,7 @@ from flexlv.core.engine import STATUS_CAUSES, STATUS_NONFINITE, STATUS_OK
 from flexlv.core.outputs import fuel_fractions, limit_flags
 from flexlv.core.params import IX_GIMBAL, IX_OMEGA, VehicleParams
 from flexlv.units import R2D
+from flexlv.validation import checked_arguments
 
 STATUS_NAMES = ("ok", "limit_cycle", "diverged")
 
@@ -396,6 +397,7 @@ def _onset_of_amplitude(times: np.ndarray, amp: np.ndarray, level: float, chunk_
     return float(t0 + (last + 1) * chunk_s)
 
 
+@checked_arguments
 def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
                     criteria: OutcomeCriteria, engine_status: int,
                     reference_modal_amplitude: float | None = None) -> Outcome:

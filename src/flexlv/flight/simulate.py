@@ -37,6 +37,8 @@ from flexlv.model.engines import (
     plant_engine_fields,
 )
 from flexlv.model.filters import BendingFilter
+from flexlv.model.loop_probes import AXES as PROBE_AXES
+from flexlv.model.loop_probes import delayed_commands, scaled_loop_gain
 from flexlv.model.prepared import MAX_FLIGHT_SAMPLES, Vehicle, as_vehicle
 from flexlv.model.schema import VehicleFile
 from flexlv.model.sensors import sensor_noise, sensor_stream
@@ -44,7 +46,7 @@ from flexlv.model.turbulence import INTENSITIES, turbulence_profile, turbulence_
 from flexlv.model.turbulence import MODELS as TURBULENCE_MODELS
 from flexlv.model.wind import Gust, load_wind_profile, wind_table
 from flexlv.units import R2D
-from flexlv.validation import is_finite_number, is_integer
+from flexlv.validation import checked_arguments, is_finite_number, is_integer
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -123,6 +125,16 @@ class SimulationOptions:
         Seed of the random streams (turbulence, sensor noise).
     member : int
         Campaign member index: the streams are drawn from ``(seed, member)``.
+    loop_gain : float
+        Factor on the attitude law's command of ``probe_axes`` [-] (1: none; a
+        time-domain gain margin's probe, :mod:`flexlv.model.loop_probes`).
+    loop_gain_window_s : (float, float) or None
+        ``(t0, t1)`` [s]: ``loop_gain`` applies inside this window only (default: the
+        whole flight).
+    command_delay_s : float
+        Transport delay added to the commands of ``probe_axes`` [s] (``--delay-ms``).
+    probe_axes : tuple of str
+        Channels ``loop_gain`` and ``command_delay_s`` act on ("roll", "pitch", "yaw").
     """
 
     t_final: float | None = None
@@ -151,6 +163,10 @@ class SimulationOptions:
     sensor_noise_scale: float = 1.0
     seed: int = 0
     member: int = 0
+    loop_gain: float = 1.0
+    loop_gain_window_s: tuple[float, float] | None = None
+    command_delay_s: float = 0.0
+    probe_axes: tuple[str, ...] = ("roll", "pitch", "yaw")
 
     def __post_init__(self) -> None:
         def number(name: str, *, positive: bool = True, optional: bool = False) -> None:
@@ -207,6 +223,20 @@ class SimulationOptions:
             if not is_integer(v) or v < 0:
                 raise ValueError(f"SimulationOptions.{name} must be an integer >= 0, got "
                                  f"{v!r}")
+        number("loop_gain")
+        number("command_delay_s", positive=False)
+        if self.command_delay_s < 0:
+            raise ValueError("SimulationOptions.command_delay_s must be >= 0, got "
+                             f"{self.command_delay_s!r}")
+        w = self.loop_gain_window_s
+        if w is not None and not (isinstance(w, tuple) and len(w) == 2
+                                  and all(is_finite_number(x) for x in w) and w[1] > w[0]):
+            raise ValueError("SimulationOptions.loop_gain_window_s must be (t0, t1) [s] with "
+                             f"t1 > t0, or None, got {w!r}")
+        if (not isinstance(self.probe_axes, tuple) or not self.probe_axes
+                or any(a not in PROBE_AXES for a in self.probe_axes)):
+            raise ValueError(f"SimulationOptions.probe_axes must be a tuple of "
+                             f"{', '.join(PROBE_AXES)}, got {self.probe_axes!r}")
 
 
 @dataclass(frozen=True)
@@ -469,6 +499,7 @@ def fly(p: VehicleParams, fcp: FlightComputerParams, opts: SimulationOptions,
     )
 
 
+@checked_arguments
 def simulate(vehicle: Vehicle | VehicleFile | str | Path,
              options: SimulationOptions | None = None) -> SimulationResult:
     """Fly the nonlinear 6-DOF ascent of a vehicle under its flight computer.
@@ -504,8 +535,10 @@ def disturbed_records(vf: VehicleFile, p: VehicleParams, fcp: FlightComputerPara
     """The records of a flight with the options' faults and disturbances built in (issue
     15): engine failures (plant thrust schedule, burn clock, the flight computer's
     reallocation), the wind profile and its scale, the 1-cosine gust, the turbulence and
-    the sensor noise, the random streams drawn from ``(opts.seed, opts.member)``. With
-    none of them asked for, ``p`` and ``fcp`` come back unchanged.
+    the sensor noise, the random streams drawn from ``(opts.seed, opts.member)``; and the
+    loop probes of time-domain margins (a loop gain factor, an added command delay:
+    :mod:`flexlv.model.loop_probes`). With none of them asked for, ``p`` and ``fcp`` come
+    back unchanged.
 
     Parameters
     ----------
@@ -549,4 +582,8 @@ def disturbed_records(vf: VehicleFile, p: VehicleParams, fcp: FlightComputerPara
         n = int(np.round(t_final / fcp.dt)) + 1
         rep.update(sensor_noise(vf.sensors, n, fcp.dt, sensor_stream(opts.seed, opts.member),
                                 opts.sensor_noise_scale))
+    if opts.loop_gain != 1.0:
+        fcp = scaled_loop_gain(fcp, opts.loop_gain, opts.probe_axes, opts.loop_gain_window_s)
+    if opts.command_delay_s > 0.0:
+        fcp = delayed_commands(fcp, opts.command_delay_s, opts.probe_axes)
     return (p._replace(**rep) if rep else p), fcp

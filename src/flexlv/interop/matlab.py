@@ -27,11 +27,17 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from flexlv.control.loops import actuated_plant
 from flexlv.linear.linearize import LinearModel
+from flexlv.validation import checked_arguments
+
+if TYPE_CHECKING:
+    from flexlv.control.loops import LoopElements
+    from flexlv.linear.linearize import TrajectoryLinearization
 
 __all__ = ["actuated_channel", "channel_systems", "linear_models_mat_dict", "model_contents",
            "write_linear_models_mat"]
@@ -158,7 +164,9 @@ def linear_models_mat_dict(lin, elements=None) -> dict:
     return out
 
 
-def write_linear_models_mat(lin, path: str | os.PathLike, elements=None) -> Path:
+@checked_arguments
+def write_linear_models_mat(lin: TrajectoryLinearization, path: str | os.PathLike,
+                            elements: LoopElements | None = None) -> Path:
     """Write ``linear_models.mat`` (MATLAB 5 format, compressed); returns its path.
 
     Parameters

@@ -11,8 +11,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from flexlv import __version__
+from flexlv.validation import checked_arguments
+
+if TYPE_CHECKING:
+    from flexlv.flight.simulate import SimulationResult
 
 __all__ = ["campaign_dataset", "flight_dataset", "units_of", "write_netcdf"]
 
@@ -71,7 +76,8 @@ def _with_units(ds):
     return ds
 
 
-def flight_dataset(result):
+@checked_arguments
+def flight_dataset(result: SimulationResult):
     """A flight's time histories as a Dataset on the ``time_s`` coordinate.
 
     Parameters

@@ -9,6 +9,7 @@ has ``n_x - 1`` states. Jacobians come from central differences of the compiled 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,6 +24,13 @@ from flexlv.linear.analytic import pitch_coefficients, roll_coefficients, yaw_co
 from flexlv.linear.slosh import axial_specific_force, slosh_states_at, tail_wags_dog_zero
 from flexlv.model.prepared import as_vehicle
 from flexlv.units import DEG
+from flexlv.validation import checked_arguments
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from flexlv.model.prepared import Vehicle
+    from flexlv.model.vehicle import VehicleFile
 
 # Paper, Eq. TFflex: theta/delta_E at the design point [rad/deg] (flexlv.paper).
 PAPER_TFFLEX_NUM = paper.TF_FLEX_NUM
@@ -199,6 +207,7 @@ def state_names(n_engines: int, n_modes: int, n_slosh: int = 0) -> tuple[str, ..
     return tuple(names)
 
 
+@checked_arguments
 def linearize_point(p: VehicleParams, allocation: np.ndarray, t: float, x0: np.ndarray,
                     u0: np.ndarray, *, actuator: bool = True, eps: float = 1e-6
                     ) -> LinearModel:
@@ -615,7 +624,9 @@ def with_modes_at_rest(x_rigid: np.ndarray, p: VehicleParams) -> np.ndarray:
     return np.concatenate([x_rigid[:ix], np.zeros(2 * p.n_modes), x_rigid[ix:]])
 
 
-def linearize_trajectory(vehicle, times: np.ndarray | None = None) -> TrajectoryLinearization:
+@checked_arguments
+def linearize_trajectory(vehicle: Vehicle | VehicleFile | str | Path,
+                         times: np.ndarray | None = None) -> TrajectoryLinearization:
     """Frozen-time channel models along the nominal (rigid) trajectory and the design point.
 
     Parameters

@@ -8,6 +8,7 @@ the nominal trajectory, and the tail-wags-dog zero of the gimballed engines. No 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +19,13 @@ from flexlv.core.rotations import quat_to_dcm
 from flexlv.flight.simulate import SimulationOptions, simulate
 from flexlv.model.prepared import as_vehicle
 from flexlv.model.slosh import tank_state
+from flexlv.validation import checked_arguments
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from flexlv.model.prepared import Vehicle
+    from flexlv.model.vehicle import VehicleFile
 
 
 def axial_specific_force(p: VehicleParams, t: float, x: np.ndarray, u: np.ndarray) -> float:
@@ -148,7 +156,9 @@ def slosh_states_at(vf, fuel: float, axial: float) -> list:
             for mode in range(1, tank.modes + 1)]
 
 
-def slosh_analysis(vehicle, t_s: float | None = None, dt_s: float = 1.0) -> SloshAnalysis:
+@checked_arguments
+def slosh_analysis(vehicle: Vehicle | VehicleFile | str | Path, t_s: float | None = None,
+                   dt_s: float = 1.0) -> SloshAnalysis:
     """The slosh model of a vehicle's tanks along its nominal (rigid) flight.
 
     Parameters

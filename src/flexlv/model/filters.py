@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from flexlv import paper
+from flexlv.validation import checked_arguments
 
 __all__ = [
     "FILTER_NAMES",
@@ -327,6 +328,7 @@ def paper_double_notch() -> BendingFilter:
     return BendingFilter("notch", tuple(num), tuple(den), float(np.sqrt(727.4)), True)
 
 
+@checked_arguments
 def notch(center_rad_s: float, depth_db: float, width_ratio: float) -> BendingFilter:
     """Second-order notch ``(s^2 + 2 zeta_z w s + w^2) / (s^2 + 2 zeta_p w s + w^2)``.
 
@@ -364,6 +366,7 @@ def notch(center_rad_s: float, depth_db: float, width_ratio: float) -> BendingFi
     )
 
 
+@checked_arguments
 def multi_notch(
     centers_rad_s: Sequence[float],
     depths_db: float | Sequence[float],
@@ -395,6 +398,7 @@ def multi_notch(
     return BendingFilter("notch", out.num, out.den, float(c.min()), True)
 
 
+@checked_arguments
 def notch_from_modes(
     frequencies_rad_s: Sequence[float],
     depth_db: float = PAPER_NOTCH_DEPTH_DB,
@@ -437,6 +441,7 @@ def notch_from_modes(
     return multi_notch([float(np.mean(c)) for c in clusters], depth_db, width)
 
 
+@checked_arguments(minimum={"order": 1})
 def elliptic_lowpass(
     order: int = 3,
     passband_rad_s: float = 10.0,
@@ -472,6 +477,7 @@ def elliptic_lowpass(
     return BendingFilter("elliptic", tuple(b), tuple(a), float(passband_rad_s))
 
 
+@checked_arguments(minimum={"order": 1})
 def butterworth_lowpass(order: int = 2, cutoff_rad_s: float = 10.0) -> BendingFilter:
     """Analog Butterworth low-pass, ``scipy.signal.butter(order, wc, analog=True)``.
 
@@ -497,6 +503,7 @@ def butterworth_lowpass(order: int = 2, cutoff_rad_s: float = 10.0) -> BendingFi
     return BendingFilter("butterworth", tuple(b), tuple(a), float(cutoff_rad_s))
 
 
+@checked_arguments
 def cascade(*filters: BendingFilter) -> BendingFilter:
     """Series connection ``F_1(s) F_2(s) ...`` (polynomial products).
 

@@ -13,6 +13,7 @@ from flexlv.model.beam import sample
 from flexlv.model.prepared import Vehicle, as_vehicle
 from flexlv.model.schema import VehicleFile
 from flexlv.model.structure import MassDistribution, beam_modes, table_properties
+from flexlv.validation import checked_arguments
 
 
 @dataclass(frozen=True)
@@ -118,6 +119,7 @@ class ModalAnalysisResult:
         return pd.DataFrame(cols)
 
 
+@checked_arguments(minimum={"n_elastic": 1})
 def modal_analysis(vehicle: Vehicle | VehicleFile | str | Path, fuel_fraction: float | None = None,
                    n_elastic: int | None = None) -> ModalAnalysisResult:
     """Free-free bending modes of a vehicle's beam model.

@@ -42,6 +42,7 @@ from flexlv.model.schema import FilterEntry, VehicleFile
 from flexlv.model.structure import ModeSet
 from flexlv.model.vehicle import bundled_vehicles, read_vehicle_file, resolve_vehicle_path
 from flexlv.paper import ELLIPTIC_EDGE_TO_FIRST_MODE, ELLIPTIC_PASSBAND_RAD_S
+from flexlv.validation import checked_arguments
 
 #: Most flight-computer samples one flight may log (rate x duration; about 1 kB each).
 MAX_FLIGHT_SAMPLES = 2_000_000
@@ -314,6 +315,7 @@ def _key(name_or_path: str | Path, source: str) -> str:
     return str(Path(source).resolve()) if source else ""
 
 
+@checked_arguments
 def prepare_vehicle(vehicle: VehicleFile | str | Path, *, source: str = "") -> Vehicle:
     """Read, validate and build a vehicle once: modes, plant record, filters, flight
     computer and allocation.

@@ -10,6 +10,7 @@ from pydantic import ValidationError
 from flexlv.errors import VehicleFileError
 from flexlv.model.schema import FieldError, VehicleFile
 from flexlv.tomlfile import load_toml
+from flexlv.validation import checked_arguments
 
 _BUNDLED = "flexlv.model.vehicles"
 
@@ -109,6 +110,7 @@ def parse_vehicle(data: dict, source: str) -> VehicleFile:
         raise validation_error(exc, source, "docs/vehicle-file.md") from None
 
 
+@checked_arguments
 def load_vehicle(name_or_path: str | Path) -> VehicleFile:
     """Read and validate a vehicle file.
 

@@ -47,6 +47,7 @@ from flexlv.report.couplings import couplings_html, write_coupling_figures
 from flexlv.report.jsonfile import json_text
 from flexlv.report.tables import RED, Html, cell
 from flexlv.studies.reproduce import StudyResult
+from flexlv.validation import checked_arguments
 
 # ------------------------------------------------------------------------------------------
 # Formatting
@@ -254,6 +255,7 @@ def _notch_better(res: StudyResult) -> bool:
 # ------------------------------------------------------------------------------------------
 
 
+@checked_arguments
 def write_study(res: StudyResult, out: Path) -> Path:
     """Write every table, figure and ``report.html`` of a study into ``out``; returns the
     report's path.

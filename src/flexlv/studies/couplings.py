@@ -10,6 +10,7 @@ loop stable at each time (bisection on the closed-loop eigenvalues). Pure: no fi
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -20,6 +21,13 @@ from flexlv.flight.simulate import SimulationOptions, simulate
 from flexlv.linear.linearize import linearize_point, pitch_channel, with_modes_at_rest
 from flexlv.linear.slosh import slosh_analysis
 from flexlv.model.prepared import as_vehicle
+from flexlv.validation import checked_arguments
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from flexlv.model.prepared import Vehicle
+    from flexlv.model.vehicle import VehicleFile
 
 #: The cases of the study: name -> with_couplings switches.
 CASES: dict[str, dict] = {
@@ -147,7 +155,9 @@ def minimum_slosh_damping(vehicle, bending_filter, times: np.ndarray, *,
     return np.asarray(out)
 
 
-def coupling_study(vehicle, filters: tuple[str, ...] = ("elliptic", "notch"),
+@checked_arguments
+def coupling_study(vehicle: Vehicle | VehicleFile | str | Path,
+                   filters: tuple[str, ...] = ("elliptic", "notch"),
                    damping_times: np.ndarray | None = None) -> CouplingStudy:
     """Margins with and without slosh, tail-wags-dog and jet damping, the flights, and the
     minimum slosh damping along the flight (the report's couplings section).

@@ -46,7 +46,7 @@ import math
 import re
 import time
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from scipy.optimize import differential_evolution
@@ -73,6 +73,12 @@ from flexlv.studies.design_problem import (
     design_problem,
     structure_blocks,
 )
+from flexlv.validation import checked_arguments
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from flexlv.linear.linearize import TrajectoryLinearization
 
 #: What the search maximises: the smallest requirement slack, or the largest stable
 #: modal dispersion subject to the nominal requirements.
@@ -498,11 +504,13 @@ def _phase_worst(table: RequirementTable) -> float:
     return next((r.worst for r in table.rows if r.name == PHASE_ROW), math.inf)
 
 
+@checked_arguments(minimum={"maxiter": 1, "popsize": 1, "search_stride": 1, "seed": 0})
 def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_REQUIREMENTS,
                   structure: str = "elliptic", *, objective: str = "slack",
-                  baseline: str = "elliptic", design_gains: bool = True, knots_s=(),
-                  seed: int = 0, maxiter: int = 40, popsize: int = 12,
-                  search_stride: int = 6, linearization=None, fly_design: bool = True
+                  baseline: str = "elliptic", design_gains: bool = True,
+                  knots_s: Sequence[float] | None = (), seed: int = 0, maxiter: int = 40,
+                  popsize: int = 12, search_stride: int = 6,
+                  linearization: TrajectoryLinearization | None = None, fly_design: bool = True
                   ) -> DesignResult:
     """Design a bending filter (and gain factors) to the requirements (module docstring).
 

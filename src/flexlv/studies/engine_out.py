@@ -13,6 +13,7 @@ from flexlv.flight.simulate import SimulationOptions, SimulationResult, simulate
 from flexlv.model.engines import DETECTION_LATENCY_S, FAILURE_TRANSIENT_S, EngineFailure
 from flexlv.model.prepared import Vehicle, as_vehicle
 from flexlv.units import R2D
+from flexlv.validation import checked_arguments
 
 COLUMNS = ("case", "status", "max_attitude_error_deg", "max_gimbal_deg", "altitude_km",
            "speed_mps", "t_end_s")
@@ -28,6 +29,7 @@ def _row(case: str, r: SimulationResult, t_from: float) -> dict:
             "speed_mps": float(r.channel("speed_mps")[-1]), "t_end_s": float(r.t_end)}
 
 
+@checked_arguments(minimum={"engine": 0})
 def engine_out_table(vehicle: Vehicle | str = "falcon9", engine: int = 1,
                      times_s: Sequence[float] = (0.0, 70.0, 140.0),
                      bending_filter: str = "elliptic",

@@ -22,6 +22,7 @@ from flexlv.linear.linearize import TrajectoryLinearization, linearize_trajector
 from flexlv.model.modal import ModalAnalysisResult, modal_analysis
 from flexlv.model.prepared import Vehicle, as_vehicle
 from flexlv.studies.couplings import coupling_study
+from flexlv.validation import checked_arguments
 
 #: The study's steps, in order (progress display).
 STEPS = ("vehicle data", "modal analysis", "nominal flights", "linear models",
@@ -177,6 +178,7 @@ def _robustness_order(vehicle: Vehicle) -> list[str]:
     return sorted(study_filters(vehicle), key=lambda n: (n != "elliptic", n != "notch"))
 
 
+@checked_arguments
 def reproduce_study(vehicle: Vehicle | str = "falcon9", settings: StudySettings | None = None,
                     *, on_step: Callable[[str], None] | None = None) -> StudyResult:
     """Run the paper's whole study on a vehicle.
