@@ -148,6 +148,11 @@ class FlightLoop:
     def closed_loop_poles(self, gain: float = 1.0) -> np.ndarray:
         """Eigenvalues of the closed loop with the loop gain times ``gain``: plant, the
         law's states ``(I_(k-1), e_(k-1))`` and the filter sections in series."""
+        return np.linalg.eigvals(self.closed_loop_matrix(gain))
+
+    def closed_loop_matrix(self, gain: float = 1.0) -> np.ndarray:
+        """The closed loop's state-transition matrix (one period) with the loop gain times
+        ``gain``: states plant, law ``(I_(k-1), e_(k-1))``, filter sections."""
         T, ka, ki, kr = self.T, self.k_att, self.k_int, self.k_rate
         # raw_k = k_att (e_k + k_int I_k) - k_rate q_k, e = -theta_m, I_k = I + T/2 (e + e_prev)
         Ak = np.array([[1.0, 0.5 * T], [0.0, 0.0]])
@@ -165,7 +170,7 @@ class FlightLoop:
         top = np.hstack([self.Phi + self.Gam @ Ux, self.Gam @ Us, self.Gam @ Uf])
         mid = np.hstack([Bk @ Cy, Ak, np.zeros((2, nf))])
         bot = np.hstack([Bf @ Dk @ Cy, Bf @ Ck, Af])
-        return np.linalg.eigvals(np.vstack([top, mid, bot]))
+        return np.vstack([top, mid, bot])
 
 
 def readable(gms, pms) -> dict:

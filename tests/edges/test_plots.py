@@ -89,7 +89,17 @@ def inputs() -> dict[str, object]:
                     {"factor": "shape_scale", "ks_distance": 0.2, "spearman": -0.1}],
         "levels": {"elliptic": [{"spread": 0.1, "stable": 8, "runs": 8},
                                 {"spread": 0.4, "stable": 3, "runs": 8}]},
+        "time_margins": _time_margins(),
     }
+
+
+def _time_margins():  # noqa: ANN202
+    from flexlv.studies.time_margins import AxisMargins, Bisection, TimeDomainMargins
+
+    fd = {"gain_increase_db": 6.5, "gain_reduction_db": 17.2, "delay_margin_s": 0.051}
+    axes = tuple(AxisMargins(a, Bisection(6.4, 6.5, 11), Bisection(18.4, 18.5, 11),
+                             Bisection(0.074, 0.076, 11), {}, fd) for a in ("pitch", "yaw"))
+    return TimeDomainMargins("falcon9", "elliptic", (60.0, 80.0), axes, "ok", 67, 1.0)
 
 
 def _call(name: str, fn, inputs: dict, **where):  # noqa: ANN001, ANN202
@@ -118,6 +128,7 @@ def _call(name: str, fn, inputs: dict, **where):  # noqa: ANN001, ANN202
         "design.plot_margins_along": d["design"]["along"],
         "design.plot_design_loop_shapes": d["design"]["shapes"],
         "design.plot_tradeoff": d["design"]["front"],
+        "control.plot_time_domain_margins": (d["time_margins"],),
     }
     if name not in args:
         pytest.skip(f"{name}: no input in this test yet")

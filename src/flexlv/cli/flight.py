@@ -62,6 +62,12 @@ def simulate(
     turbulence_intensity: dist.TurbulenceIntensityOpt = "moderate",
     sensor_noise: dist.SensorNoiseOpt = None,
     seed: dist.SeedOpt = 0,
+    delay_ms: Annotated[float, typer.Option(
+        "--delay-ms", help="Transport delay added to every attitude command \\[ms] (a "
+        "time-domain margin's probe; flexlv margins --time-domain).")] = 0.0,
+    loop_gain_db: Annotated[float, typer.Option(
+        "--loop-gain-db", help="Factor on every attitude command \\[dB] (a time-domain "
+        "margin's probe).")] = 0.0,
     as_json: JsonOpt = False,
     strict: StrictOpt = False,
 ) -> None:
@@ -83,6 +89,10 @@ def simulate(
         fail(f"--wind-knots {wind_knots}: must be within +/-500 knots")
     if integrator not in ("exponential", "rk4"):
         fail(f"--integrator {integrator}: must be exponential or rk4")
+    if not (0.0 <= delay_ms <= 10_000.0):
+        fail(f"--delay-ms {delay_ms}: must be in [0, 10000] ms")
+    if not (-60.0 <= loop_gain_db <= 60.0):
+        fail(f"--loop-gain-db {loop_gain_db}: must be within +/-60 dB")
     v = prepare(vehicle)
     vf = v.file
     filt = resolve_filter(v, bending_filter)
@@ -92,6 +102,8 @@ def simulate(
     try:
         opts = SimulationOptions(t_final=t_final, wind_knots=wind_knots, substeps=substeps,
                                  integrator=integrator, rigid=rigid, bending_filter=filt,
+                                 command_delay_s=delay_ms * 1e-3,
+                                 loop_gain=10.0 ** (loop_gain_db / 20.0),
                                  **dist.disturbance_options(
                                      engine_out, engine_out_transient, engine_out_latency,
                                      wind_profile, gust, turbulence, turbulence_intensity,

@@ -1,4 +1,4 @@
-"""``flexlv reproduce`` and ``couplings``: the composed studies."""
+"""``flexlv reproduce``, ``couplings`` and ``margins --time-domain``: the composed studies."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from typing import Annotated
 import typer
 
 from flexlv.cli.common import (
+    FILTER_HELP,
     OutOpt,
     OverwriteOpt,
     VehicleOpt,
@@ -15,6 +16,7 @@ from flexlv.cli.common import (
     fail,
     out_dir,
     prepare,
+    resolve_filter,
     worker_count,
     writing,
 )
@@ -112,3 +114,67 @@ def reproduce(
                   f"{rob}  -> {report}", highlight=False, markup=False)
 
 
+
+
+def margins(
+    out: OutOpt,
+    time_domain: Annotated[bool, typer.Option(
+        "--time-domain", help="Measure the time-domain margins on nonlinear flights "
+        "(required: the frequency-domain margins alone are `flexlv analyze`'s).")] = False,
+    overwrite: OverwriteOpt = False,
+    vehicle: VehicleOpt = "falcon9",
+    bending_filter: Annotated[str, typer.Option("--filter", "-f", help=FILTER_HELP)]
+    = "elliptic",
+    axes: Annotated[str, typer.Option(
+        "--axes", help="Axes probed one at a time, comma-separated (pitch, yaw, roll).")]
+    = "pitch,yaw",
+    window: Annotated[tuple[float, float] | None, typer.Option(
+        "--window", metavar="T0 T1", help="Apply the gain probe only in T0..T1 [s] (e.g. "
+        "around max q) and judge the frequency-domain gain margins there; the delay "
+        "probe acts over the whole flight.")] = None,
+) -> None:
+    """Time-domain margins: the loop gain factor (up and down, dB) and the added command
+    delay (ms) at which the nonlinear flight, with the vehicle's wind, stops being ok,
+    found by bisection, beside the flight loop's frequency-domain margins of the same
+    window (time_domain_margins.json, time_domain_margins.png)."""
+    # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
+    from flexlv.plots.control import plot_time_domain_margins
+    from flexlv.plots.flight import save_figure
+    from flexlv.studies.time_margins import time_domain_margins
+
+    if not time_domain:
+        fail("margins: give --time-domain (the frequency-domain margins alone are "
+             "`flexlv analyze`'s margins.json)")
+    names = tuple(a.strip() for a in axes.split(",") if a.strip())
+    bad = [a for a in names if a not in ("pitch", "yaw", "roll")]
+    if bad or not names:
+        fail(f"--axes {axes}: give pitch, yaw and/or roll, comma-separated")
+    if window is not None and not window[1] > window[0]:
+        fail(f"--window {window[0]:g} {window[1]:g}: T1 must be after T0")
+    v = prepare(vehicle)
+    filt = resolve_filter(v, bending_filter)
+    out = out_dir(out, "margins", overwrite)
+    res = time_domain_margins(v, filt, axes=names, window_s=window)
+    with writing(out):
+        (out / "time_domain_margins.json").write_text(json_text(res.to_dict()))
+        save_figure(plot_time_domain_margins(res), str(out / "time_domain_margins.png"))
+    if res.nominal_status != "ok":
+        console.print(f"{filt.name}: the nominal flight is {res.nominal_status}: no margins "
+                      f"to measure  -> {out}", highlight=False, markup=False)
+        return
+    lines = [f"{res.vehicle}, {filt.name}: time-domain margins (nonlinear flights; gain "
+             f"{'in ' + f'{window[0]:g}-{window[1]:g} s' if window else 'over the flight'}, "
+             "delay over the flight) | frequency-domain (flight loop)"]
+    for a in res.axes:
+        fd = a.frequency_domain
+
+        def fmt(x: float | None, scale: float = 1.0, digits: int = 2) -> str:
+            return "-" if x is None else f"{x * scale:.{digits}f}"
+
+        lines.append(
+            f"  {a.axis}: gain increase {fmt(a.gain_increase_db.lower)} dB | "
+            f"{fmt(fd.get('gain_increase_db'))} dB; reduction {fmt(a.gain_reduction_db.lower)}"
+            f" dB | {fmt(fd.get('gain_reduction_db'))} dB; delay "
+            f"{fmt(a.delay_s.lower, 1e3, 0)} ms | {fmt(fd.get('delay_margin_s'), 1e3, 0)} ms")
+    lines.append(f"  {res.flights} flights in {res.wall_time_s:.1f} s  -> {out}")
+    console.print("\n".join(lines), highlight=False, markup=False)

@@ -5,6 +5,7 @@ Nichols chart, margins along the trajectory, and the nominal flights of both fil
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -14,6 +15,9 @@ from matplotlib.figure import Figure
 from flexlv.control.loop_analysis import LoopAnalysis
 from flexlv.control.margins import frequency_grid, loop_response
 from flexlv.plots import axes_for, subplots_for, tight_layout
+
+if TYPE_CHECKING:
+    from flexlv.studies.time_margins import TimeDomainMargins
 
 
 def _label(a: LoopAnalysis) -> str:
@@ -198,5 +202,47 @@ def plot_nominal_flights(flights: dict[str, pd.DataFrame], title: str = "",
         ax.set_xlabel("time [s]")
     axes[0, 0].legend(loc="best")
     fig.suptitle(title or "Nominal flights with wind: attitude errors and commands")
+    tight_layout(fig)
+    return fig
+
+
+def plot_time_domain_margins(res: TimeDomainMargins, title: str = "", *,
+                             fig: Figure | None = None) -> Figure:
+    """Time-domain margins (the bracket where the nonlinear flight stops being ok) beside
+    the flight loop's frequency-domain margins, per axis: gain increase and reduction [dB]
+    and the delay margin [ms].
+
+    Parameters
+    ----------
+    res : TimeDomainMargins
+        :func:`flexlv.studies.time_margins.time_domain_margins`.
+    title : str, optional
+        Figure title (default: vehicle, filter and window).
+    fig : matplotlib.figure.Figure, optional
+        Empty figure or subfigure to draw the grid of axes into (default: a new figure);
+        it is the figure returned.
+    """
+    fig, axes = subplots_for(fig, 1, 3, figsize=(11, 3.8))
+    df = res.to_pandas()
+    panels = (("gain_increase", "gain increase [dB]", 1.0),
+              ("gain_reduction", "gain reduction [dB]", 1.0), ("delay", "delay [ms]", 1e3))
+    names = [a.axis for a in res.axes]
+    x = np.arange(len(names))
+    for ax, (margin, label, scale) in zip(axes, panels, strict=True):
+        rows = df[df["margin"] == margin].set_index("axis").reindex(names)
+        ok = rows["time_domain_ok"].astype(float) * scale
+        bad = rows["time_domain_not_ok"].astype(float).fillna(rows["time_domain_ok"]) * scale
+        fd = rows["frequency_domain"].astype(float) * scale
+        ax.bar(x - 0.2, ok, width=0.4, color="C0", label="time domain (nonlinear flight)")
+        ax.errorbar(x - 0.2, ok, yerr=[np.zeros(len(x)), bad - ok], fmt="none", color="k")
+        ax.bar(x + 0.2, fd, width=0.4, color="C1", label="frequency domain (flight loop)")
+        ax.set_xticks(x, names)
+        ax.set_ylabel(label)
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[0].legend(loc="lower center", fontsize="small")
+    window = ("whole flight" if res.window_s is None else
+              f"gain probe in {res.window_s[0]:g}-{res.window_s[1]:g} s")
+    fig.suptitle(title or f"{res.vehicle}, {res.bending_filter}: time- and frequency-domain "
+                 f"margins ({window}; delay over the whole flight)")
     tight_layout(fig)
     return fig
