@@ -100,6 +100,8 @@ PUBLIC_API: dict[str, str] = {
     "DesignResult": "flexlv.studies.design",
     "time_domain_margins": "flexlv.studies.time_margins",
     "TimeDomainMargins": "flexlv.studies.time_margins",
+    "worst_case_search": "flexlv.campaigns.worst_case",
+    "WorstCaseResult": "flexlv.campaigns.worst_case",
     # edges
     "write_study": "flexlv.report.study",
     "write_linear_models_mat": "flexlv.interop.matlab",
@@ -123,7 +125,8 @@ __all__ = [  # the names of PUBLIC_API, written out for tools that read __all__ 
     "RobustnessResult", "linear_robustness_threshold", "LinearRobustnessResult", "run_screen",
     "screen_threshold", "ScreenResult", "CampaignStore", "reproduce_study", "StudySettings",
     "StudyResult", "coupling_study", "CouplingStudy", "engine_out_table", "design_filter",
-    "DesignResult", "time_domain_margins", "TimeDomainMargins", "write_study", "write_linear_models_mat", "flight_dataset",
+    "DesignResult", "time_domain_margins", "TimeDomainMargins", "worst_case_search",
+    "WorstCaseResult", "write_study", "write_linear_models_mat", "flight_dataset",
     "FlexlvInputError", "VehicleFileError",
 ]
 

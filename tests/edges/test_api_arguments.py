@@ -37,7 +37,7 @@ UNCHECKED_ARGUMENTS = {
     ("linearize_point", "x0"), ("linearize_point", "u0"), ("loop_margins", "L"),
     ("loop_margins", "omega"), ("disk_margin", "L"), ("disk_margin", "omega"),
     ("coupling_study", "damping_times"), ("run_campaign", "scheduler"),
-    ("robustness_threshold", "scheduler"),
+    ("robustness_threshold", "scheduler"), ("worst_case_search", "scheduler"),
 }
 
 

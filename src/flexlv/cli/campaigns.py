@@ -280,3 +280,82 @@ def robustness(
                   f"levels in {res.wall_time_s:.1f} s  -> {out}", highlight=False, markup=False)
 
 
+
+
+def worst_case(
+    ctx: typer.Context,
+    out: OutOpt,
+    overwrite: OverwriteOpt = False,
+    vehicle: VehicleOpt = "falcon9",
+    bending_filter: Annotated[str, typer.Option(
+        "--filter", metavar="NAME", help=FILTER_HELP)] = "elliptic",
+    spread: Annotated[float | None, typer.Option(
+        "--spread", help="Required unless --campaign: the box of the paper's campaign, modal "
+        "frequencies and shapes within +-spread (0.04 = +-4 %).")] = None,
+    campaign: Annotated[Path | None, typer.Option(
+        "--campaign", help="Campaign TOML whose uniform dispersions are the box searched "
+        "(its --vehicle/--filter/--seed; given with it, those options are refused).")
+    ] = None,
+    budget: Annotated[int, typer.Option(
+        "--budget", min=2, max=100_000, help="Nonlinear flights the search may spend.")] = 300,
+    monte_carlo: Annotated[int | None, typer.Option(
+        "--monte-carlo", min=0, help="Random runs of the same box flown beside the search "
+        "(default: as many as the budget; 0: none).")] = None,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the search and of the "
+                                      "Monte Carlo.")] = 0,
+    workers: Annotated[int | None, typer.Option(
+        "--workers", min=1, help="Local worker processes (default: all cores).")] = None,
+    as_json: JsonOpt = False,
+    strict: StrictOpt = False,
+) -> None:
+    """Worst-case search of the box of a campaign's uniform dispersions by CMA-ES on
+    nonlinear flights, with a Monte Carlo of the same box beside it: worst_case.json,
+    worst_case_search.png, worst_case_flight.csv (the worst flight re-flown)."""
+    # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
+    import dataclasses
+
+    from flexlv.campaigns.worst_case import check_box, worst_case_history, worst_case_search
+    from flexlv.plots.campaign import plot_worst_case_search
+    from flexlv.plots.flight import save_figure
+
+    refuse_options_a_campaign_sets(ctx, campaign, {
+        "vehicle": "--vehicle", "bending_filter": "--filter", "spread": "--spread",
+        "seed": "--seed"})
+    spec = campaign_spec_from_options(vehicle, bending_filter, 1, spread, seed, campaign)
+    try:
+        check_box(spec)
+    except ValueError as exc:
+        fail(f"{campaign or '--spread'}: {exc}")
+    n_mc = budget if monte_carlo is None else monte_carlo
+    spec = dataclasses.replace(spec, runs=max(1, n_mc))
+    out = out_dir(out, "worst-case", overwrite)
+    n_workers = worker_count(workers, budget)
+
+    def show(n: int, best: float) -> None:
+        err_console.print(f"  {n} flights: worst badness {best:.3f}", highlight=False)
+
+    res = worst_case_search(spec, budget=budget, seed=seed, workers=n_workers,
+                            monte_carlo_runs=n_mc, on_generation=show)
+    rec = res.to_dict()
+    with writing(out):
+        (out / "worst_case.json").write_text(json_text(rec))
+        mc_worst = (rec["monte_carlo"] or {}).get("worst_badness")
+        save_figure(plot_worst_case_search(res.trace.values, res.trace.generation, mc_worst),
+                    str(out / "worst_case_search.png"))
+        t, e = worst_case_history(spec, res.worst)
+        lines = ["t_s,roll_error_deg,pitch_error_deg,yaw_error_deg"]
+        lines += [f"{a!r},{b!r},{c!r},{d!r}" for a, (b, c, d) in zip(t.tolist(), e.tolist(),
+                                                                      strict=True)]
+        (out / "worst_case_flight.csv").write_text("\n".join(lines) + "\n")
+    if as_json:
+        typer.echo(json_text(rec | {"out": str(out)}))
+    else:
+        w = res.worst
+        mc = rec["monte_carlo"]
+        mc_text = ("" if mc is None else f"; Monte Carlo of the same box: {mc['not_ok']} of "
+                   f"{mc['runs']} runs not ok, worst badness {mc['worst_badness']:.3f}")
+        console.print(f"worst case after {rec['evaluations']} flights: {w['status']}"
+                      f"{' (' + w['cause'] + ')' if w.get('cause') else ''}, badness "
+                      f"{w['badness']:.3f}{mc_text}  -> {out}", highlight=False, markup=False)
+    if strict and res.worst.get("status") != "ok":
+        raise typer.Exit(1)

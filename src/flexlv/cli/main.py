@@ -70,8 +70,9 @@ def _root(version: Annotated[bool, typer.Option(
 
 # registered in the order `flexlv --help` lists them
 for _command in (flight.simulate, flight.modes, linear.linearize, linear.slosh, studies.couplings,
-                 linear.analyze, campaigns.montecarlo, campaigns.robustness, studies.reproduce,
-                 flight.check, flight.vehicles, screen, design.design, studies.margins):
+                 linear.analyze, campaigns.montecarlo, campaigns.robustness,
+                 campaigns.worst_case, studies.reproduce, flight.check, flight.vehicles,
+                 screen, design.design, studies.margins):
     app.command()(_command)
 
 

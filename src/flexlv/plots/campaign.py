@@ -4,6 +4,7 @@ of the metrics, the attitude-error envelope of the stable runs, and the robustne
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
@@ -241,3 +242,41 @@ def plot_failure_boundary(df: pd.DataFrame, x: str, y: str, title: str = "", *,
     a.grid(True, alpha=0.3)
     a.set_title(title or "Failure boundary")
     return f
+
+
+def plot_worst_case_search(values: Sequence[float], generation: Sequence[int],
+                           monte_carlo_worst: float | None = None, title: str = "", *,
+                           ax: Axes | None = None) -> Figure:
+    """The worst-case search: each flight's badness in the order flown (>= 1: not ok) and
+    the best so far; the line of the worst Monte-Carlo run of the same box when given.
+
+    Parameters
+    ----------
+    values : sequence of float
+        Badness of every evaluated flight, in order.
+    generation : sequence of int
+        CMA-ES generation of each.
+    monte_carlo_worst : float, optional
+        The worst badness among the Monte-Carlo runs of the same box.
+    title : str, optional
+        Figure title.
+    ax : matplotlib.axes.Axes, optional
+        Axes to draw into (default: a new figure); the figure returned is its figure.
+    """
+    fig, ax = axes_for(ax, figsize=(8, 4.5))
+    v = np.asarray(values, float)
+    n = np.arange(1, v.size + 1)
+    ax.scatter(n, v, c=np.asarray(generation), s=10, cmap="viridis",
+               label="flights (colour: generation)")
+    if v.size:
+        ax.plot(n, np.maximum.accumulate(v), color="C3", label="worst so far")
+    if monte_carlo_worst is not None:
+        ax.axhline(monte_carlo_worst, color="C1", ls="--", label="worst Monte-Carlo run")
+    ax.axhline(1.0, color="k", lw=0.8, ls=":", label="not ok above")
+    ax.set_xlabel("nonlinear flight")
+    ax.set_ylabel("badness [-]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    ax.set_title(title or "Worst-case search (CMA-ES)")
+    tight_layout(fig)
+    return fig

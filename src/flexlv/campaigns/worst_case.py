@@ -1,0 +1,345 @@
+"""Worst-case search over a campaign's dispersion box (issue 31, item 1).
+
+Monte Carlo answers "how often"; the worst-case question is "what is the worst flight the
+box holds, and how bad is it" (ESA's VEGA flight-control validation: Roux, Marcos et
+al., AIAA 2012-4996, worst-case search by optimisation beside Monte Carlo, which spends
+many runs and can miss a narrow failure region). The box is the campaign's uniform
+dispersions, each factor in ``[-half_width, +half_width]`` (normal and list dispersions
+are held at their mean, or refused); a point of the box is flown exactly as a campaign
+run with those factors would be (:func:`flexlv.campaigns.runs.fly_dispersed`), judged
+against the campaign's nominal flight, and scored by its **badness**
+(:func:`badness`): 1 to 2 for a flight that is not ok (earlier failures worse), below 1
+for an ok flight (the largest of its bending oscillation against the limit-cycle level,
+its attitude error against the divergence bound and its gimbal angle against the
+limit), so that the search climbs towards failure before it finds one.
+
+The optimiser is CMA-ES (``cma``, Hansen): a budget of a few hundred flights in 5-20
+dimensions is where it is strong (population 4 + 3 ln d, about 10; differential
+evolution's 15 d per generation would leave two or three generations), it handles the
+box bounds, and it is deterministic for its seed. Each generation's flights are one
+batch on the campaign executor (in process, local pool or Dask), so the search is
+deterministic whatever the worker count.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flexlv.campaigns.execution import WorkerPool, execute
+from flexlv.campaigns.factors import Factor, dispersion_factors
+from flexlv.campaigns.runs import (
+    campaign_flight_computer,
+    campaign_setup_of,
+    campaign_vehicle,
+    fly_dispersed,
+    register_vehicle,
+    seed_worker,
+    warm_up,
+)
+from flexlv.campaigns.spec import CampaignSpec
+from flexlv.core.outputs import METRIC_NAMES, run_metrics
+from flexlv.flight.outcome import classify_flight
+from flexlv.model.prepared import Vehicle
+from flexlv.validation import checked_arguments
+
+__all__ = ["SearchTrace", "WorstCaseResult", "badness", "badness_limits", "box_factors",
+           "check_box", "cma_search", "run_point", "worst_case_history",
+           "worst_case_search"]
+
+#: Key of the run function's spec holding the points of one batch (not part of the
+#: campaign's spec: stripped before the campaign's setup is looked up).
+POINTS = "worst_case_points"
+
+
+def box_factors(spec: CampaignSpec, n_modes_per_plane: int, n_engines: int
+                ) -> list[tuple[Factor, float]]:
+    """The searched factors and their half-widths: every factor of the campaign's uniform
+    dispersions (engine-out and list dispersions are refused: not a box).
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    n_modes_per_plane, n_engines : int
+        The vehicle's bending modes per plane and gimballed engines.
+    """
+    out = []
+    for d in spec.dispersions:
+        if d.name == "engine_out" or d.distribution == "list":
+            raise ValueError(f"worst-case search: dispersion {d.name!r} ({d.distribution}) "
+                             "is not a box; give uniform dispersions")
+        if d.distribution != "uniform":
+            continue  # held at its mean
+        out.extend((f, float(d.half_width))
+                   for f in dispersion_factors(d, n_modes_per_plane, n_engines))
+    if not out:
+        raise ValueError("worst-case search: the campaign has no uniform dispersion to search")
+    return out
+
+
+def badness(record: dict, limits: dict) -> float:
+    """The search's measure of how bad a flight is (module docstring).
+
+    Parameters
+    ----------
+    record : dict
+        The flight's outcome and metrics (:func:`run_point`'s record).
+    limits : dict
+        ``amplitude_ratio`` (the limit-cycle multiple of the nominal oscillation),
+        ``reference_amplitude`` [m kg^0.5], ``max_error_deg``, ``gimbal_limit_deg``.
+    """
+    if record["status"] != "ok":
+        onset = record.get("onset_s")
+        end = max(float(record.get("t_end_s", 1.0)), 1e-9)
+        early = 0.0 if onset is None or not math.isfinite(onset) else 1.0 - onset / end
+        return 1.0 + min(max(early, 0.0), 1.0)
+    parts = [max(record[f"max_{a}_error_deg"] for a in ("roll", "pitch", "yaw"))
+             / limits["max_error_deg"], record["max_gimbal_deg"] / limits["gimbal_limit_deg"]]
+    ref = limits["reference_amplitude"]
+    amp = record.get("oscillation_amplitude", math.nan)
+    if ref > 0.0 and math.isfinite(amp):
+        parts.append(math.log1p(amp / ref) / math.log1p(limits["amplitude_ratio"]))
+    return float(min(max(parts), 0.999))
+
+
+def run_point(spec: dict, index: int) -> dict:
+    """Fly point ``index`` of the batch in ``spec[POINTS]`` (factor values in box order)
+    and return its record with its badness (pure in the spec and the index).
+
+    Parameters
+    ----------
+    spec : dict
+        :meth:`CampaignSpec.to_dict` plus :data:`POINTS`.
+    index : int
+        The point's index in the batch.
+    """
+    points = spec[POINTS]
+    setup = campaign_setup_of({k: v for k, v in spec.items() if k != POINTS})
+    box = box_factors(setup.spec, setup.n_modes_per_plane, setup.n_engines)
+    factors = {f: float(x) for (f, _), x in zip(box, points[index], strict=True)}
+    fl = fly_dispersed(setup, factors, index)
+    outcome = classify_flight(fl.times, fl.states, fl.params, setup.options.outcome,
+                              fl.status, setup.reference_modal_amplitude)
+    metrics = run_metrics(fl.times, fl.states, fl.errors, fl.params, setup.spec.check_after_s)
+    record = {"index": int(index), **{f.column: v for f, v in factors.items()},
+              **outcome.to_dict(), "t_end_s": float(fl.times[-1])}
+    record.update({n: float(m) for n, m in zip(METRIC_NAMES, metrics, strict=True)})
+    record["badness"] = badness(record, badness_limits(setup))
+    return record
+
+
+def badness_limits(setup) -> dict:  # noqa: ANN001 - a CampaignSetup
+    """The levels :func:`badness` scales by, from a campaign's nominal setup."""
+    return {"amplitude_ratio": setup.options.outcome.amplitude_ratio,
+            "reference_amplitude": float(setup.reference_modal_amplitude),
+            "max_error_deg": setup.options.max_attitude_error_deg,
+            "gimbal_limit_deg": math.degrees(setup.flight_computer.gimbal_limit)}
+
+
+def check_box(spec: CampaignSpec) -> int:
+    """The number of factors searched in the campaign's box; ``ValueError`` naming the
+    dispersion when it is not a box (:func:`box_factors`).
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    """
+    setup = campaign_setup_of(spec)
+    return len(box_factors(setup.spec, setup.n_modes_per_plane, setup.n_engines))
+
+
+@dataclass(frozen=True)
+class SearchTrace:
+    """What a search evaluated: every point (box units), its value, per generation."""
+
+    points: np.ndarray  # (n, d)
+    values: np.ndarray  # (n,)
+    generation: np.ndarray  # (n,)
+
+
+def cma_search(evaluate: Callable[[np.ndarray], np.ndarray], lower: np.ndarray,
+               upper: np.ndarray, budget: int, seed: int = 0,
+               sigma0: float = 0.3) -> SearchTrace:
+    """Maximise ``evaluate`` over the box ``[lower, upper]`` with CMA-ES in at most
+    ``budget`` evaluations (the box's corners are not special; the start is its centre).
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(points (k, d)) -> values (k,)``, larger is worse (searched for).
+    lower, upper : ndarray
+        The box.
+    budget : int
+        Evaluations allowed.
+    seed : int, optional
+        CMA-ES's seed (the search is deterministic for it).
+    sigma0 : float, optional
+        Initial step as a fraction of the box width (default 0.3).
+    """
+    import cma
+
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    d = lower.size
+    # CMA-ES in the unit cube [0, 1]^d, mapped to the box: one step size fits every factor
+    es = cma.CMAEvolutionStrategy(np.full(d, 0.5), sigma0, {
+        "bounds": [0.0, 1.0], "seed": int(seed) + 1, "verbose": -9, "maxfevals": budget,
+        "tolfun": 0.0, "tolx": 1e-6, "tolflatfitness": 10 ** 6})
+    pts, vals, gens = [], [], []
+    g = 0
+    while len(vals) < budget and not es.stop():
+        cand = es.ask()
+        cand = cand[:budget - len(vals)]
+        x = lower + np.clip(np.asarray(cand), 0.0, 1.0) * (upper - lower)
+        v = np.asarray(evaluate(x), float)
+        pts.extend(x)
+        vals.extend(v)
+        gens.extend([g] * len(v))
+        if len(cand) == es.popsize:
+            es.tell(cand, list(-v))  # cma minimises
+        g += 1
+    return SearchTrace(np.array(pts), np.array(vals), np.array(gens))
+
+
+@dataclass(frozen=True)
+class WorstCaseResult:
+    """The worst flight a search found in the box, with the Monte Carlo beside it."""
+
+    columns: tuple[str, ...]
+    half_widths: tuple[float, ...]
+    worst: dict
+    trace: SearchTrace = field(repr=False)
+    monte_carlo: dict | None
+    budget: int
+    seed: int
+    wall_time_s: float = field(compare=False)
+
+    def to_dict(self) -> dict:
+        """JSON-able record (``worst_case.json``)."""
+        best = np.maximum.accumulate(self.trace.values) if self.trace.values.size else []
+        return {"factors": [{"column": c, "half_width": h}
+                            for c, h in zip(self.columns, self.half_widths, strict=True)],
+                "budget": self.budget, "seed": self.seed,
+                "evaluations": int(self.trace.values.size),
+                "worst": self.worst, "found_failure": self.worst.get("status") != "ok",
+                "convergence": {"evaluation": list(range(1, len(best) + 1)),
+                                "best_badness": [float(b) for b in best]},
+                "monte_carlo": self.monte_carlo, "wall_time_s": self.wall_time_s}
+
+
+@checked_arguments(minimum={"budget": 2, "seed": 0, "workers": 1})
+def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
+                      workers: int = 1, scheduler=None, monte_carlo_runs: int = 0,
+                      on_generation: Callable[[int, float], None] | None = None
+                      ) -> WorstCaseResult:
+    """The worst flight of the campaign's box by CMA-ES on nonlinear flights (module
+    docstring); with ``monte_carlo_runs`` the campaign's own random runs (the same box)
+    are flown too and what they found is reported beside.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign: vehicle, filter, uniform dispersions (the box).
+    budget : int, optional
+        Nonlinear flights the search may spend (default 300).
+    seed : int, optional
+        Seed of the search.
+    workers : int, optional
+        Local worker processes (each generation is one batch).
+    scheduler : str or distributed.Client, optional
+        Dask scheduler, as for a campaign.
+    monte_carlo_runs : int, optional
+        Random runs of the same campaign flown for comparison (0: none).
+    on_generation : callable, optional
+        Called with (evaluations so far, best badness so far) after each generation.
+    """
+    start = time.perf_counter()
+    if isinstance(spec.vehicle, Vehicle):
+        register_vehicle(spec.vehicle)
+    setup = campaign_setup_of(spec)
+    box = box_factors(setup.spec, setup.n_modes_per_plane, setup.n_engines)
+    half = np.array([h for _, h in box])
+    base = spec.to_dict()
+    records: list[dict] = []
+    stack = contextlib.ExitStack()
+    pool = None
+    if workers > 1 and scheduler is None:
+        # one set of worker processes for every generation (a pool per generation would
+        # pay the workers' start, seconds, ten flights at a time); each worker gets the
+        # prepared vehicle and its flight computer as values, as a campaign's do
+        warm_up()
+        vehicle = campaign_vehicle(spec)
+        start_fn, start_args = warm_up, ()
+        if isinstance(spec.bending_filter, str) and vehicle.key:
+            start_fn, start_args = seed_worker, (
+                vehicle, spec.bending_filter,
+                campaign_flight_computer(vehicle, spec.bending_filter))
+        pool = stack.enter_context(WorkerPool(workers, initializer=start_fn,
+                                              initargs=start_args))
+
+    def evaluate(points: np.ndarray) -> np.ndarray:
+        batch = {**base, POINTS: [list(map(float, p)) for p in points]}
+        got: dict[int, dict] = {}
+        execute(run_point, batch, range(len(points)), workers=workers, scheduler=scheduler,
+                on_result=lambda r: got.__setitem__(r["index"], r), initializer=warm_up,
+                pool=pool)
+        recs = [got[i] for i in range(len(points))]
+        for r in recs:
+            r["evaluation"] = len(records)
+            records.append(r)
+        values = np.array([r.get("badness", 2.0) if r.get("status") != "error" else 0.0
+                           for r in recs])
+        if on_generation is not None:
+            on_generation(len(records), float(max(r.get("badness", 0.0) for r in records)))
+        return values
+
+    with stack:
+        trace = cma_search(evaluate, -half, half, budget, seed)
+    worst = max(records, key=lambda r: (r.get("badness", 0.0), -r["evaluation"]))
+    mc = None
+    if monte_carlo_runs:
+        from flexlv.campaigns.campaign import run_campaign
+
+        mc_spec = CampaignSpec(**{**_spec_fields(spec), "runs": int(monte_carlo_runs)})
+        res = run_campaign(mc_spec, workers=workers, scheduler=scheduler, check_step=False)
+        bad = [r for r in res.records if r["status"] != "ok"]
+        limits = badness_limits(setup)
+        mc = {"runs": len(res.records), "not_ok": len(bad),
+              "first_not_ok_index": bad[0]["index"] if bad else None,
+              "worst_badness": max(badness(r, limits) for r in res.records)}
+    return WorstCaseResult(columns=tuple(f.column for f, _ in box),
+                           half_widths=tuple(float(h) for h in half),
+                           worst={k: v for k, v in worst.items()}, trace=trace,
+                           monte_carlo=mc, budget=int(budget), seed=int(seed),
+                           wall_time_s=time.perf_counter() - start)
+
+
+def _spec_fields(spec: CampaignSpec) -> dict:
+    import dataclasses
+
+    return {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec)}
+
+
+
+def worst_case_history(spec: CampaignSpec, worst: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Time [s] and measured attitude errors [deg] (n, 3) of the worst case, re-flown from
+    its factor values (a point is flown exactly as in the search).
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign searched.
+    worst : dict
+        :attr:`WorstCaseResult.worst` (its factor columns are read).
+    """
+    setup = campaign_setup_of(spec)
+    box = box_factors(setup.spec, setup.n_modes_per_plane, setup.n_engines)
+    factors = {f: float(worst[f.column]) for f, _ in box}
+    fl = fly_dispersed(setup, factors, int(worst["index"]))
+    return fl.times, np.degrees(fl.errors)
