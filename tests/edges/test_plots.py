@@ -129,6 +129,7 @@ def _call(name: str, fn, inputs: dict, **where):  # noqa: ANN001, ANN202
         "design.plot_design_loop_shapes": d["design"]["shapes"],
         "design.plot_tradeoff": d["design"]["front"],
         "control.plot_time_domain_margins": (d["time_margins"],),
+        "campaign.plot_worst_case_search": ([0.2, 0.5, 0.4, 1.3], [0, 0, 1, 1], 0.6),
     }
     if name not in args:
         pytest.skip(f"{name}: no input in this test yet")

@@ -24,6 +24,7 @@ deterministic whatever the worker count.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -31,9 +32,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from flexlv.campaigns.campaign import run_campaign
 from flexlv.campaigns.execution import WorkerPool, execute
 from flexlv.campaigns.factors import Factor, dispersion_factors
 from flexlv.campaigns.runs import (
+    CampaignSetup,
     campaign_flight_computer,
     campaign_setup_of,
     campaign_vehicle,
@@ -134,8 +137,14 @@ def run_point(spec: dict, index: int) -> dict:
     return record
 
 
-def badness_limits(setup) -> dict:  # noqa: ANN001 - a CampaignSetup
-    """The levels :func:`badness` scales by, from a campaign's nominal setup."""
+def badness_limits(setup: CampaignSetup) -> dict:
+    """The levels :func:`badness` scales by, from a campaign's nominal setup.
+
+    Parameters
+    ----------
+    setup : CampaignSetup
+        The campaign's nominal records (:func:`flexlv.campaigns.runs.campaign_setup_of`).
+    """
     return {"amplitude_ratio": setup.options.outcome.amplitude_ratio,
             "reference_amplitude": float(setup.reference_modal_amplitude),
             "max_error_deg": setup.options.max_attitude_error_deg,
@@ -304,8 +313,6 @@ def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
     worst = max(records, key=lambda r: (r.get("badness", 0.0), -r["evaluation"]))
     mc = None
     if monte_carlo_runs:
-        from flexlv.campaigns.campaign import run_campaign
-
         mc_spec = CampaignSpec(**{**_spec_fields(spec), "runs": int(monte_carlo_runs)})
         res = run_campaign(mc_spec, workers=workers, scheduler=scheduler, check_step=False)
         bad = [r for r in res.records if r["status"] != "ok"]
@@ -321,8 +328,6 @@ def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
 
 
 def _spec_fields(spec: CampaignSpec) -> dict:
-    import dataclasses
-
     return {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec)}
 
 
