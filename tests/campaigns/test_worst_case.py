@@ -57,14 +57,17 @@ def test_the_search_finds_a_narrow_failure_region_random_runs_miss() -> None:
 
 
 def test_badness_orders_failures_above_every_ok_flight() -> None:
+    """0 at the nominal flight, 1 at a bound, failures above every ok flight."""
     limits = {"amplitude_ratio": 20.0, "reference_amplitude": 1e-4, "max_error_deg": 30.0,
-              "gimbal_limit_deg": 5.0}
-    ok = {"status": "ok", "max_roll_error_deg": 0.1, "max_pitch_error_deg": 3.0,
-          "max_yaw_error_deg": 0.2, "max_gimbal_deg": 1.0, "oscillation_amplitude": 1e-4}
-    # the largest of 3/30, 1/5 and log(1 + 1)/log(21) = 0.228
-    assert badness(ok, limits) == pytest.approx(math.log(2.0) / math.log(21.0))
-    near = ok | {"oscillation_amplitude": 1.9e-3}  # 19 times the nominal: close to 20
-    assert 0.9 < badness(near, limits) < 1.0
+              "gimbal_limit_deg": 5.0, "nominal_error_deg": 0.25, "nominal_gimbal_deg": 0.5}
+    nominal = {"status": "ok", "max_roll_error_deg": 0.0, "max_pitch_error_deg": 0.25,
+               "max_yaw_error_deg": 0.1, "max_gimbal_deg": 0.5, "oscillation_amplitude": 1e-4}
+    assert badness(nominal, limits) == 0.0
+    ok = nominal | {"max_pitch_error_deg": 3.0, "max_gimbal_deg": 1.0}
+    # the largest of (3 - 0.25) / 29.75 and (1 - 0.5) / 4.5
+    assert badness(ok, limits) == pytest.approx(0.5 / 4.5)
+    near = nominal | {"oscillation_amplitude": 1.9e-3}  # 19 times the nominal: close to 20
+    assert badness(near, limits) == pytest.approx(math.log(19.0) / math.log(20.0))
     early = {"status": "diverged", "onset_s": 20.0, "t_end_s": 100.0}
     late = {"status": "limit_cycle", "onset_s": 90.0, "t_end_s": 165.0}
     assert badness(early, limits) == pytest.approx(1.8)

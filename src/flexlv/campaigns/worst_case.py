@@ -11,7 +11,8 @@ against the campaign's nominal flight, and scored by its **badness**
 (:func:`badness`): 1 to 2 for a flight that is not ok (earlier failures worse), below 1
 for an ok flight (the largest of its bending oscillation against the limit-cycle level,
 its attitude error against the divergence bound and its gimbal angle against the
-limit), so that the search climbs towards failure before it finds one.
+limit, each measured from the nominal flight's: 0 there, 1 at the bound), so that the
+search climbs towards failure before it finds one.
 
 The optimiser is CMA-ES (``cma``, Hansen): a budget of a few hundred flights in 5-20
 dimensions is where it is strong (population 4 + 3 ln d, about 10; differential
@@ -25,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import math
 import time
 from collections.abc import Callable
@@ -52,12 +54,14 @@ from flexlv.model.prepared import Vehicle
 from flexlv.validation import checked_arguments
 
 __all__ = ["SearchTrace", "WorstCaseResult", "badness", "badness_limits", "box_factors",
-           "check_box", "cma_search", "run_point", "worst_case_history",
-           "worst_case_search"]
+           "campaign_pool", "check_box", "cma_search", "fly_points", "run_point",
+           "worst_case_history", "worst_case_search"]
 
-#: Key of the run function's spec holding the points of one batch (not part of the
-#: campaign's spec: stripped before the campaign's setup is looked up).
+#: Keys of the run function's spec holding the points of one batch and the factor
+#: columns their values are for (not part of the campaign's spec: stripped before the
+#: campaign's setup is looked up). Without the columns, a point is the box's factors.
 POINTS = "worst_case_points"
+COLUMNS = "point_columns"
 
 
 def box_factors(spec: CampaignSpec, n_modes_per_plane: int, n_engines: int
@@ -95,20 +99,28 @@ def badness(record: dict, limits: dict) -> float:
         The flight's outcome and metrics (:func:`run_point`'s record).
     limits : dict
         ``amplitude_ratio`` (the limit-cycle multiple of the nominal oscillation),
-        ``reference_amplitude`` [m kg^0.5], ``max_error_deg``, ``gimbal_limit_deg``.
+        ``reference_amplitude`` [m kg^0.5], ``max_error_deg``, ``gimbal_limit_deg``, and
+        the nominal flight's ``nominal_error_deg`` and ``nominal_gimbal_deg``.
     """
     if record["status"] != "ok":
         onset = record.get("onset_s")
         end = max(float(record.get("t_end_s", 1.0)), 1e-9)
         early = 0.0 if onset is None or not math.isfinite(onset) else 1.0 - onset / end
         return 1.0 + min(max(early, 0.0), 1.0)
-    parts = [max(record[f"max_{a}_error_deg"] for a in ("roll", "pitch", "yaw"))
-             / limits["max_error_deg"], record["max_gimbal_deg"] / limits["gimbal_limit_deg"]]
+
+    def excess(value: float, nominal: float, limit: float) -> float:
+        # 0 at the nominal flight's value, 1 at the limit
+        return (value - nominal) / max(limit - nominal, 1e-12)
+
+    error = max(record[f"max_{a}_error_deg"] for a in ("roll", "pitch", "yaw"))
+    parts = [excess(error, limits["nominal_error_deg"], limits["max_error_deg"]),
+             excess(record["max_gimbal_deg"], limits["nominal_gimbal_deg"],
+                    limits["gimbal_limit_deg"])]
     ref = limits["reference_amplitude"]
     amp = record.get("oscillation_amplitude", math.nan)
-    if ref > 0.0 and math.isfinite(amp):
-        parts.append(math.log1p(amp / ref) / math.log1p(limits["amplitude_ratio"]))
-    return float(min(max(parts), 0.999))
+    if ref > 0.0 and math.isfinite(amp) and amp > 0.0:
+        parts.append(math.log(max(amp / ref, 1.0)) / math.log(limits["amplitude_ratio"]))
+    return float(min(max(0.0, *parts), 0.999))
 
 
 def run_point(spec: dict, index: int) -> dict:
@@ -123,9 +135,15 @@ def run_point(spec: dict, index: int) -> dict:
         The point's index in the batch.
     """
     points = spec[POINTS]
-    setup = campaign_setup_of({k: v for k, v in spec.items() if k != POINTS})
-    box = box_factors(setup.spec, setup.n_modes_per_plane, setup.n_engines)
-    factors = {f: float(x) for (f, _), x in zip(box, points[index], strict=True)}
+    setup = campaign_setup_of({k: v for k, v in spec.items() if k not in (POINTS, COLUMNS)})
+    if COLUMNS in spec:
+        every = {f.column: f for d in setup.spec.dispersions
+                 for f in dispersion_factors(d, setup.n_modes_per_plane, setup.n_engines)}
+        chosen = [every[c] for c in spec[COLUMNS]]
+    else:
+        chosen = [f for f, _ in box_factors(setup.spec, setup.n_modes_per_plane,
+                                            setup.n_engines)]
+    factors = {f: float(x) for f, x in zip(chosen, points[index], strict=True)}
     fl = fly_dispersed(setup, factors, index)
     outcome = classify_flight(fl.times, fl.states, fl.params, setup.options.outcome,
                               fl.status, setup.reference_modal_amplitude)
@@ -145,10 +163,28 @@ def badness_limits(setup: CampaignSetup) -> dict:
     setup : CampaignSetup
         The campaign's nominal records (:func:`flexlv.campaigns.runs.campaign_setup_of`).
     """
+    error, gimbal = _nominal_levels(setup)
     return {"amplitude_ratio": setup.options.outcome.amplitude_ratio,
             "reference_amplitude": float(setup.reference_modal_amplitude),
             "max_error_deg": setup.options.max_attitude_error_deg,
-            "gimbal_limit_deg": math.degrees(setup.flight_computer.gimbal_limit)}
+            "gimbal_limit_deg": math.degrees(setup.flight_computer.gimbal_limit),
+            "nominal_error_deg": error, "nominal_gimbal_deg": gimbal}
+
+
+_NOMINAL: dict[str, tuple[float, float]] = {}
+
+
+def _nominal_levels(setup: CampaignSetup) -> tuple[float, float]:
+    """The campaign's nominal flight's largest attitude error and gimbal angle [deg],
+    flown once per process per campaign."""
+    key = json.dumps(setup.spec.to_dict(), sort_keys=True)
+    if key not in _NOMINAL:
+        fl = fly_dispersed(setup, {}, 0)
+        m = dict(zip(METRIC_NAMES, run_metrics(fl.times, fl.states, fl.errors, fl.params,
+                                               setup.spec.check_after_s), strict=True))
+        _NOMINAL[key] = (max(m[f"max_{a}_error_deg"] for a in ("roll", "pitch", "yaw")),
+                         float(m["max_gimbal_deg"]))
+    return _NOMINAL[key]
 
 
 def check_box(spec: CampaignSpec) -> int:
@@ -162,6 +198,65 @@ def check_box(spec: CampaignSpec) -> int:
     """
     setup = campaign_setup_of(spec)
     return len(box_factors(setup.spec, setup.n_modes_per_plane, setup.n_engines))
+
+
+@contextlib.contextmanager
+def campaign_pool(spec: CampaignSpec, workers: int, scheduler=None):  # noqa: ANN001, ANN201
+    """One set of local worker processes for many batches of a campaign's points (a pool
+    per batch would pay the workers' start, seconds, for ten flights), each worker given
+    the prepared vehicle and its flight computer as values, as a campaign's are; None
+    (in process, or the scheduler's workers) otherwise.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    workers : int
+        Local worker processes.
+    scheduler : str or distributed.Client, optional
+        A Dask scheduler (then no local pool).
+    """
+    if workers <= 1 or scheduler is not None:
+        yield None
+        return
+    warm_up()  # compile once here; the workers load numba's cache
+    vehicle = campaign_vehicle(spec)
+    start_fn, start_args = warm_up, ()
+    if isinstance(spec.bending_filter, str) and vehicle.key:
+        start_fn, start_args = seed_worker, (
+            vehicle, spec.bending_filter, campaign_flight_computer(vehicle, spec.bending_filter))
+    with WorkerPool(workers, initializer=start_fn, initargs=start_args) as pool:
+        yield pool
+
+
+def fly_points(spec: dict, points: np.ndarray, columns: list[str] | None = None, *,
+               workers: int = 1, scheduler=None, pool=None) -> list[dict]:  # noqa: ANN001
+    """Fly a batch of points of a campaign (factor values, in ``columns`` order or the
+    box's) on the executor; their records (:func:`run_point`) in the batch's order.
+
+    Parameters
+    ----------
+    spec : dict
+        :meth:`CampaignSpec.to_dict`.
+    points : ndarray (k, d)
+        Factor values.
+    columns : list of str, optional
+        The factor column of each coordinate (default: the box's factors, in order).
+    workers : int, optional
+        Local workers.
+    scheduler : str or distributed.Client, optional
+        Dask scheduler.
+    pool : WorkerPool, optional
+        Kept local workers (:func:`campaign_pool`).
+    """
+    batch = {**spec, POINTS: [list(map(float, p)) for p in np.atleast_2d(points)]}
+    if columns is not None:
+        batch[COLUMNS] = list(columns)
+    got: dict[int, dict] = {}
+    execute(run_point, batch, range(len(batch[POINTS])), workers=workers,
+            scheduler=scheduler, on_result=lambda r: got.__setitem__(r["index"], r),
+            initializer=warm_up, pool=pool)
+    return [got[i] for i in range(len(batch[POINTS]))]
 
 
 @dataclass(frozen=True)
@@ -277,28 +372,10 @@ def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
     base = spec.to_dict()
     records: list[dict] = []
     stack = contextlib.ExitStack()
-    pool = None
-    if workers > 1 and scheduler is None:
-        # one set of worker processes for every generation (a pool per generation would
-        # pay the workers' start, seconds, ten flights at a time); each worker gets the
-        # prepared vehicle and its flight computer as values, as a campaign's do
-        warm_up()
-        vehicle = campaign_vehicle(spec)
-        start_fn, start_args = warm_up, ()
-        if isinstance(spec.bending_filter, str) and vehicle.key:
-            start_fn, start_args = seed_worker, (
-                vehicle, spec.bending_filter,
-                campaign_flight_computer(vehicle, spec.bending_filter))
-        pool = stack.enter_context(WorkerPool(workers, initializer=start_fn,
-                                              initargs=start_args))
+    pool = stack.enter_context(campaign_pool(spec, workers, scheduler))
 
     def evaluate(points: np.ndarray) -> np.ndarray:
-        batch = {**base, POINTS: [list(map(float, p)) for p in points]}
-        got: dict[int, dict] = {}
-        execute(run_point, batch, range(len(points)), workers=workers, scheduler=scheduler,
-                on_result=lambda r: got.__setitem__(r["index"], r), initializer=warm_up,
-                pool=pool)
-        recs = [got[i] for i in range(len(points))]
+        recs = fly_points(base, points, workers=workers, scheduler=scheduler, pool=pool)
         for r in recs:
             r["evaluation"] = len(records)
             records.append(r)

@@ -79,11 +79,17 @@ def montecarlo(
     keep_histories: Annotated[bool, typer.Option(
         "--keep-histories", help="Keep every run's time histories in --out/histories "
         "(one Parquet file per run: run x time x channel).")] = False,
+    method: Annotated[str, typer.Option(
+        "--method", metavar="NAME", help="plain (default): independent runs, stored; subset: "
+        "the failure probability by subset simulation (--runs samples per level, Markov "
+        "chains between levels; normal or uniform dispersions), summary.json only.")
+    ] = "plain",
     as_json: JsonOpt = False,
     strict: StrictOpt = False,
 ) -> None:
     """Monte-Carlo campaign of the nonlinear flexible flight: campaign.sqlite (one row per
-    finished run), runs.csv, runs.parquet, summary.json and plots."""
+    finished run), runs.csv, runs.parquet, summary.json and plots; with --method subset,
+    the failure probability by subset simulation (summary.json)."""
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -106,6 +112,14 @@ def montecarlo(
         "vehicle": "--vehicle", "bending_filter": "--filter", "runs": "--runs",
         "spread": "--spread", "seed": "--seed"})
     spec = campaign_spec_from_options(vehicle, bending_filter, runs, spread, seed, campaign)
+    if method not in ("plain", "subset"):
+        fail(f"--method {method}: give plain or subset")
+    if method == "subset":
+        if resume:
+            fail("--method subset: a subset simulation is not stored run by run; --resume "
+                 "applies to plain campaigns")
+        _subset_campaign(spec, out, overwrite, workers, confidence, as_json, strict)
+        return
     store = out / "campaign.sqlite"
     if resume and overwrite:
         fail("--resume continues the campaign in --out and --overwrite replaces it: give one")
@@ -358,4 +372,37 @@ def worst_case(
                       f"{' (' + w['cause'] + ')' if w.get('cause') else ''}, badness "
                       f"{w['badness']:.3f}{mc_text}  -> {out}", highlight=False, markup=False)
     if strict and res.worst.get("status") != "ok":
+        raise typer.Exit(1)
+
+
+def _subset_campaign(spec, out: Path, overwrite: bool, workers: int | None,  # noqa: ANN001
+                     confidence: float, as_json: bool, strict: bool) -> None:
+    """``montecarlo --method subset``: the failure probability of the campaign's
+    dispersions by subset simulation (``spec.runs`` samples per level)."""
+    # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
+    from flexlv.campaigns.rare_events import failure_probability, random_factors
+
+    try:
+        random_factors(spec)
+        if spec.runs < 10 or spec.runs % 10:
+            raise ValueError(f"--runs {spec.runs}: subset simulation needs a multiple of 10 "
+                             "(samples per level, p0 = 0.1)")
+    except ValueError as exc:
+        fail(str(exc))
+    out = out_dir(out, "montecarlo", overwrite)
+    res = failure_probability(spec, samples_per_level=spec.runs, seed=spec.seed,
+                              workers=worker_count(workers, spec.runs),
+                              confidence=confidence)
+    rec = res.to_dict()
+    with writing(out):
+        (out / "summary.json").write_text(json_text(rec))
+    if as_json:
+        typer.echo(json_text(rec | {"out": str(out)}))
+    else:
+        lo, hi = rec["interval"]
+        console.print(f"failure probability {rec['failure_probability']:.3g} ("
+                      f"{100 * confidence:g} % interval {lo:.3g} - {hi:.3g}, subset "
+                      f"simulation, {len(rec['levels'])} levels, {rec['flights']} flights, "
+                      f"{rec['wall_time_s']:.1f} s)  -> {out}", highlight=False, markup=False)
+    if strict and rec["failure_probability"] > 0.0:
         raise typer.Exit(1)
