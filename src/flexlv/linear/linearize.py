@@ -8,7 +8,7 @@ has ``n_x - 1`` states. Jacobians come from central differences of the compiled 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -475,6 +475,33 @@ class TrajectoryLinearization:
     def design_time(self) -> float:
         """Time of the design point [s]."""
         return float(self.times[self.design_index])
+
+    def every(self, step_s: float) -> TrajectoryLinearization:
+        """The models at the multiples of ``step_s`` [s], the design point and the last
+        time (a coarser set for a quick loop analysis; the design point unchanged).
+
+        Parameters
+        ----------
+        step_s : float
+            Spacing of the times kept [s] (<= the models' own: all of them).
+        """
+        t = np.asarray(self.times, float)
+        keep = np.isclose(np.mod(t + 1e-9, step_s), 0.0, atol=1e-6)
+        keep[self.design_index] = keep[-1] = True
+        idx = np.flatnonzero(keep)
+
+        def pick(seq):  # noqa: ANN001, ANN202
+            return tuple(seq[i] for i in idx)
+
+        return replace(self, times=t[idx], mach=np.asarray(self.mach)[idx],
+                       qbar=np.asarray(self.qbar)[idx], pitch=pick(self.pitch),
+                       yaw=pick(self.yaw), roll=pick(self.roll),
+                       pitch_coefficients=pick(self.pitch_coefficients),
+                       yaw_coefficients=pick(self.yaw_coefficients),
+                       roll_coefficients=pick(self.roll_coefficients),
+                       rigid_pitch_poles=[self.rigid_pitch_poles[i] for i in idx],
+                       max_real_pole=np.asarray(self.max_real_pole)[idx],
+                       design_index=int(np.searchsorted(idx, self.design_index)))
 
     def design_point(self) -> dict:
         """``design_point.json`` content."""

@@ -62,11 +62,14 @@ class StudySettings:
     #: Analyse slosh, tail-wags-dog and jet damping (:func:`coupling_study`) when the
     #: vehicle declares tanks or engine inertia (beyond the paper; a few minutes).
     couplings: bool = True
+    #: Spacing of the loop analysis's times [s] (the models are made every second; the
+    #: design point and burnout are always analysed; the robustness uses every model).
+    loop_every_s: float = 1.0
 
     @classmethod
     def quick(cls, workers: int = 1) -> StudySettings:
         """A study in under a minute: corners only, 4 % bisection width, 32 runs, no
-        coupling study.
+        coupling study, the loops analysed every 5 s.
 
         Parameters
         ----------
@@ -74,7 +77,7 @@ class StudySettings:
             Number of local worker processes (default 1).
         """
         return cls(runs_per_level=0, tolerance=0.04, campaign_runs=32, envelope_runs=8,
-                   workers=workers, couplings=False)
+                   workers=workers, couplings=False, loop_every_s=5.0)
 
 
 @dataclass(frozen=True)
@@ -219,10 +222,11 @@ def reproduce_study(vehicle: Vehicle | str = "falcon9", settings: StudySettings 
     step("linear models")
     lin = linearize_trajectory(v)
     step("loop analysis")
-    loops = {name: analyze(v, name, linearization=lin) for name in names}
+    lin_loops = lin if st.loop_every_s <= 1.0 else lin.every(st.loop_every_s)
+    loops = {name: analyze(v, name, linearization=lin_loops) for name in names}
     # the unfiltered loop is the paper's counter-example (unstable in pitch): its yaw, roll
     # and engine loops add nothing to the study and cost a third of the loop analysis
-    loops["none"] = analyze(v, "none", linearization=lin, axes=("pitch",),
+    loops["none"] = analyze(v, "none", linearization=lin_loops, axes=("pitch",),
                             actuator_loops=False)
     step("Monte-Carlo campaign")
     spec = CampaignSpec(vehicle=v, bending_filter=v.filter(campaign_filter),
