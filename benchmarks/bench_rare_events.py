@@ -40,24 +40,27 @@ def main() -> None:
     args = ap.parse_args()
     out: dict = {}
     t0 = time.perf_counter()
-    brute = run_campaign(campaign(args.sigma_common, args.brute), workers=args.workers,
-                         check_step=False)
-    fails = sum(r["status"] != "ok" for r in brute.records)
-    lo, hi = clopper_pearson(fails, args.brute, 0.95)
-    out["brute_force"] = {"sigma": args.sigma_common, "runs": args.brute, "failures": fails,
-                          "probability": fails / args.brute, "interval_95": [lo, hi],
-                          "wall_s": time.perf_counter() - t0}
+    if args.brute:
+        brute = run_campaign(campaign(args.sigma_common, args.brute), workers=args.workers,
+                             check_step=False)
+        fails = sum(r["status"] != "ok" for r in brute.records)
+        lo, hi = clopper_pearson(fails, args.brute, 0.95)
+        out["brute_force"] = {"sigma": args.sigma_common, "runs": args.brute,
+                              "failures": fails, "probability": fails / args.brute,
+                              "interval_95": [lo, hi], "wall_s": time.perf_counter() - t0}
     for name, sigma in (("subset_common", args.sigma_common), ("subset_rare", args.sigma_rare)):
         t0 = time.perf_counter()
         r = failure_probability(campaign(sigma, 10), samples_per_level=args.samples,
                                 workers=args.workers)
         out[name] = {"sigma": sigma, "probability": r.probability,
                      "interval_95": list(r.interval), "flights": r.evaluations,
-                     "levels": len(r.levels), "cov": r.coefficient_of_variation,
+                     "levels": [round(lv["threshold"], 4) for lv in r.levels],
+                     "cov": r.coefficient_of_variation,
                      "wall_s": time.perf_counter() - t0}
-    b, s = out["brute_force"], out["subset_common"]
-    out["intervals_overlap"] = bool(s["interval_95"][0] <= b["interval_95"][1]
-                                    and b["interval_95"][0] <= s["interval_95"][1])
+    if args.brute:
+        b, s = out["brute_force"], out["subset_common"]
+        out["intervals_overlap"] = bool(s["interval_95"][0] <= b["interval_95"][1]
+                                        and b["interval_95"][0] <= s["interval_95"][1])
     print(json.dumps(out, indent=2))
 
 

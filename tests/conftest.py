@@ -31,12 +31,15 @@ if os.environ.get("CI"):
 
 #: The longest test files, longest first (worker time measured 2026-12-18 on 2 cores:
 #: about 240, 180, 150, 150, 115, 90 and 60 s; the four added 2026-12-20 about 60, 45, 40
-#: and 25 s); any other file follows in its usual order.
+#: and 25 s; the four of 2026-12-23 about 35, 30, 25 and 20 s); any other file follows in
+#: its usual order.
 LONG_FILES = ("tests/acceptance/test_own_filter_vehicle.py", "tests/acceptance/test_verdicts.py",
               "tests/studies/test_study.py", "tests/campaigns/test_campaign.py",
               "tests/studies/test_study_titan2.py", "tests/campaigns/test_network_security.py",
               "tests/flight/test_disturbances.py", "tests/acceptance/test_neutral_roots.py",
               "tests/studies/test_design.py", "tests/control/test_stability.py",
+              "tests/campaigns/test_faults.py", "tests/acceptance/test_drift_vehicle.py",
+              "tests/studies/test_time_margins.py", "tests/campaigns/test_threshold_oracle.py",
               "tests/edges/test_rigid_loop_warning.py")
 
 

@@ -64,10 +64,17 @@ def test_badness_orders_failures_above_every_ok_flight() -> None:
                "max_yaw_error_deg": 0.1, "max_gimbal_deg": 0.5, "oscillation_amplitude": 1e-4}
     assert badness(nominal, limits) == 0.0
     ok = nominal | {"max_pitch_error_deg": 3.0, "max_gimbal_deg": 1.0}
-    # the largest of (3 - 0.25) / 29.75 and (1 - 0.5) / 4.5
-    assert badness(ok, limits) == pytest.approx(0.5 / 4.5)
+    # 1 - exp(-p), p the largest of (3 - 0.25) / 29.75 and (1 - 0.5) / 4.5
+    assert badness(ok, limits) == pytest.approx(1.0 - math.exp(-0.5 / 4.5))
     near = nominal | {"oscillation_amplitude": 1.9e-3}  # 19 times the nominal: close to 20
-    assert badness(near, limits) == pytest.approx(math.log(19.0) / math.log(20.0))
+    assert badness(near, limits) == pytest.approx(1.0 - 19.0 ** (-1.0 / math.log(20.0)))
+    beyond = nominal | {"oscillation_amplitude": 4e-3}  # 40 times, yet ok: still below 1
+    assert badness(near, limits) < badness(beyond, limits) < 1.0
+    # the envelope's growth rate from the nominal's decay (-0.08 1/s) to the divergence
+    # criterion (0.1 1/s): a flight near the stability boundary decays at only 0.006 1/s
+    growth = limits | {"nominal_growth_per_s": -0.08, "growth_limit_per_s": 0.1}
+    slow = nominal | {"growth_rate_per_s": -0.006}
+    assert badness(slow, growth) == pytest.approx(1.0 - math.exp(-0.074 / 0.18))
     early = {"status": "diverged", "onset_s": 20.0, "t_end_s": 100.0}
     late = {"status": "limit_cycle", "onset_s": 90.0, "t_end_s": 165.0}
     assert badness(early, limits) == pytest.approx(1.8)

@@ -9,10 +9,11 @@ are held at their mean, or refused); a point of the box is flown exactly as a ca
 run with those factors would be (:func:`flexlv.campaigns.runs.fly_dispersed`), judged
 against the campaign's nominal flight, and scored by its **badness**
 (:func:`badness`): 1 to 2 for a flight that is not ok (earlier failures worse), below 1
-for an ok flight (the largest of its bending oscillation against the limit-cycle level,
-its attitude error against the divergence bound and its gimbal angle against the
-limit, each measured from the nominal flight's: 0 there, 1 at the bound), so that the
-search climbs towards failure before it finds one.
+for an ok flight, ``1 - exp(-p)`` with ``p`` the largest of its bending oscillation
+against the limit-cycle level (log scale), its bending envelope's growth rate against
+the divergence criterion's, its attitude error against the divergence bound and its
+gimbal angle against the limit, each measured from the nominal flight's (``p`` = 0
+there, 1 at the bound), so that the search climbs towards failure before it finds one.
 
 The optimiser is CMA-ES (``cma``, Hansen): a budget of a few hundred flights in 5-20
 dimensions is where it is strong (population 4 + 3 ln d, about 10; differential
@@ -120,7 +121,16 @@ def badness(record: dict, limits: dict) -> float:
     amp = record.get("oscillation_amplitude", math.nan)
     if ref > 0.0 and math.isfinite(amp) and amp > 0.0:
         parts.append(math.log(max(amp / ref, 1.0)) / math.log(limits["amplitude_ratio"]))
-    return float(min(max(0.0, *parts), 0.999))
+    # the bending envelope's trailing growth rate, from the nominal flight's (a decay) to
+    # the divergence criterion's: it rises continuously as a dispersion nears the loop's
+    # stability boundary, where the amplitude is still the nominal's
+    rate, rate0 = record.get("growth_rate_per_s", math.nan), limits.get("nominal_growth_per_s")
+    if rate0 is not None and math.isfinite(rate) and math.isfinite(rate0):
+        parts.append(excess(rate, rate0, limits["growth_limit_per_s"]))
+    # 1 - exp(-p): below 1 for every ok flight and still increasing where p passes 1 (an
+    # ok flight beyond a level, e.g. an oscillation above the limit-cycle multiple that
+    # does not ride the rate limit): no plateau for the search or the levels to stall on
+    return float(1.0 - math.exp(-max(0.0, *parts)))
 
 
 def run_point(spec: dict, index: int) -> dict:
@@ -163,27 +173,32 @@ def badness_limits(setup: CampaignSetup) -> dict:
     setup : CampaignSetup
         The campaign's nominal records (:func:`flexlv.campaigns.runs.campaign_setup_of`).
     """
-    error, gimbal = _nominal_levels(setup)
+    error, gimbal, growth = _nominal_levels(setup)
     return {"amplitude_ratio": setup.options.outcome.amplitude_ratio,
             "reference_amplitude": float(setup.reference_modal_amplitude),
             "max_error_deg": setup.options.max_attitude_error_deg,
             "gimbal_limit_deg": math.degrees(setup.flight_computer.gimbal_limit),
-            "nominal_error_deg": error, "nominal_gimbal_deg": gimbal}
+            "nominal_error_deg": error, "nominal_gimbal_deg": gimbal,
+            "nominal_growth_per_s": growth,
+            "growth_limit_per_s": setup.options.outcome.growth_rate_per_s}
 
 
-_NOMINAL: dict[str, tuple[float, float]] = {}
+_NOMINAL: dict[str, tuple[float, float, float]] = {}
 
 
-def _nominal_levels(setup: CampaignSetup) -> tuple[float, float]:
-    """The campaign's nominal flight's largest attitude error and gimbal angle [deg],
-    flown once per process per campaign."""
+def _nominal_levels(setup: CampaignSetup) -> tuple[float, float, float]:
+    """The campaign's nominal flight's largest attitude error and gimbal angle [deg] and
+    its bending envelope's trailing growth rate [1/s] (NaN rigid), flown once per process
+    per campaign."""
     key = json.dumps(setup.spec.to_dict(), sort_keys=True)
     if key not in _NOMINAL:
         fl = fly_dispersed(setup, {}, 0)
         m = dict(zip(METRIC_NAMES, run_metrics(fl.times, fl.states, fl.errors, fl.params,
                                                setup.spec.check_after_s), strict=True))
+        out = classify_flight(fl.times, fl.states, fl.params, setup.options.outcome,
+                              fl.status, setup.reference_modal_amplitude)
         _NOMINAL[key] = (max(m[f"max_{a}_error_deg"] for a in ("roll", "pitch", "yaw")),
-                         float(m["max_gimbal_deg"]))
+                         float(m["max_gimbal_deg"]), float(out.growth_rate_per_s))
     return _NOMINAL[key]
 
 
