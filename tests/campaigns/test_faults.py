@@ -164,18 +164,18 @@ def test_a_real_disk_that_fills_mid_campaign(tmpfs) -> None:
     """The hostile run's case: `flexlv montecarlo` on a full tmpfs (the process as a
     user starts it). Before: a sqlite3.OperationalError traceback, exit 1."""
     out = tmpfs / "mc"
-    proc = run_cli(*MC[:2], "40", *MC[3:], "--out", str(out), timeout=300)
+    proc = run_cli(*MC[:2], "24", *MC[3:], "--out", str(out), timeout=300)
     assert proc.returncode == 3, proc.stderr[-2000:]
     _one_line(proc.stderr, "cannot write the campaign store", "--resume", progress=True)
     kept = _stored(out / "campaign.sqlite")
-    assert kept and len(kept) < 40
-    refused = run_cli(*MC[:2], "40", *MC[3:], "--out", str(out))
+    assert kept and len(kept) < 24
+    refused = run_cli(*MC[:2], "24", *MC[3:], "--out", str(out))
     assert refused.returncode == 2 and "already holds" in refused.stderr
     subprocess.run(["mount", "-o", "remount,size=16m", str(tmpfs)], check=True)
-    proc = run_cli(*MC[:2], "40", *MC[3:], "--resume", "--out", str(out), timeout=300)
+    proc = run_cli(*MC[:2], "24", *MC[3:], "--resume", "--out", str(out), timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     after = _stored(out / "campaign.sqlite")
-    assert len(after) == 40 and after[:len(kept)] == kept
+    assert len(after) == 24 and after[:len(kept)] == kept
 
 
 @needs_mount

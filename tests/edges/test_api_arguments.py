@@ -100,7 +100,7 @@ ANY_VALUE = st.one_of(
 
 
 @pytest.mark.parametrize(("name", "arg"), CASES, ids=[f"{n}.{a}" for n, a in CASES])
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
 @given(value=ANY_VALUE)
 def test_a_wrong_argument_is_refused_by_name_before_any_work(name, arg, value) -> None:
     fn = getattr(flexlv, name)

@@ -73,7 +73,9 @@ for _command in (flight.simulate, flight.modes, linear.linearize, linear.slosh, 
                  linear.analyze, campaigns.montecarlo, campaigns.robustness,
                  campaigns.worst_case, studies.reproduce, flight.check, flight.vehicles,
                  screen, design.design, studies.margins):
-    app.command()(_command)
+    # typer's own name for worst_case would be the same; said here so that every
+    # command's name is the one `flexlv --help` shows
+    app.command(name=_command.__name__.replace("_", "-"))(_command)
 
 
 

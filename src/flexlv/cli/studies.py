@@ -123,13 +123,14 @@ def margins(
         "(required: the frequency-domain margins alone are `flexlv analyze`'s).")] = False,
     overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
-    bending_filter: Annotated[str, typer.Option("--filter", "-f", help=FILTER_HELP)]
-    = "elliptic",
+    bending_filter: Annotated[str, typer.Option("--filter", "-f", metavar="NAME",
+                                                help=FILTER_HELP)] = "elliptic",
     axes: Annotated[str, typer.Option(
-        "--axes", help="Axes probed one at a time, comma-separated (pitch, yaw, roll).")]
+        "--axes", metavar="AXES",
+        help="Axes probed one at a time, comma-separated (pitch, yaw, roll).")]
     = "pitch,yaw",
     window: Annotated[tuple[float, float] | None, typer.Option(
-        "--window", metavar="T0 T1", help="Apply the gain probe only in T0..T1 [s] (e.g. "
+        "--window", metavar="T0 T1", help="Apply the gain probe only in T0..T1 \\[s] (e.g. "
         "around max q) and judge the frequency-domain gain margins there; the delay "
         "probe acts over the whole flight.")] = None,
 ) -> None:
