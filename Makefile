@@ -28,8 +28,8 @@ run: $(STAMP)
 
 # CI=1: the property tests run derandomised (tests/conftest.py), whoever runs the target.
 # Two pytest workers, one test file each at a time (module fixtures stay in one process):
-# Files as tests/conftest.py orders them (longest first); 13 min 55 s on a fresh clone,
-# 2 cores, 2026-12-23, 874 tests (16 min 11 s with the install).
+# Files as tests/conftest.py orders them (longest first); 11 min 47 s on a fresh clone,
+# 2 cores, 2026-12-23, 1,084 tests (.ci/run with the install: 14 min 5 s).
 test: $(TEST_STAMP)
 	CI=1 $(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
