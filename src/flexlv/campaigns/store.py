@@ -21,13 +21,14 @@ CSV files whatever the worker count or order in which the runs finished.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import json
 import os
 import sqlite3
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -538,23 +539,13 @@ class CampaignStore:
         record : dict
             The re-flown run record (its ``index`` names the stored run).
         """
-        conn = self.conn
         idx = int(record["index"])
-        try:
-            conn.execute("BEGIN IMMEDIATE")
-            try:
-                row = conn.execute("SELECT record FROM runs WHERE idx = ?",
-                                   (idx,)).fetchone()
-                replace = row is None or json.loads(row[0]).get("status") == "error"
-                if replace:
-                    conn.execute("INSERT OR REPLACE INTO runs (idx, record) VALUES (?, ?)",
-                                 (idx, _dumps(record)))
-                conn.execute("COMMIT")
-            except BaseException:
-                _rollback(conn)
-                raise
-        except sqlite3.OperationalError as exc:
-            self._refuse_write(exc)
+        with self._write() as conn:
+            row = conn.execute("SELECT record FROM runs WHERE idx = ?", (idx,)).fetchone()
+            replace = row is None or json.loads(row[0]).get("status") == "error"
+            if replace:
+                conn.execute("INSERT OR REPLACE INTO runs (idx, record) VALUES (?, ?)",
+                             (idx, _dumps(record)))
         return replace
 
     def add_many(self, records: Iterable[dict]) -> int:
@@ -573,30 +564,32 @@ class CampaignStore:
         rows = [(int(rec["index"]), _dumps(rec)) for rec in records]
         if not rows:
             return 0
+        before = self.conn.total_changes
+        with self._write() as conn:
+            conn.executemany("INSERT OR IGNORE INTO runs (idx, record) VALUES (?, ?)", rows)
+        return self.conn.total_changes - before
+
+    @contextlib.contextmanager
+    def _write(self) -> Iterator[sqlite3.Connection]:
+        """One committed write transaction (rolled back on any error); a write the file
+        system refuses is raised as :class:`StoreWriteError`."""
         conn = self.conn
-        before = conn.total_changes
         try:
             conn.execute("BEGIN IMMEDIATE")
             try:
-                conn.executemany("INSERT OR IGNORE INTO runs (idx, record) VALUES (?, ?)",
-                                 rows)
+                yield conn
                 conn.execute("COMMIT")
             except BaseException:
                 _rollback(conn)
                 raise
         except sqlite3.OperationalError as exc:
-            self._refuse_write(exc)
-        return conn.total_changes - before
-
-    def _refuse_write(self, exc: sqlite3.OperationalError) -> None:
-        """Re-raise a write the file system refused as :class:`StoreWriteError`."""
-        if not _write_failure(exc):
-            raise exc
-        try:
-            committed: int | None = self.count()
-        except sqlite3.Error:
-            committed = None
-        raise StoreWriteError(str(self.path), str(exc), committed) from None
+            if not _write_failure(exc):
+                raise
+            try:
+                committed: int | None = self.count()
+            except sqlite3.Error:
+                committed = None
+            raise StoreWriteError(str(self.path), str(exc), committed) from None
 
     # -- reading -----------------------------------------------------------------------
     def finished(self) -> set[int]:

@@ -405,7 +405,7 @@ def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
     worst = max(records, key=lambda r: (r.get("badness", 0.0), -r["evaluation"]))
     mc = None
     if monte_carlo_runs:
-        mc_spec = CampaignSpec(**{**_spec_fields(spec), "runs": int(monte_carlo_runs)})
+        mc_spec = dataclasses.replace(spec, runs=int(monte_carlo_runs))
         res = run_campaign(mc_spec, workers=workers, scheduler=scheduler, check_step=False)
         bad = [r for r in res.records if r["status"] != "ok"]
         limits = badness_limits(setup)
@@ -414,13 +414,10 @@ def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
               "worst_badness": max(badness(r, limits) for r in res.records)}
     return WorstCaseResult(columns=tuple(f.column for f, _ in box),
                            half_widths=tuple(float(h) for h in half),
-                           worst={k: v for k, v in worst.items()}, trace=trace,
+                           worst=dict(worst), trace=trace,
                            monte_carlo=mc, budget=int(budget), seed=int(seed),
                            wall_time_s=time.perf_counter() - start)
 
-
-def _spec_fields(spec: CampaignSpec) -> dict:
-    return {f.name: getattr(spec, f.name) for f in dataclasses.fields(spec)}
 
 
 

@@ -336,12 +336,13 @@ def worst_case(
         "vehicle": "--vehicle", "bending_filter": "--filter", "spread": "--spread",
         "seed": "--seed"})
     spec = campaign_spec_from_options(vehicle, bending_filter, 1, spread, seed, campaign)
+    n_mc = budget if monte_carlo is None else monte_carlo
+    # the runs set first: the box check's nominal setup is then the search's (one setup)
+    spec = dataclasses.replace(spec, runs=max(1, n_mc))
     try:
         check_box(spec)
     except ValueError as exc:
         fail(f"{campaign or '--spread'}: {exc}")
-    n_mc = budget if monte_carlo is None else monte_carlo
-    spec = dataclasses.replace(spec, runs=max(1, n_mc))
     out = out_dir(out, "worst-case", overwrite)
     n_workers = worker_count(workers, budget)
 
