@@ -191,6 +191,28 @@ def test_runs_csv_is_identical_for_one_two_workers_and_dask(tmp_path: Path,
     assert texts[0].count("\n") == 11  # header + 10 rows
 
 
+def test_worst_case_and_subset_are_the_same_on_one_two_workers_and_dask(dask_address
+                                                                        ) -> None:
+    # issue 31 "Done when": determinism on 1 / 2 workers / Dask as for campaigns. Each
+    # CMA-ES generation and each Markov-chain step is one batch on the executor, and the
+    # linear surrogate runs in this process: the same seed gives the same flights, the
+    # same trace and the same estimate to the last digit wherever the flights run
+    from flexlv.campaigns.rare_events import failure_probability
+    from flexlv.campaigns.worst_case import worst_case_search
+
+    spec = small_spec(runs=2, t_final=20.0)
+    searches, estimates = [], []
+    for kw in ({"workers": 1}, {"workers": 2}, {"scheduler": dask_address}):
+        wc = worst_case_search(spec, budget=6, seed=1, linear_budget=30, **kw)
+        searches.append((wc.trace.values.tolist(), wc.trace.points.tolist(),
+                         wc.linear["worst_growth_per_s"]))
+        sub = failure_probability(spec, samples_per_level=10, seed=1, max_levels=3, **kw)
+        estimates.append((sub.probability, sub.evaluations, sub.samples.tolist()))
+    assert searches[0] == searches[1] == searches[2]
+    assert estimates[0] == estimates[1] == estimates[2]
+    assert len(searches[0][0]) == 6 and estimates[0][1] >= 10
+
+
 @pytest.mark.slow
 def test_killed_campaign_resumes_without_losing_or_repeating_runs(tmp_path: Path) -> None:
     # issue "Done when": kill a campaign mid-way (SIGKILL of the driver), resume it, and get

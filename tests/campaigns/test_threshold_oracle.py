@@ -35,6 +35,7 @@ import pytest
 from flexlv.campaigns.campaign import run_campaign
 from flexlv.campaigns.linear_robustness import linear_robustness_threshold
 from flexlv.campaigns.runs import error_history
+from flexlv.campaigns.screen import linear_surrogate
 from flexlv.campaigns.spec import CampaignSpec, paper_dispersions
 from flexlv.flight.simulate import SimulationOptions, simulate
 from flexlv.linear.linearize import (
@@ -81,26 +82,38 @@ def _corner_growth(f9: dict, bending_filter: str, level: float, t: float,
                    channels: tuple[str, ...]) -> dict[str, float]:
     """Largest closed-loop growth rate [1/s] over the corners of the box ``1 +- level`` at
     ``t`` [s], per channel, each corner a dispersed vehicle linearised again."""
+    n = int(f9["numbers"].max())
+    worst = dict.fromkeys(channels, -np.inf)
+    for signs in itertools.product((-1.0, 1.0), repeat=2 * n):
+        poles = _dispersed_poles(f9, bending_filter, 1.0 + level * np.asarray(signs[:n]),
+                                 1.0 + level * np.asarray(signs[n:]), t, channels)
+        for ch, (z, period) in poles.items():
+            z = np.abs(z)
+            worst[ch] = max(worst[ch], float(np.max(np.log(z[z > 0.0]))) / period)
+    return worst
+
+
+def _dispersed_poles(f9: dict, bending_filter: str, freq: np.ndarray, shape: np.ndarray,
+                     t: float, channels: tuple[str, ...]) -> dict[str, tuple]:
+    """The closed-loop poles and the period [s] of each channel at ``t`` [s] of the
+    vehicle whose mode frequencies and shapes are scaled by ``freq`` and ``shape`` (one
+    per mode number), linearised again."""
     p, numbers = f9["p"], f9["numbers"]
-    n = int(numbers.max())
     k = int(round(t / f9["fcp"].dt))
     x = np.concatenate([f9["nominal"].states[k], np.zeros(2 * p.n_modes)])
     u = f9["nominal"].commands[k]
     sos = f9["vehicle"].flight_computer(bending_filter).filter_sos
-    worst = dict.fromkeys(channels, -np.inf)
-    for signs in itertools.product((-1.0, 1.0), repeat=2 * n):
-        freq = 1.0 + level * np.asarray(signs[:n])[numbers - 1]
-        shape = 1.0 + level * np.asarray(signs[n:])[numbers - 1]
-        dispersed = p._replace(mode_omega=p.mode_omega * freq[None, :], **{
-            name: getattr(p, name) * shape[None, :, None]
-            for name in ("phi_nozzle", "sigma_nozzle", "phi_sensor", "sigma_sensor")})
-        model = linearize_point(dispersed, f9["fcp"].allocation, t, x, u, actuator=False)
-        for ch in channels:
-            plant = (pitch_channel if ch == "pitch" else yaw_channel)(model, f9["planes"])
-            loop = FlightLoop(plant, f9["doc"], t, sos[SOS_ROW[ch]])
-            z = np.abs(loop.closed_loop_poles())
-            worst[ch] = max(worst[ch], float(np.max(np.log(z[z > 0.0]))) / loop.T)
-    return worst
+    f, s = np.asarray(freq)[numbers - 1], np.asarray(shape)[numbers - 1]
+    dispersed = p._replace(mode_omega=p.mode_omega * f[None, :], **{
+        name: getattr(p, name) * s[None, :, None]
+        for name in ("phi_nozzle", "sigma_nozzle", "phi_sensor", "sigma_sensor")})
+    model = linearize_point(dispersed, f9["fcp"].allocation, t, x, u, actuator=False)
+    out = {}
+    for ch in channels:
+        plant = (pitch_channel if ch == "pitch" else yaw_channel)(model, f9["planes"])
+        loop = FlightLoop(plant, f9["doc"], t, sos[SOS_ROW[ch]])
+        out[ch] = (loop.closed_loop_poles(), loop.T)
+    return out
 
 
 @pytest.mark.parametrize("bending_filter", ["notch", "elliptic"])
@@ -122,6 +135,36 @@ def test_linear_threshold_holds_on_both_sides_in_an_independent_loop(falcon9,
     growth = _corner_growth(f9, bending_filter, above, res.critical_time_s,
                             (res.critical_channel,))
     assert growth[res.critical_channel] > NEUTRAL_RATE_PER_S, (bending_filter, above, growth)
+
+
+def test_linear_surrogate_rates_match_the_independent_loop(falcon9) -> None:
+    """The surrogate that guides the worst-case search and the subset levels
+    (``LinearSurrogate``: the screen's rescaled nominal models) gives, at a point of the
+    box (mode 1 +5 % in frequency, beyond the notch's linear threshold, mode 2 -3 %, shapes
+    +4 / -2 %), the same largest oscillatory growth rate at every time checked as the
+    dispersed vehicle linearised again and closed by the test's own loop. Measured: equal
+    to 1e-8 1/s at every time (the rates are -0.4 to +0.03 1/s)."""
+    f9 = falcon9
+    spec = CampaignSpec(vehicle=f9["vehicle"], bending_filter="notch", runs=1, seed=0,
+                        dispersions=paper_dispersions(0.05))
+    sur = linear_surrogate(spec, linearization=f9["lin"])
+    values = {"mode1_frequency_rel": 0.05, "mode2_frequency_rel": -0.03,
+              "mode1_shape_rel": 0.04, "mode2_shape_rel": -0.02}
+    assert set(sur.columns) == set(values)
+    history = sur.growth_rate_history(list(values), np.array([list(values.values())]))[0]
+    times = np.asarray(f9["lin"].times, float)
+    assert sur.nominal_rate_per_s < 0.0 < float(history.max())
+    for t in CHECK_TIMES:
+        k = int(np.argmin(np.abs(times - t)))
+        poles = _dispersed_poles(f9, "notch", np.array([1.05, 0.97]), np.array([1.04, 0.98]),
+                                 float(times[k]), ("pitch", "yaw"))
+        for c, ch in enumerate(("pitch", "yaw")):
+            z, period = poles[ch]
+            lam = np.log(z[np.abs(z) > 0.0]) / period
+            oracle = float(lam.real[np.abs(lam.imag) >= sur.cutoff_rad_s].max())
+            # 1e-6: a hundred times the measured difference (the linearisation's finite
+            # differences), a thousandth of the smallest rate change the search climbs on
+            assert history[c, k] == pytest.approx(oracle, abs=1e-6), (t, ch)
 
 
 # regression: flexlv's nonlinear thresholds as test_verdicts.py records them (stable level,

@@ -75,6 +75,17 @@ def test_badness_orders_failures_above_every_ok_flight() -> None:
     growth = limits | {"nominal_growth_per_s": -0.08, "growth_limit_per_s": 0.1}
     slow = nominal | {"growth_rate_per_s": -0.006}
     assert badness(slow, growth) == pytest.approx(1.0 - math.exp(-0.074 / 0.18))
+    # the linear surrogate's oscillatory growth rate, from the nominal loops' (-0.36 1/s,
+    # Falcon 9's notch) to 0, the frozen-time boundary: 1 - 1/e there, still below 1 past it
+    linear = limits | {"nominal_linear_growth_per_s": -0.36}
+    assert badness(nominal | {"linear_growth_per_s": -0.36}, linear) == 0.0
+    half = nominal | {"linear_growth_per_s": -0.18}
+    edge = nominal | {"linear_growth_per_s": 0.0}
+    past = nominal | {"linear_growth_per_s": 0.05}
+    assert badness(half, linear) == pytest.approx(1.0 - math.exp(-0.5))
+    assert badness(edge, linear) == pytest.approx(1.0 - math.exp(-1.0))
+    assert badness(edge, linear) < badness(past, linear) < 1.0
+    assert badness(past, limits) == 0.0  # without the surrogate's nominal: not counted
     early = {"status": "diverged", "onset_s": 20.0, "t_end_s": 100.0}
     late = {"status": "limit_cycle", "onset_s": 90.0, "t_end_s": 165.0}
     assert badness(early, limits) == pytest.approx(1.8)

@@ -23,6 +23,13 @@ the sum that is nearly normal), ``z`` the normal quantile of the confidence. Wri
 here rather than taken from OpenTURNS or UQpy: the algorithm is 60 lines, and it must
 evaluate each step's chains as one batch of flights on the campaign executor (local
 pool or Dask), which those libraries' sequential model calls do not allow.
+
+The badness of an ok flight carries the linear surrogate's growth rate where the screen
+carries the campaign's dispersions (:func:`flexlv.campaigns.worst_case.badness`): near a
+bending loop's boundary every nonlinear measure is still the nominal's (no oscillation
+has grown yet), so the levels have nothing to climb on; the frozen-time growth rate of
+the oscillatory roots rises smoothly there. The failure event is unchanged (a flight not
+ok), so the estimator is unchanged; only its efficiency depends on the surrogate.
 """
 
 from __future__ import annotations
@@ -37,8 +44,14 @@ from scipy import stats
 
 from flexlv.campaigns.factors import dispersion_factors
 from flexlv.campaigns.runs import campaign_setup_of
+from flexlv.campaigns.screen import linear_surrogate
 from flexlv.campaigns.spec import CampaignSpec
-from flexlv.campaigns.worst_case import campaign_pool, fly_points
+from flexlv.campaigns.worst_case import (
+    badness_limits,
+    campaign_pool,
+    fly_points,
+    score_with_surrogate,
+)
 from flexlv.validation import checked_arguments
 
 __all__ = ["SubsetResult", "chain_correlation_factor", "failure_probability",
@@ -247,10 +260,12 @@ def random_factors(spec: CampaignSpec) -> list[tuple[str, tuple[str, float, floa
     return out
 
 
-@checked_arguments(minimum={"samples_per_level": 10, "seed": 0, "workers": 1})
+@checked_arguments(minimum={"samples_per_level": 10, "seed": 0, "workers": 1,
+                            "max_levels": 1})
 def failure_probability(spec: CampaignSpec, *, samples_per_level: int = 500,
                         p0: float = 0.1, seed: int = 0, workers: int = 1, scheduler=None,
-                        confidence: float = 0.95) -> SubsetResult:
+                        confidence: float = 0.95, linear: bool = True,
+                        max_levels: int = 10) -> SubsetResult:
     """The probability that a flight of the campaign is not ok, by subset simulation on
     nonlinear flights (module docstring): failure is a badness of 1 or more
     (:func:`flexlv.campaigns.worst_case.badness`), each Markov-chain step of every chain
@@ -272,16 +287,29 @@ def failure_probability(spec: CampaignSpec, *, samples_per_level: int = 500,
         Dask scheduler.
     confidence : float, optional
         Confidence of the interval (default 0.95).
+    linear : bool, optional
+        Order the ok flights by the linear surrogate's growth rate too, where it carries
+        dispersions of the campaign (default True; :func:`flexlv.campaigns.worst_case.
+        score_with_surrogate`): failure is still the nonlinear verdict, but the levels
+        between find their way to it where the nonlinear measures stay the nominal's.
+    max_levels : int, optional
+        Levels at most (default 10: a probability down to about ``p0^10``).
     """
     factors = random_factors(spec)
     columns = [c for c, _ in factors]
     kinds = [k for _, k in factors]
     base = spec.to_dict()
+    surrogate = linear_surrogate(spec) if linear else None
+    if surrogate is not None and not set(columns) & set(surrogate.columns):
+        surrogate = None
+    limits = badness_limits(campaign_setup_of(spec))
     with campaign_pool(spec, workers, scheduler) as pool:
         def evaluate(u: np.ndarray) -> np.ndarray:
-            recs = fly_points(base, unit_normal_to_factors(u, kinds), columns,
-                              workers=workers, scheduler=scheduler, pool=pool)
-            return np.array([r.get("badness", 0.0) for r in recs])
+            x = unit_normal_to_factors(u, kinds)
+            recs = fly_points(base, x, columns, workers=workers, scheduler=scheduler,
+                              pool=pool)
+            return score_with_surrogate(recs, x, columns, surrogate, limits)
 
         return subset_simulation(evaluate, len(columns), samples_per_level=samples_per_level,
-                                 p0=p0, seed=seed, confidence=confidence)
+                                 p0=p0, seed=seed, confidence=confidence,
+                                 max_levels=max_levels)

@@ -48,6 +48,7 @@ from flexlv.campaigns.runs import (
     seed_worker,
     warm_up,
 )
+from flexlv.campaigns.screen import LinearSurrogate, linear_surrogate
 from flexlv.campaigns.spec import CampaignSpec
 from flexlv.core.outputs import METRIC_NAMES, run_metrics
 from flexlv.flight.outcome import classify_flight
@@ -56,7 +57,7 @@ from flexlv.validation import checked_arguments
 
 __all__ = ["SearchTrace", "WorstCaseResult", "badness", "badness_limits", "box_factors",
            "campaign_pool", "check_box", "cma_search", "fly_points", "run_point",
-           "worst_case_history", "worst_case_search"]
+           "score_with_surrogate", "worst_case_history", "worst_case_search"]
 
 #: Keys of the run function's spec holding the points of one batch and the factor
 #: columns their values are for (not part of the campaign's spec: stripped before the
@@ -101,7 +102,9 @@ def badness(record: dict, limits: dict) -> float:
     limits : dict
         ``amplitude_ratio`` (the limit-cycle multiple of the nominal oscillation),
         ``reference_amplitude`` [m kg^0.5], ``max_error_deg``, ``gimbal_limit_deg``, and
-        the nominal flight's ``nominal_error_deg`` and ``nominal_gimbal_deg``.
+        the nominal flight's ``nominal_error_deg`` and ``nominal_gimbal_deg``; with the
+        record's ``linear_growth_per_s``, ``nominal_linear_growth_per_s`` (the
+        surrogate's nominal rate, :func:`score_with_surrogate`).
     """
     if record["status"] != "ok":
         onset = record.get("onset_s")
@@ -127,6 +130,14 @@ def badness(record: dict, limits: dict) -> float:
     rate, rate0 = record.get("growth_rate_per_s", math.nan), limits.get("nominal_growth_per_s")
     if rate0 is not None and math.isfinite(rate) and math.isfinite(rate0):
         parts.append(excess(rate, rate0, limits["growth_limit_per_s"]))
+    # the linear surrogate's largest oscillatory growth rate (screen.LinearSurrogate),
+    # from the nominal loops' (a decay) to 0, the frozen-time boundary: it orders flights
+    # the nonlinear measures cannot tell apart (each is the nominal's until an oscillation
+    # grows); beyond the boundary it goes on rising, below 1 while the flight is ok
+    lin, lin0 = record.get("linear_growth_per_s", math.nan), limits.get(
+        "nominal_linear_growth_per_s")
+    if lin0 is not None and math.isfinite(lin) and math.isfinite(lin0) and lin0 < 0.0:
+        parts.append(excess(lin, lin0, 0.0))
     # 1 - exp(-p): below 1 for every ok flight and still increasing where p passes 1 (an
     # ok flight beyond a level, e.g. an oscillation above the limit-cycle multiple that
     # does not ride the rate limit): no plateau for the search or the levels to stall on
@@ -274,6 +285,37 @@ def fly_points(spec: dict, points: np.ndarray, columns: list[str] | None = None,
     return [got[i] for i in range(len(batch[POINTS]))]
 
 
+def score_with_surrogate(records: list[dict], points: np.ndarray, columns: list[str],
+                         surrogate: LinearSurrogate | None, limits: dict) -> np.ndarray:
+    """Add the linear surrogate's growth rate to each flown point's record
+    (``linear_growth_per_s``) and score it again (:func:`badness`); the badness of every
+    record, in order (a record in error scores 0: not a flight).
+
+    Parameters
+    ----------
+    records : list of dict
+        The points' records (:func:`fly_points`), changed in place.
+    points : ndarray (k, d)
+        Their factor values.
+    columns : list of str
+        The factor column of each coordinate.
+    surrogate : LinearSurrogate or None
+        The campaign's surrogate (:func:`flexlv.campaigns.screen.linear_surrogate`);
+        None: the nonlinear measures alone.
+    limits : dict
+        :func:`badness_limits`.
+    """
+    if surrogate is not None:
+        rates = surrogate.growth_rates(columns, points)
+        limits = {**limits, "nominal_linear_growth_per_s": surrogate.nominal_rate_per_s}
+        for r, rate in zip(records, rates, strict=True):
+            r["linear_growth_per_s"] = float(rate)
+            if r.get("status") == "ok":  # a failure's badness is its own
+                r["badness"] = badness(r, limits)
+    return np.array([0.0 if r.get("status") == "error" else r.get("badness", 2.0)
+                     for r in records])
+
+
 @dataclass(frozen=True)
 class SearchTrace:
     """What a search evaluated: every point (box units), its value, per generation."""
@@ -285,7 +327,7 @@ class SearchTrace:
 
 def cma_search(evaluate: Callable[[np.ndarray], np.ndarray], lower: np.ndarray,
                upper: np.ndarray, budget: int, seed: int = 0,
-               sigma0: float = 0.3) -> SearchTrace:
+               sigma0: float = 0.3, start: np.ndarray | None = None) -> SearchTrace:
     """Maximise ``evaluate`` over the box ``[lower, upper]`` with CMA-ES in at most
     ``budget`` evaluations (the box's corners are not special; the start is its centre).
 
@@ -301,13 +343,17 @@ def cma_search(evaluate: Callable[[np.ndarray], np.ndarray], lower: np.ndarray,
         CMA-ES's seed (the search is deterministic for it).
     sigma0 : float, optional
         Initial step as a fraction of the box width (default 0.3).
+    start : ndarray, optional
+        Initial mean, in the box's units (default: the box's centre).
     """
     import cma
 
     lower, upper = np.asarray(lower, float), np.asarray(upper, float)
     d = lower.size
     # CMA-ES in the unit cube [0, 1]^d, mapped to the box: one step size fits every factor
-    es = cma.CMAEvolutionStrategy(np.full(d, 0.5), sigma0, {
+    x0 = (np.full(d, 0.5) if start is None
+          else np.clip((np.asarray(start, float) - lower) / (upper - lower), 0.0, 1.0))
+    es = cma.CMAEvolutionStrategy(x0, sigma0, {
         "bounds": [0.0, 1.0], "seed": int(seed) + 1, "verbose": -9, "maxfevals": budget,
         "tolfun": 0.0, "tolx": 1e-6, "tolflatfitness": 10 ** 6})
     pts, vals, gens = [], [], []
@@ -338,6 +384,7 @@ class WorstCaseResult:
     budget: int
     seed: int
     wall_time_s: float = field(compare=False)
+    linear: dict | None = None
 
     def to_dict(self) -> dict:
         """JSON-able record (``worst_case.json``)."""
@@ -346,20 +393,30 @@ class WorstCaseResult:
                             for c, h in zip(self.columns, self.half_widths, strict=True)],
                 "budget": self.budget, "seed": self.seed,
                 "evaluations": int(self.trace.values.size),
+                "linear_evaluations": (self.linear or {}).get("evaluations", 0),
                 "worst": self.worst, "found_failure": self.worst.get("status") != "ok",
+                "linear": self.linear,
                 "convergence": {"evaluation": list(range(1, len(best) + 1)),
                                 "best_badness": [float(b) for b in best]},
                 "monte_carlo": self.monte_carlo, "wall_time_s": self.wall_time_s}
 
 
-@checked_arguments(minimum={"budget": 2, "seed": 0, "workers": 1})
+@checked_arguments(minimum={"budget": 2, "seed": 0, "workers": 1, "linear_budget": 0})
 def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
                       workers: int = 1, scheduler=None, monte_carlo_runs: int = 0,
+                      linear_budget: int = 600,
                       on_generation: Callable[[int, float], None] | None = None
                       ) -> WorstCaseResult:
     """The worst flight of the campaign's box by CMA-ES on nonlinear flights (module
     docstring); with ``monte_carlo_runs`` the campaign's own random runs (the same box)
     are flown too and what they found is reported beside.
+
+    Where the linear screen carries dispersions of the box
+    (:func:`flexlv.campaigns.screen.linear_surrogate`), it is the search's cheap
+    surrogate twice: (1) a CMA-ES search of ``linear_budget`` evaluations maximises the
+    surrogate's largest oscillatory growth rate over those factors (the others at
+    nominal), and its worst point is flown first, the nonlinear search starting there;
+    (2) every flown point's badness carries the surrogate's rate (:func:`badness`).
 
     Parameters
     ----------
@@ -375,6 +432,8 @@ def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
         Dask scheduler, as for a campaign.
     monte_carlo_runs : int, optional
         Random runs of the same campaign flown for comparison (0: none).
+    linear_budget : int, optional
+        Surrogate evaluations of the linear stage (default 600; 0: no surrogate at all).
     on_generation : callable, optional
         Called with (evaluations so far, best badness so far) after each generation.
     """
@@ -383,42 +442,70 @@ def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
         register_vehicle(spec.vehicle)
     setup = campaign_setup_of(spec)
     box = box_factors(setup.spec, setup.n_modes_per_plane, setup.n_engines)
+    columns = [f.column for f, _ in box]
     half = np.array([h for _, h in box])
     base = spec.to_dict()
+    limits = badness_limits(setup)
+    surrogate = linear_surrogate(spec) if linear_budget else None
+    carried = ([j for j, c in enumerate(columns) if c in surrogate.columns]
+               if surrogate is not None else [])
     records: list[dict] = []
     stack = contextlib.ExitStack()
     pool = stack.enter_context(campaign_pool(spec, workers, scheduler))
 
     def evaluate(points: np.ndarray) -> np.ndarray:
         recs = fly_points(base, points, workers=workers, scheduler=scheduler, pool=pool)
+        values = score_with_surrogate(recs, points, columns, surrogate if carried else None,
+                                      limits)
         for r in recs:
             r["evaluation"] = len(records)
             records.append(r)
-        values = np.array([r.get("badness", 2.0) if r.get("status") != "error" else 0.0
-                           for r in recs])
         if on_generation is not None:
             on_generation(len(records), float(max(r.get("badness", 0.0) for r in records)))
         return values
 
+    linear = None
     with stack:
-        trace = cma_search(evaluate, -half, half, budget, seed)
+        first = None
+        if carried:
+            sub = [columns[j] for j in carried]
+            lt = cma_search(lambda x: surrogate.growth_rates(sub, x), -half[carried],
+                            half[carried], int(linear_budget), seed)
+            k = int(np.argmax(lt.values))
+            first = np.zeros(len(columns))
+            first[carried] = lt.points[k]
+            value = evaluate(first[None])
+            linear = {"evaluations": int(lt.values.size), "columns": sub,
+                      "nominal_growth_per_s": surrogate.nominal_rate_per_s,
+                      "worst_growth_per_s": float(lt.values[k]),
+                      "worst_point": {c: float(x) for c, x in zip(sub, lt.points[k],
+                                                                  strict=True)},
+                      "flight_status": records[0]["status"],
+                      "flight_badness": float(value[0])}
+        trace = cma_search(evaluate, -half, half, budget - (first is not None), seed,
+                           start=first)
+    if first is not None:
+        trace = SearchTrace(np.vstack([first[None], trace.points]),
+                            np.r_[records[0]["badness"], trace.values],
+                            np.r_[-1, trace.generation])
     worst = max(records, key=lambda r: (r.get("badness", 0.0), -r["evaluation"]))
     mc = None
     if monte_carlo_runs:
         mc_spec = dataclasses.replace(spec, runs=int(monte_carlo_runs))
         res = run_campaign(mc_spec, workers=workers, scheduler=scheduler, check_step=False)
         bad = [r for r in res.records if r["status"] != "ok"]
-        limits = badness_limits(setup)
+        # scored as the search's flights are (the surrogate's rate included)
+        recs = [{**r, "badness": badness(r, limits)} for r in res.records]
+        pts = np.array([[float(r.get(c, 0.0)) for c in columns] for r in recs])
+        scores = score_with_surrogate(recs, pts, columns, surrogate if carried else None,
+                                      limits)
         mc = {"runs": len(res.records), "not_ok": len(bad),
               "first_not_ok_index": bad[0]["index"] if bad else None,
-              "worst_badness": max(badness(r, limits) for r in res.records)}
-    return WorstCaseResult(columns=tuple(f.column for f, _ in box),
-                           half_widths=tuple(float(h) for h in half),
-                           worst=dict(worst), trace=trace,
-                           monte_carlo=mc, budget=int(budget), seed=int(seed),
-                           wall_time_s=time.perf_counter() - start)
-
-
+              "worst_badness": float(scores.max())}
+    return WorstCaseResult(columns=tuple(columns), half_widths=tuple(float(h) for h in half),
+                           worst=dict(worst), trace=trace, monte_carlo=mc,
+                           budget=int(budget), seed=int(seed),
+                           wall_time_s=time.perf_counter() - start, linear=linear)
 
 
 def worst_case_history(spec: CampaignSpec, worst: dict) -> tuple[np.ndarray, np.ndarray]:

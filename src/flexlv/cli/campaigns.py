@@ -14,11 +14,13 @@ from flexlv.cli.common import (
     JsonOpt,
     OutOpt,
     OverwriteOpt,
+    SchedulerOpt,
     StrictOpt,
     TlsCaOpt,
     TlsCertOpt,
     TlsKeyOpt,
     VehicleOpt,
+    WorkersOpt,
     alert_console,
     campaign_spec_from_options,
     cluster_client,
@@ -51,13 +53,8 @@ def montecarlo(
         "box first.")] = None,
     seed: Annotated[int, typer.Option("--seed", min=0, help="Campaign seed (>= 0); run i "
                                       "uses the stream (seed, i).")] = 0,
-    workers: Annotated[int | None, typer.Option(
-        "--workers", min=1, help="Local worker processes (default: all cores).")] = None,
-    scheduler: Annotated[str | None, typer.Option(
-        "--scheduler", metavar="ADDRESS",
-        help="Dask scheduler address: run on that cluster (tls://HOST:PORT "
-        "with --tls-ca/--tls-cert/--tls-key; tcp:// is clear text: loopback or a network "
-        "you trust, docs/campaigns.md Security).")] = None,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
     tls_ca: TlsCaOpt = None,
     tls_cert: TlsCertOpt = None,
     tls_key: TlsKeyOpt = None,
@@ -118,7 +115,9 @@ def montecarlo(
         if resume:
             fail("--method subset: a subset simulation is not stored run by run; --resume "
                  "applies to plain campaigns")
-        _subset_campaign(spec, out, overwrite, workers, confidence, as_json, strict)
+        with cluster_client(scheduler, tls_ca, tls_cert, tls_key) as cluster:
+            _subset_campaign(spec, out, overwrite, workers if scheduler is None else 1,
+                             cluster, confidence, as_json, strict)
         return
     store = out / "campaign.sqlite"
     if resume and overwrite:
@@ -237,12 +236,8 @@ def robustness(
     tolerance: Annotated[float, typer.Option(
         "--tolerance", min=1e-4, max=0.5, help="Bisection stops at this width (relative).")
     ] = 0.01,
-    workers: Annotated[int | None, typer.Option(
-        "--workers", min=1, help="Local worker processes (default: all cores).")] = None,
-    scheduler: Annotated[str | None, typer.Option(
-        "--scheduler", metavar="ADDRESS",
-        help="Dask scheduler address (tls://HOST:PORT with --tls-ca/"
-        "--tls-cert/--tls-key, or tcp://HOST:PORT on a network you trust).")] = None,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
     tls_ca: TlsCaOpt = None,
     tls_cert: TlsCertOpt = None,
     tls_key: TlsKeyOpt = None,
@@ -315,10 +310,18 @@ def worst_case(
     monte_carlo: Annotated[int | None, typer.Option(
         "--monte-carlo", min=0, help="Random runs of the same box flown beside the search "
         "(default: as many as the budget; 0: none).")] = None,
+    linear_budget: Annotated[int, typer.Option(
+        "--linear-budget", min=0, max=1_000_000, help="Evaluations of the linear surrogate "
+        "searched first where the screen carries the box's dispersions (its worst point is "
+        "flown first and the nonlinear search starts there; its growth rate also orders "
+        "the ok flights); 0: nonlinear flights only.")] = 600,
     seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the search and of the "
                                       "Monte Carlo.")] = 0,
-    workers: Annotated[int | None, typer.Option(
-        "--workers", min=1, help="Local worker processes (default: all cores).")] = None,
+    workers: WorkersOpt = None,
+    scheduler: SchedulerOpt = None,
+    tls_ca: TlsCaOpt = None,
+    tls_cert: TlsCertOpt = None,
+    tls_key: TlsKeyOpt = None,
     as_json: JsonOpt = False,
     strict: StrictOpt = False,
 ) -> None:
@@ -344,13 +347,15 @@ def worst_case(
     except ValueError as exc:
         fail(f"{campaign or '--spread'}: {exc}")
     out = out_dir(out, "worst-case", overwrite)
-    n_workers = worker_count(workers, budget)
+    n_workers = worker_count(workers, budget) if scheduler is None else 1
 
     def show(n: int, best: float) -> None:
         err_console.print(f"  {n} flights: worst badness {best:.3f}", highlight=False)
 
-    res = worst_case_search(spec, budget=budget, seed=seed, workers=n_workers,
-                            monte_carlo_runs=n_mc, on_generation=show)
+    with cluster_client(scheduler, tls_ca, tls_cert, tls_key) as cluster:
+        res = worst_case_search(spec, budget=budget, seed=seed, workers=n_workers,
+                                scheduler=cluster, monte_carlo_runs=n_mc,
+                                linear_budget=linear_budget, on_generation=show)
     rec = res.to_dict()
     with writing(out):
         (out / "worst_case.json").write_text(json_text(rec))
@@ -377,7 +382,7 @@ def worst_case(
 
 
 def _subset_campaign(spec, out: Path, overwrite: bool, workers: int | None,  # noqa: ANN001
-                     confidence: float, as_json: bool, strict: bool) -> None:
+                     scheduler, confidence: float, as_json: bool, strict: bool) -> None:  # noqa: ANN001
     """``montecarlo --method subset``: the failure probability of the campaign's
     dispersions by subset simulation (``spec.runs`` samples per level)."""
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
@@ -392,7 +397,7 @@ def _subset_campaign(spec, out: Path, overwrite: bool, workers: int | None,  # n
         fail(str(exc))
     out = out_dir(out, "montecarlo", overwrite)
     res = failure_probability(spec, samples_per_level=spec.runs, seed=spec.seed,
-                              workers=worker_count(workers, spec.runs),
+                              workers=worker_count(workers, spec.runs), scheduler=scheduler,
                               confidence=confidence)
     rec = res.to_dict()
     with writing(out):

@@ -43,6 +43,13 @@ TlsCertOpt = Annotated[Path | None, typer.Option(
     "--tls-cert", help="This client's certificate (PEM) for a TLS cluster.")]
 TlsKeyOpt = Annotated[Path | None, typer.Option(
     "--tls-key", help="This client's private key (PEM) for a TLS cluster.")]
+SchedulerOpt = Annotated[str | None, typer.Option(
+    "--scheduler", metavar="ADDRESS",
+    help="Dask scheduler address: run on that cluster (tls://HOST:PORT with --tls-ca/"
+    "--tls-cert/--tls-key; tcp:// is clear text: loopback or a network you trust, "
+    "docs/campaigns.md Security).")]
+WorkersOpt = Annotated[int | None, typer.Option(
+    "--workers", min=1, help="Local worker processes (default: all cores).")]
 
 
 def fail(message: str) -> None:
