@@ -72,6 +72,15 @@ def test_quick_falcon9_study_report(tmp_path: Path) -> None:
     assert res.flights["none"].status != "ok"
     assert (res.robustness["elliptic"].threshold_fraction
             > 5 * res.robustness["notch"].threshold_fraction)
+    # issue 31: the time-domain margins of the campaign's filter (elliptic) in pitch, beside
+    # the flight loop's frequency-domain margins, bracketed to the quick study's 0.5 dB
+    tdm = json.loads((tmp_path / "time_domain_margins.json").read_text())["elliptic"]
+    (pitch,) = tdm["axes"]
+    for key, width in (("gain_increase_db", 0.5), ("gain_reduction_db", 0.5),
+                       ("delay_s", 0.01)):
+        b = pitch["time_domain"][key]
+        assert 0.0 < b["ok"] < b["not_ok"] <= b["ok"] + width + 1e-9, key
+    assert "<h2>Time-domain margins</h2>" in text and "gain increase [dB]" in text
     # issue 17: the loop broken at each of the nine engines' 18 gimbal commands
     assert "The loop broken at each engine's actuator" in text
     for k in range(9):

@@ -348,6 +348,9 @@ def write_study(res: StudyResult, out: Path) -> Path:
     fig("mc", "robustness_levels.png", plot_robustness_levels(
         {n: list(r.levels) for n, r in res.robustness.items()}),
         "Robustness to modal uncertainty: stable fraction of each level")
+    if res.time_margins:
+        (out / "time_domain_margins.json").write_text(json_text(
+            {name: m.to_dict() for name, m in res.time_margins.items()}))
     if res.couplings is not None:
         (out / "couplings.json").write_text(json_text(res.couplings.to_dict()))
         for name, figure, caption in write_coupling_figures(res.couplings):
@@ -593,8 +596,33 @@ def report_context(res: StudyResult, out: Path, inertial: pd.DataFrame, summarie
                          _driver_text(r.sensitivity), len(r.levels), r.wall_time_s]
                         for n, r in res.robustness.items()]},
         "couplings": couplings,
+        "time_margins": _time_margin_rows(res),
         "glossary": [(k.replace("_", " "), v) for k, v in MARGIN_CONVENTIONS.items()],
     }
+
+
+def _time_margin_rows(res: StudyResult) -> dict | None:
+    """The time-domain margins beside the frequency-domain ones of the same flight loop:
+    one row per filter, axis and margin (None when the study measured none)."""
+    if not res.time_margins:
+        return None
+    rows = []
+    for name, m in res.time_margins.items():
+        df = m.to_pandas()
+        for r in df.itertuples():
+            scale, unit = (1000.0, "ms") if r.unit == "s" else (1.0, "dB")
+            fd = None if r.frequency_domain is None else scale * r.frequency_domain
+            rows.append([name, r.axis, f"{r.margin.replace('_', ' ')} [{unit}]",
+                         scale * r.time_domain_ok, scale * r.time_domain_not_ok, fd,
+                         r.frequency_domain_t_s])
+    first = next(iter(res.time_margins.values()))
+    return {"header": ["filter", "axis", "margin", "nonlinear flight: ok up to",
+                       "nonlinear flight: not ok at", "flight loop, frequency domain",
+                       "set at [s]"], "rows": rows,
+            "flights": sum(m.flights for m in res.time_margins.values()),
+            "wall_s": sum(m.wall_time_s for m in res.time_margins.values()),
+            "window": "the whole flight" if first.window_s is None else
+            f"{first.window_s[0]:g}-{first.window_s[1]:g} s"}
 
 
 def _html(res: StudyResult, out: Path, inertial: pd.DataFrame, summaries: dict,

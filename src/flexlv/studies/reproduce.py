@@ -22,11 +22,13 @@ from flexlv.linear.linearize import TrajectoryLinearization, linearize_trajector
 from flexlv.model.modal import ModalAnalysisResult, modal_analysis
 from flexlv.model.prepared import Vehicle, as_vehicle
 from flexlv.studies.couplings import coupling_study
+from flexlv.studies.time_margins import TimeDomainMargins, time_domain_margins
 from flexlv.validation import checked_arguments
 
 #: The study's steps, in order (progress display).
 STEPS = ("vehicle data", "modal analysis", "nominal flights", "linear models",
-         "loop analysis", "Monte-Carlo campaign", "robustness: elliptic", "robustness: notch")
+         "loop analysis", "Monte-Carlo campaign", "robustness: elliptic", "robustness: notch",
+         "time-domain margins")
 
 
 @dataclass(frozen=True)
@@ -65,11 +67,19 @@ class StudySettings:
     #: Spacing of the loop analysis's times [s] (the models are made every second; the
     #: design point and burnout are always analysed; the robustness uses every model).
     loop_every_s: float = 1.0
+    #: Axes whose time-domain margins (:func:`time_domain_margins`: loop gain up and down
+    #: and an added delay, bisected on nonlinear flights) are measured; () for none.
+    time_margin_axes: tuple[str, ...] = ("pitch", "yaw")
+    #: Measure them for the campaign's filter only (else for every filter compared).
+    time_margins_campaign_filter_only: bool = False
+    #: Final bracket widths of those bisections: gain [dB] and delay [s].
+    time_margin_tolerances: tuple[float, float] = (0.05, 0.002)
 
     @classmethod
     def quick(cls, workers: int = 1) -> StudySettings:
         """A study in under a minute: corners only, 4 % bisection width, 32 runs, no
-        coupling study, the loops analysed every 5 s.
+        coupling study, the loops analysed every 5 s, the time-domain margins of the
+        campaign's filter in pitch to 0.5 dB and 10 ms.
 
         Parameters
         ----------
@@ -77,7 +87,9 @@ class StudySettings:
             Number of local worker processes (default 1).
         """
         return cls(runs_per_level=0, tolerance=0.04, campaign_runs=32, envelope_runs=8,
-                   workers=workers, couplings=False, loop_every_s=5.0)
+                   workers=workers, couplings=False, loop_every_s=5.0,
+                   time_margin_axes=("pitch",), time_margins_campaign_filter_only=True,
+                   time_margin_tolerances=(0.5, 0.01))
 
 
 @dataclass(frozen=True)
@@ -126,6 +138,9 @@ class StudyResult:
     step_times_s: dict[str, float] = field(default_factory=dict)
     #: Slosh / tail-wags-dog / jet-damping study (:class:`CouplingStudy`), or None.
     couplings: object | None = field(default=None, repr=False)
+    #: Time-domain margins by filter (:class:`TimeDomainMargins`), with the flight loop's
+    #: frequency-domain margins beside them.
+    time_margins: dict[str, TimeDomainMargins] = field(default_factory=dict, repr=False)
 
     @property
     def is_paper_vehicle(self) -> bool:
@@ -239,6 +254,14 @@ def reproduce_study(vehicle: Vehicle | str = "falcon9", settings: StudySettings 
         rob[name] = robustness_threshold(v, name, runs_per_level=st.runs_per_level,
                                          tolerance=st.tolerance, workers=st.workers,
                                          linearization=lin)
+    margins = {}
+    if st.time_margin_axes:
+        step("time-domain margins")
+        gain_tol, delay_tol = st.time_margin_tolerances
+        for name in ((campaign_filter,) if st.time_margins_campaign_filter_only else names):
+            margins[name] = time_domain_margins(
+                v, name, axes=tuple(st.time_margin_axes), gain_tolerance_db=gain_tol,
+                delay_tolerance_s=delay_tol, linearization=lin)
     couplings = None
     vf = v.file
     if st.couplings and ((vf.slosh is not None and vf.slosh.tanks)
@@ -253,4 +276,4 @@ def reproduce_study(vehicle: Vehicle | str = "falcon9", settings: StudySettings 
                        or v.name, vehicle_file=v.file, prepared=v, settings=st, modes=modes,
                        flights=flights, linearization=lin, loops=loops, campaign=campaign,
                        robustness=rob, filters=names, step_times_s=times,
-                       couplings=couplings)
+                       couplings=couplings, time_margins=margins)
