@@ -35,8 +35,8 @@ import pytest
 from flexlv.campaigns.campaign import run_campaign
 from flexlv.campaigns.linear_robustness import linear_robustness_threshold
 from flexlv.campaigns.runs import error_history
-from flexlv.campaigns.screen import linear_surrogate
 from flexlv.campaigns.spec import CampaignSpec, paper_dispersions
+from flexlv.campaigns.surrogate import linear_surrogate
 from flexlv.flight.simulate import SimulationOptions, simulate
 from flexlv.linear.linearize import (
     linearize_point,

@@ -44,8 +44,8 @@ from scipy import stats
 
 from flexlv.campaigns.factors import dispersion_factors
 from flexlv.campaigns.runs import campaign_setup_of
-from flexlv.campaigns.screen import linear_surrogate
 from flexlv.campaigns.spec import CampaignSpec
+from flexlv.campaigns.surrogate import linear_surrogate
 from flexlv.campaigns.worst_case import (
     badness_limits,
     campaign_pool,

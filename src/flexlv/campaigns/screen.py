@@ -33,16 +33,22 @@ verdict and growth are those of the full grid.
 from __future__ import annotations
 
 import concurrent.futures
-import dataclasses
 import math
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from flexlv.campaigns.dispersed_loops import (
+    CARRIED,
+    ScreenInputError,
+    case_scales,
+    closed_loop_cases,
+    sub_stack,
+)
 from flexlv.campaigns.execution import execute
 from flexlv.campaigns.factors import corner_factors, dispersion_factors
 from flexlv.campaigns.runs import (
@@ -55,8 +61,6 @@ from flexlv.campaigns.runs import (
 from flexlv.campaigns.spec import CampaignSpec, paper_dispersions
 from flexlv.control.batched_loops import (
     closed_loop_eigenvalues,
-    closed_loop_matrices,
-    disperse_matrices,
     mode_numbers_from_planes,
     stack_loops,
 )
@@ -82,16 +86,17 @@ if TYPE_CHECKING:
 __all__ = [
     "CARRIED",
     "SEED_LEVEL",
-    "LinearSurrogate",
+    "ScreenInputError",
     "ScreenResult",
     "confirm",
     "corner_count",
     "draw_cases",
     "fly_case",
     "growth_exponent",
-    "linear_surrogate",
     "run_screen",
+    "screen_setup",
     "screen_threshold",
+    "usable_cores",
 ]
 
 #: Second word of the seed sequence of a screen's random stream ("screen" in ASCII).
@@ -104,16 +109,7 @@ SCREEN_STREAM = 0x73637265
 #: Falcon 9's nonlinear thresholds allow (decision "The linear screen").
 SEED_LEVEL = 0.1
 
-#: Dispersions a screen carries exactly.
-CARRIED = ("mode_frequencies", "mode_shapes", "mode_damping", "actuator_frequency",
-           "actuator_damping")
-
-
-class ScreenInputError(ValueError):
-    """A campaign a screen cannot carry (the message names the dispersion)."""
-
-
-def _usable_cores() -> int:
+def usable_cores() -> int:
     """The cores this process may use."""
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
                else (os.cpu_count() or 1))
@@ -250,76 +246,15 @@ def corner_count(spec, n_modes_per_plane: int, n_engines: int) -> int:
     return min(int(spec.runs), 2 ** m) if m else 0
 
 
-def _scales(spec, columns: list[str], values: np.ndarray, numbers: Sequence[int],
-            n_modes_per_plane: int, n_engines: int) -> dict[str, np.ndarray]:
-    """Per-case scale factors on the model entries: frequency, shape (per mode index),
-    damping, servo frequency and damping."""
-    n = values.shape[0]
-    nums = np.asarray(numbers, int)
-    f = np.ones((n, nums.size))
-    s = np.ones((n, nums.size))
-    zeta = np.ones(n)
-    act_w = np.ones(n)
-    act_z = np.ones(n)
-    for d in spec.dispersions:
-        if d.name not in CARRIED:
-            raise ScreenInputError(
-                f"dispersion {d.name!r}: the linear screen carries only "
-                f"{', '.join(CARRIED)} (it changes the trajectory or the aerodynamic "
-                "derivatives: fly it with flexlv montecarlo)")
-        for fac in dispersion_factors(d, n_modes_per_plane, n_engines):
-            v = values[:, columns.index(fac.column)]
-            if d.name == "mode_frequencies":
-                f[:, nums == fac.component] += v[:, None]
-            elif d.name == "mode_shapes":
-                s[:, nums == fac.component] += v[:, None]
-            elif d.name == "mode_damping":
-                zeta += v
-            elif d.name == "actuator_frequency":
-                act_w += v
-            else:
-                act_z += v
-    return {"f": f, "s": s, "zeta": zeta, "act_w": act_w, "act_z": act_z}
-
-
 # ------------------------------------------------------------------------------------------
 # Batched spectral radius
 # ------------------------------------------------------------------------------------------
 
 
-def _sub(st, idx: np.ndarray):
-    return dataclasses.replace(st, A=st.A[idx], B=st.B[idx], C=st.C[idx], k_att=st.k_att[idx],
-                               k_int=st.k_int[idx], k_rate=st.k_rate[idx])
-
-
-def _closed_loops(st, sc: dict, rows: np.ndarray, wn: float, zeta_a: float, servo: bool
-                  ) -> np.ndarray:
-    """Discrete closed-loop matrices (rows, T, N, N) of the cases ``rows``."""
-    f = sc["f"][rows][:, None, :]
-    s = sc["s"][rows][:, None, :]
-    m = rows.size
-    A, B, C = disperse_matrices(np.broadcast_to(st.A, (m, *st.A.shape)),
-                        np.broadcast_to(st.B, (m, *st.B.shape)),
-                        np.broadcast_to(st.C, (m, *st.C.shape)), st.positions, f, s)
-    z = sc["zeta"][rows]
-    if np.any(z != 1.0):
-        r = st.positions[2]
-        A[..., r, r] *= z[:, None, None]
-    if servo:
-        a, b = sc["act_w"][rows], sc["act_z"][rows]
-        if np.any(a != 1.0) or np.any(b != 1.0):
-            n = A.shape[-1] - 2
-            w = (wn * a)[:, None]
-            A[..., n + 1, n] = -w**2
-            A[..., n + 1, n + 1] = -2.0 * (zeta_a * b)[:, None] * w
-            B[..., n + 1, 0] = w**2
-    return closed_loop_matrices(st, A, B, C)
-
-
 def _rho(st, sc: dict, rows: np.ndarray, wn: float, zeta_a: float, servo: bool
          ) -> np.ndarray:
     """Spectral radius (rows, T) of the closed loop of the cases ``rows``."""
-    return np.abs(np.linalg.eigvals(_closed_loops(st, sc, rows, wn, zeta_a, servo))
+    return np.abs(np.linalg.eigvals(closed_loop_cases(st, sc, rows, wn, zeta_a, servo))
                   ).max(axis=-1)
 
 
@@ -464,7 +399,19 @@ class ScreenResult:
 # ------------------------------------------------------------------------------------------
 
 
-def _setup(vehicle, bending_filter, linearization):
+def screen_setup(vehicle, bending_filter, linearization):  # noqa: ANN001, ANN201
+    """The prepared vehicle, its filter, the linear models, the loop's elements, the
+    linearisation times [s] and the gains at each (what a screen judges on).
+
+    Parameters
+    ----------
+    vehicle : Vehicle, VehicleFile, str or Path
+        The vehicle (with bending modes).
+    bending_filter : BendingFilter or str
+        The filter.
+    linearization : TrajectoryLinearization or None
+        Models along the nominal trajectory (None: linearised here, every second).
+    """
     v = as_vehicle(vehicle)
     if v.modes is None:
         raise ScreenInputError(f"{v.name}: the linear screen needs bending modes")
@@ -534,7 +481,7 @@ def run_screen(spec: CampaignSpec, *, linearization: TrajectoryLinearization | N
 
     stage("linearize")
     v = campaign_vehicle(spec)
-    v, bf, lin, el, times, gains = _setup(v, spec.bending_filter, linearization)
+    v, bf, lin, el, times, gains = screen_setup(v, spec.bending_filter, linearization)
     if not el.discrete:
         raise ScreenInputError("the linear screen closes the discrete flight loop")
     if channel not in ("pitch", "yaw"):
@@ -542,13 +489,13 @@ def run_screen(spec: CampaignSpec, *, linearization: TrajectoryLinearization | N
     ratio = (OutcomeCriteria().amplitude_ratio / SEED_LEVEL if amplitude_ratio is None
              else float(amplitude_ratio))
     limit = math.log(ratio)
-    threads = threads or _usable_cores()
+    threads = threads or usable_cores()
     numbers = mode_numbers_from_planes(lin.planes)
     n_pp = max(numbers, default=0)
     n_eng = int(v.params.engine_lambda.shape[0])
     stage("draw")
     columns, values = draw_cases(spec, n_pp, n_eng)
-    sc = _scales(spec, columns, values, numbers, n_pp, n_eng)
+    sc = case_scales(spec, columns, values, numbers, n_pp, n_eng)
     st = stack_loops(getattr(lin, channel), el, gains, bf)
     servo = bool(el.actuator_wn_rad_s)
     if servo and getattr(lin.pitch[0], "E", None) is not None and (
@@ -608,7 +555,7 @@ def run_screen(spec: CampaignSpec, *, linearization: TrajectoryLinearization | N
                       "refined": int(flagged.sum())}
         stage("coarse")
         others = np.setdiff1d(np.arange(n), pilot)
-        rho_c = _rho_cases(_sub(st, ci), sc, others, wn, za, servo, threads)
+        rho_c = _rho_cases(sub_stack(st, ci), sc, others, wn, za, servo, threads)
         gc, a, b = growth_exponent(times[ci], rho_c, dt, level[ci])
         k = np.argmax(rho_c, axis=1)
         g[others], t0[others], t1[others] = gc, a, b
@@ -650,161 +597,6 @@ def run_screen(spec: CampaignSpec, *, linearization: TrajectoryLinearization | N
         coarse_times_s=times[ci], wall_time_s=time.perf_counter() - start, timings=tim,
         channel_check=check, grid_check=grid_check, bending_filter=bf.name,
         nominal_stability=nominal)
-
-
-# ------------------------------------------------------------------------------------------
-# Linear surrogate of a nonlinear search
-# ------------------------------------------------------------------------------------------
-
-#: Fraction of the lowest nominal bending frequency above which a closed-loop root counts
-#: as oscillatory for the surrogate (0.5: a mode dispersed down by half is still counted;
-#: the rigid-body, integrator and drift roots sit well below, and a neutral one would
-#: otherwise hold the largest growth rate flat at zero whatever the dispersion).
-OSCILLATORY_FRACTION = 0.5
-
-
-@dataclass(frozen=True)
-class LinearSurrogate:
-    """The frozen-time flight loops of a campaign's nominal trajectory, both lateral
-    channels, ready to judge points of its dispersion box by their largest oscillatory
-    growth rate (:meth:`growth_rates`), in the process that searches (immutable; made by
-    :func:`linear_surrogate`).
-
-    Attributes
-    ----------
-    spec : CampaignSpec
-        The campaign restricted to the :data:`CARRIED` dispersions.
-    columns : tuple of str
-        The factor columns the surrogate carries (the others are held at nominal).
-    stacks : tuple of LoopStack
-        Pitch and yaw loops along the trajectory.
-    mode_numbers : tuple of int
-        Mode numbers of the channels' modes.
-    n_modes_per_plane, n_engines : int
-        The vehicle's bending modes per plane and gimballed engines.
-    actuator_wn_rad_s, actuator_zeta : float
-        The servo's natural frequency [rad/s] and damping [-] (0: no servo).
-    cutoff_rad_s : float
-        Roots below this damped frequency [rad/s] are not counted
-        (:data:`OSCILLATORY_FRACTION` of the lowest nominal bending frequency).
-    nominal_rate_per_s : float
-        The nominal loops' largest oscillatory growth rate [1/s].
-    """
-
-    spec: object = field(repr=False)
-    columns: tuple
-    stacks: tuple = field(repr=False)
-    mode_numbers: tuple
-    n_modes_per_plane: int
-    n_engines: int
-    actuator_wn_rad_s: float
-    actuator_zeta: float
-    cutoff_rad_s: float
-    nominal_rate_per_s: float = math.nan
-
-    def growth_rates(self, columns: Sequence[str], values: np.ndarray) -> np.ndarray:
-        """Largest growth rate ``max Re(ln z) / T_s`` [1/s] of the oscillatory closed-loop
-        roots of each point, over both channels and every linearisation time (< 0: every
-        bending loop damped at every frozen time; it rises continuously towards 0 as a
-        dispersion nears the frozen-time stability boundary, where the nonlinear flight's
-        measures are still the nominal's).
-
-        Parameters
-        ----------
-        columns : sequence of str
-            Factor column of each coordinate of ``values`` (columns the surrogate does not
-            carry are ignored: held at nominal).
-        values : ndarray (k, len(columns))
-            Factor values of the points (relative, as a campaign's).
-        """
-        return self.growth_rate_history(columns, values).max(axis=(-1, -2))
-
-    def growth_rate_history(self, columns: Sequence[str], values: np.ndarray
-                            ) -> np.ndarray:
-        """:meth:`growth_rates` before the maximum: (points, channel (pitch, yaw), time)
-        [1/s].
-
-        Parameters
-        ----------
-        columns : sequence of str
-            Factor column of each coordinate of ``values``.
-        values : ndarray (k, len(columns))
-            Factor values of the points.
-        """
-        values = np.atleast_2d(np.asarray(values, float))
-        mine = np.zeros((values.shape[0], len(self.columns)))
-        for j, c in enumerate(self.columns):
-            if c in columns:
-                mine[:, j] = values[:, list(columns).index(c)]
-        sc = _scales(self.spec, list(self.columns), mine, self.mode_numbers,
-                     self.n_modes_per_plane, self.n_engines)
-        rows = np.arange(values.shape[0])
-        servo = bool(self.actuator_wn_rad_s)
-        out = np.empty((rows.size, len(self.stacks), self.stacks[0].A.shape[0]))
-
-        def part_rates(st, part: np.ndarray) -> np.ndarray:
-            z = _eigenvalues(st, sc, part, self.actuator_wn_rad_s, self.actuator_zeta, servo)
-            lam = np.log(z) / st.dt
-            return np.where(np.abs(lam.imag) >= self.cutoff_rad_s, lam.real, -np.inf
-                            ).max(axis=-1)
-
-        n_parts = max(2, rows.size * self.stacks[0].A.shape[0] // 12_000)
-        parts = [p for p in np.array_split(rows, n_parts) if p.size]
-        # the batched LAPACK calls release the interpreter lock: a thread per core
-        with concurrent.futures.ThreadPoolExecutor(_usable_cores()) as ex:
-            for c, st in enumerate(self.stacks):
-                for part, r in zip(parts, ex.map(lambda q, st=st: part_rates(st, q), parts),
-                                   strict=True):
-                    out[part, c] = r
-        return out
-
-
-def _eigenvalues(st, sc: dict, rows: np.ndarray, wn: float, zeta_a: float, servo: bool
-                 ) -> np.ndarray:
-    """Closed-loop eigenvalues (rows, T, N) of the cases ``rows`` (as :func:`_rho`)."""
-    return np.linalg.eigvals(_closed_loops(st, sc, rows, wn, zeta_a, servo))
-
-
-def linear_surrogate(spec: CampaignSpec, *,
-                     linearization: TrajectoryLinearization | None = None
-                     ) -> LinearSurrogate | None:
-    """The linear surrogate of a campaign's box (:class:`LinearSurrogate`), or None where
-    it carries none of the campaign's dispersions (no bending modes, a continuous loop,
-    or only dispersions that move the trajectory or the aerodynamics).
-
-    Parameters
-    ----------
-    spec : CampaignSpec
-        The campaign.
-    linearization : TrajectoryLinearization, optional
-        Models along the nominal trajectory (default: linearised here, every second).
-    """
-    v = campaign_vehicle(spec)
-    if v.modes is None:
-        return None
-    v, bf, lin, el, times, gains = _setup(v, spec.bending_filter, linearization)
-    stacks = tuple(stack_loops(getattr(lin, c), el, gains, bf) for c in ("pitch", "yaw"))
-    if spec.t_final_s is not None:  # the campaign's flights end there
-        flown = np.flatnonzero(times <= float(spec.t_final_s) + 1e-9)
-        stacks = tuple(_sub(st, flown if flown.size else np.array([0])) for st in stacks)
-    twd = getattr(lin.pitch[0], "E", None) is not None
-    kept = tuple(d for d in spec.dispersions if d.name in CARRIED and not (
-        twd and d.name.startswith("actuator_")))
-    if not el.discrete or not kept:
-        return None
-    numbers = mode_numbers_from_planes(lin.planes)
-    n_pp = max(numbers, default=0)
-    n_eng = int(v.params.engine_lambda.shape[0])
-    columns = tuple(f.column for d in kept for f in dispersion_factors(d, n_pp, n_eng))
-    ks, ix, ir = stacks[0].positions
-    omega = np.sqrt(np.maximum(-stacks[0].A[:, ir, ix], 0.0))
-    cutoff = OSCILLATORY_FRACTION * float(omega.min()) if omega.size else 0.0
-    sur = LinearSurrogate(spec=dataclasses.replace(spec, dispersions=kept), columns=columns,
-                          stacks=stacks, mode_numbers=tuple(numbers), n_modes_per_plane=n_pp,
-                          n_engines=n_eng, actuator_wn_rad_s=float(el.actuator_wn_rad_s or 0),
-                          actuator_zeta=float(el.actuator_zeta or 0), cutoff_rad_s=cutoff)
-    nominal = float(sur.growth_rates(columns, np.zeros((1, len(columns))))[0])
-    return dataclasses.replace(sur, nominal_rate_per_s=nominal)
 
 
 @checked_arguments(minimum={"random_cases": 0, "threads": 1, "seed": 0})

@@ -48,8 +48,8 @@ from flexlv.campaigns.runs import (
     seed_worker,
     warm_up,
 )
-from flexlv.campaigns.screen import LinearSurrogate, linear_surrogate
 from flexlv.campaigns.spec import CampaignSpec
+from flexlv.campaigns.surrogate import LinearSurrogate, linear_surrogate
 from flexlv.core.outputs import METRIC_NAMES, run_metrics
 from flexlv.flight.outcome import classify_flight
 from flexlv.model.prepared import Vehicle
@@ -130,7 +130,7 @@ def badness(record: dict, limits: dict) -> float:
     rate, rate0 = record.get("growth_rate_per_s", math.nan), limits.get("nominal_growth_per_s")
     if rate0 is not None and math.isfinite(rate) and math.isfinite(rate0):
         parts.append(excess(rate, rate0, limits["growth_limit_per_s"]))
-    # the linear surrogate's largest oscillatory growth rate (screen.LinearSurrogate),
+    # the linear surrogate's largest oscillatory growth rate (surrogate.LinearSurrogate),
     # from the nominal loops' (a decay) to 0, the frozen-time boundary: it orders flights
     # the nonlinear measures cannot tell apart (each is the nominal's until an oscillation
     # grows); beyond the boundary it goes on rising, below 1 while the flight is ok
@@ -300,7 +300,7 @@ def score_with_surrogate(records: list[dict], points: np.ndarray, columns: list[
     columns : list of str
         The factor column of each coordinate.
     surrogate : LinearSurrogate or None
-        The campaign's surrogate (:func:`flexlv.campaigns.screen.linear_surrogate`);
+        The campaign's surrogate (:func:`flexlv.campaigns.surrogate.linear_surrogate`);
         None: the nonlinear measures alone.
     limits : dict
         :func:`badness_limits`.
@@ -412,7 +412,7 @@ def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
     are flown too and what they found is reported beside.
 
     Where the linear screen carries dispersions of the box
-    (:func:`flexlv.campaigns.screen.linear_surrogate`), it is the search's cheap
+    (:func:`flexlv.campaigns.surrogate.linear_surrogate`), it is the search's cheap
     surrogate twice: (1) a CMA-ES search of ``linear_budget`` evaluations maximises the
     surrogate's largest oscillatory growth rate over those factors (the others at
     nominal), and its worst point is flown first, the nonlinear search starting there;
