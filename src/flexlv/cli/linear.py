@@ -129,11 +129,14 @@ def analyze(
     vehicle: VehicleOpt = "falcon9",
     bending_filter: Annotated[str, typer.Option(
         "--filter", metavar="NAME",
-        help=FILTER_HELP + " Its margins go to margins.json; the comparison "
-        "plots show notch and elliptic (and this one).")] = "elliptic",
+        help=FILTER_HELP + " Its margins go to margins.json.")] = "elliptic",
+    compare: Annotated[list[str] | None, typer.Option(
+        "--compare", metavar="NAME", help="Another filter to compare with in the plots and "
+        "the printed lines (pitch loop; repeat the option for more, e.g. --compare notch "
+        "--compare elliptic). Default: the chosen filter only.")] = None,
     flights: Annotated[bool, typer.Option(
         "--flights/--no-flights", help="Also fly the nonlinear flight with wind for each "
-        "compared filter and plot their errors and commands.")] = True,
+        "filter analysed and plot their errors and commands.")] = True,
     requirements: Annotated[Path | None, typer.Option(
         "--requirements", help="Requirements TOML judged on the chosen filter's flight "
         "loop (margins.json requirements; default: 6 dB / 30 deg rigid, 6 dB bending "
@@ -170,8 +173,10 @@ def analyze(
     v = prepare(vehicle)
     chosen_filter = resolve_filter(v, bending_filter)
     out = out_dir(out, "analyze", overwrite)
-    names = list(dict.fromkeys([n for n in ("notch", "elliptic") if n in v.filters]
-                               + [chosen_filter.name]))
+    # the chosen filter first, then the comparisons asked for (each analysis costs
+    # seconds along the trajectory: none is made that was not asked for)
+    names = list(dict.fromkeys([chosen_filter.name]
+                               + [resolve_filter(v, n).name for n in compare or ()]))
     with console.status("linearising along the trajectory"):
         lin = linearize_trajectory(v)
     warn_rigid_loop(v, chosen_filter, lin)
