@@ -14,11 +14,22 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from flexlv.control.batched_loops import closed_loop_eigenvalues
 from flexlv.control.loop_analysis import analyze
-from flexlv.control.loops import closed_loop, flight_loop_elements, vehicle_pitch_controller
-from flexlv.control.stability import classify_roots
+from flexlv.control.loops import (
+    closed_loop,
+    flight_loop_elements,
+    pitch_gain_table,
+    vehicle_pitch_controller,
+)
+from flexlv.control.stability import classify_roots, frozen_time_stability
 from flexlv.flight.simulate import SimulationOptions, simulate
-from flexlv.linear.linearize import linearize_point, pitch_channel, with_modes_at_rest
+from flexlv.linear.linearize import (
+    linearize_point,
+    linearize_trajectory,
+    pitch_channel,
+    with_modes_at_rest,
+)
 from flexlv.linear.slosh import slosh_analysis
 from flexlv.model.prepared import as_vehicle
 from flexlv.validation import checked_arguments
@@ -176,9 +187,22 @@ def coupling_study(vehicle: Vehicle | VehicleFile | str | Path,
     margins, flights = [], []
     for case, switches in CASES.items():
         v = v0.with_couplings(**switches)
+        lin = linearize_trajectory(v)  # one set of models per case, for every filter
+        times = np.asarray(lin.times, float)
+        elements = flight_loop_elements(v.file)
+        # the margins at the design point (the models there and at burnout only: their
+        # margins along the flight are not reported here), the stability at every time
+        # by the batched eigenvalues of the same flight loop and the one stability
+        # decision (analyze's along-trajectory verdicts, at a fraction of the cost)
+        at_design = lin.every(float(times[-1] - times[0]) + 1.0)
         for name in filters:
-            a = analyze(v, name, axes=("pitch",), actuator_loops=False)  # pitch only
+            a = analyze(v, name, axes=("pitch",), actuator_loops=False,  # pitch only
+                        linearization=at_design)
             r = a.margins_record()
+            bf = v.filter(name)
+            roots = closed_loop_eigenvalues(lin.pitch, bf, elements,
+                                            pitch_gain_table(v.file, bf, times))[0]
+            along = frozen_time_stability(times, roots, float(elements.sample_time_s))
             pc = r["paper_convention"]
             margins.append({
                 "case": case, "filter": name, "design_point_t_s": r["design_point_t_s"],
@@ -189,8 +213,7 @@ def coupling_study(vehicle: Vehicle | VehicleFile | str | Path,
                 "paper_stable": pc["flexible_closed_loop_stable"],
                 "paper_upper_gain_margin_db": pc["upper_gain_margin_db"],
                 "paper_phase_margin_deg": pc["phase_margin_deg"],
-                "unstable_times_s": [p.t_s for p in a.along_trajectory
-                                     if not p.closed_loop_stable]})
+                "unstable_times_s": [float(t) for t in along["unstable_times_s"]]})
             f = simulate(v, SimulationOptions(bending_filter=name))
             ns = v.params.n_slosh
             slosh_max = float(np.max(np.abs(f.states[:, -4 * ns:-2 * ns]))) if ns else 0.0
