@@ -107,12 +107,18 @@ def test_falcon9_search_is_the_same_on_one_and_two_workers_and_the_cli(tmp_path)
     through ``flexlv worst-case`` on two (each generation one batch)."""
     spec = CampaignSpec(bending_filter="notch", runs=4, seed=0,
                         dispersions=paper_dispersions(0.06))
-    one = worst_case_search(spec, budget=12, seed=3, workers=1)
+    # a short linear stage (60 surrogate evaluations): the test is the determinism and the
+    # command, not the surrogate's convergence
+    one = worst_case_search(spec, budget=12, seed=3, workers=1, linear_budget=60)
     assert one.worst["status"] != "ok" and one.worst["badness"] > 1.0
     assert one.trace.values.size == 12
+    # the linear stage's worst point is the first flight (generation -1), and fails here
+    assert one.trace.generation[0] == -1 and one.linear["evaluations"] == 60
+    assert one.linear["worst_growth_per_s"] > 0.0 > one.linear["nominal_growth_per_s"]
     out = tmp_path / "wc"
     code, stdout, err = run_in_process("worst-case", "--filter", "notch", "--spread", "0.06",
                                        "--budget", "12", "--seed", "3", "--monte-carlo", "4",
+                                       "--linear-budget", "60",
                                        "--workers", "2", "--json", "--out", str(out))
     assert code == 0, err
     rec = json.loads((out / "worst_case.json").read_text())
