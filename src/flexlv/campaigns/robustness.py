@@ -128,7 +128,8 @@ def robustness_threshold(vehicle: Vehicle | str = "falcon9",
                          upper: float = 0.6, tolerance: float = 0.01, workers: int = 1,
                          scheduler=None, on_level: Callable[[dict], None] | None = None,
                          linear: bool = True, linearization: TrajectoryLinearization | None = None,
-                         on_dashboard: Callable[[str], None] | None = None) -> RobustnessResult:
+                         on_dashboard: Callable[[str], None] | None = None,
+                         check_step: bool = True) -> RobustnessResult:
     """Bisection on the spread X of the paper's campaign (modal frequencies and mode shapes
     uniform in +-X, varied together) for the largest X whose runs are all stable.
 
@@ -172,6 +173,9 @@ def robustness_threshold(vehicle: Vehicle | str = "falcon9",
         Linear models along the trajectory for the linear search; default: linearised here.
     on_dashboard : callable, optional
         Called with the Dask dashboard address; with it the local cluster gets a dashboard.
+    check_step : bool, optional
+        Re-fly the two levels that set the threshold at half the step (default True;
+        ``step_check`` in the result, empty without).
     """
     start = time.perf_counter()
     levels: list[dict] = []
@@ -221,7 +225,7 @@ def robustness_threshold(vehicle: Vehicle | str = "falcon9",
         # the step check: the corners (and a few runs) of the two levels that set the
         # threshold, re-flown at half the step
         checks = {}
-        for x in (res.threshold_fraction, res.first_unstable_fraction):
+        for x in (res.threshold_fraction, res.first_unstable_fraction) if check_step else ():
             if x in flown:
                 spec_x, recs = flown[x]
                 checks[f"{x:g}"] = step_check(spec_x, recs, workers=workers,

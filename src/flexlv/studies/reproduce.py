@@ -74,12 +74,16 @@ class StudySettings:
     time_margins_campaign_filter_only: bool = False
     #: Final bracket widths of those bisections: gain [dB] and delay [s].
     time_margin_tolerances: tuple[float, float] = (0.05, 0.002)
+    #: Re-fly the campaign's sample and the robustness levels that set each threshold at
+    #: half the step (the step check; a quick study leaves it out: it doubles the cost of
+    #: the levels it checks).
+    step_checks: bool = True
 
     @classmethod
     def quick(cls, workers: int = 1) -> StudySettings:
         """A study in under a minute: corners only, 4 % bisection width, 32 runs, no
         coupling study, the loops analysed every 5 s, the time-domain margins of the
-        campaign's filter in pitch to 0.5 dB and 10 ms.
+        campaign's filter in pitch to 0.5 dB and 10 ms, no step check.
 
         Parameters
         ----------
@@ -89,7 +93,7 @@ class StudySettings:
         return cls(runs_per_level=0, tolerance=0.04, campaign_runs=32, envelope_runs=8,
                    workers=workers, couplings=False, loop_every_s=5.0,
                    time_margin_axes=("pitch",), time_margins_campaign_filter_only=True,
-                   time_margin_tolerances=(0.5, 0.01))
+                   time_margin_tolerances=(0.5, 0.01), step_checks=False)
 
 
 @dataclass(frozen=True)
@@ -247,13 +251,13 @@ def reproduce_study(vehicle: Vehicle | str = "falcon9", settings: StudySettings 
     spec = CampaignSpec(vehicle=v, bending_filter=v.filter(campaign_filter),
                         runs=st.campaign_runs, seed=1,
                         dispersions=paper_dispersions(st.campaign_spread))
-    campaign = run_campaign(spec, workers=st.workers)
+    campaign = run_campaign(spec, workers=st.workers, check_step=st.step_checks)
     rob = {}
     for name in _robustness_order(v):
         step(f"robustness: {name}")
         rob[name] = robustness_threshold(v, name, runs_per_level=st.runs_per_level,
                                          tolerance=st.tolerance, workers=st.workers,
-                                         linearization=lin)
+                                         linearization=lin, check_step=st.step_checks)
     margins = {}
     if st.time_margin_axes:
         step("time-domain margins")
