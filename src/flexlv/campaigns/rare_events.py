@@ -299,9 +299,7 @@ def failure_probability(spec: CampaignSpec, *, samples_per_level: int = 500,
     columns = [c for c, _ in factors]
     kinds = [k for _, k in factors]
     base = spec.to_dict()
-    surrogate = linear_surrogate(spec) if linear else None
-    if surrogate is not None and not set(columns) & set(surrogate.columns):
-        surrogate = None
+    surrogate = linear_surrogate(spec, columns=columns) if linear else None
     limits = badness_limits(campaign_setup_of(spec))
     with campaign_pool(spec, workers, scheduler) as pool:
         def evaluate(u: np.ndarray) -> np.ndarray:

@@ -142,11 +142,12 @@ class LinearSurrogate:
 
 
 def linear_surrogate(spec: CampaignSpec, *,
-                     linearization: TrajectoryLinearization | None = None
-                     ) -> LinearSurrogate | None:
+                     linearization: TrajectoryLinearization | None = None,
+                     columns: Sequence[str] | None = None) -> LinearSurrogate | None:
     """The linear surrogate of a campaign's box (:class:`LinearSurrogate`), or None where
     it carries none of the campaign's dispersions (no bending modes, a continuous loop,
-    or only dispersions that move the trajectory or the aerodynamics).
+    or only dispersions that move the trajectory or the aerodynamics), or none of
+    ``columns``.
 
     Parameters
     ----------
@@ -154,7 +155,11 @@ def linear_surrogate(spec: CampaignSpec, *,
         The campaign.
     linearization : TrajectoryLinearization, optional
         Models along the nominal trajectory (default: linearised here, every second).
+    columns : sequence of str, optional
+        The factor columns a search varies (default: every factor of the campaign).
     """
+    if not any(d.name in CARRIED for d in spec.dispersions):
+        return None  # decided before the linearisation it would otherwise pay for
     v = campaign_vehicle(spec)
     if v.modes is None:
         return None
@@ -171,13 +176,15 @@ def linear_surrogate(spec: CampaignSpec, *,
     numbers = mode_numbers_from_planes(lin.planes)
     n_pp = max(numbers, default=0)
     n_eng = int(v.params.engine_lambda.shape[0])
-    columns = tuple(f.column for d in kept for f in dispersion_factors(d, n_pp, n_eng))
+    carried = tuple(f.column for d in kept for f in dispersion_factors(d, n_pp, n_eng))
+    if columns is not None and not set(columns) & set(carried):
+        return None
     ks, ix, ir = stacks[0].positions
     omega = np.sqrt(np.maximum(-stacks[0].A[:, ir, ix], 0.0))
     cutoff = OSCILLATORY_FRACTION * float(omega.min()) if omega.size else 0.0
-    sur = LinearSurrogate(spec=dataclasses.replace(spec, dispersions=kept), columns=columns,
+    sur = LinearSurrogate(spec=dataclasses.replace(spec, dispersions=kept), columns=carried,
                           stacks=stacks, mode_numbers=tuple(numbers), n_modes_per_plane=n_pp,
                           n_engines=n_eng, actuator_wn_rad_s=float(el.actuator_wn_rad_s or 0),
                           actuator_zeta=float(el.actuator_zeta or 0), cutoff_rad_s=cutoff)
-    nominal = float(sur.growth_rates(columns, np.zeros((1, len(columns))))[0])
+    nominal = float(sur.growth_rates(carried, np.zeros((1, len(carried))))[0])
     return dataclasses.replace(sur, nominal_rate_per_s=nominal)

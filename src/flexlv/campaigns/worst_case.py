@@ -446,7 +446,7 @@ def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
     half = np.array([h for _, h in box])
     base = spec.to_dict()
     limits = badness_limits(setup)
-    surrogate = linear_surrogate(spec) if linear_budget else None
+    surrogate = linear_surrogate(spec, columns=columns) if linear_budget else None
     carried = ([j for j, c in enumerate(columns) if c in surrogate.columns]
                if surrogate is not None else [])
     records: list[dict] = []
@@ -455,8 +455,7 @@ def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
 
     def evaluate(points: np.ndarray) -> np.ndarray:
         recs = fly_points(base, points, workers=workers, scheduler=scheduler, pool=pool)
-        values = score_with_surrogate(recs, points, columns, surrogate if carried else None,
-                                      limits)
+        values = score_with_surrogate(recs, points, columns, surrogate, limits)
         for r in recs:
             r["evaluation"] = len(records)
             records.append(r)
@@ -497,8 +496,7 @@ def worst_case_search(spec: CampaignSpec, *, budget: int = 300, seed: int = 0,
         # scored as the search's flights are (the surrogate's rate included)
         recs = [{**r, "badness": badness(r, limits)} for r in res.records]
         pts = np.array([[float(r.get(c, 0.0)) for c in columns] for r in recs])
-        scores = score_with_surrogate(recs, pts, columns, surrogate if carried else None,
-                                      limits)
+        scores = score_with_surrogate(recs, pts, columns, surrogate, limits)
         mc = {"runs": len(res.records), "not_ok": len(bad),
               "first_not_ok_index": bad[0]["index"] if bad else None,
               "worst_badness": float(scores.max())}

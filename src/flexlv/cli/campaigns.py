@@ -10,7 +10,7 @@ import typer
 from rich.markup import escape
 
 from flexlv.cli.common import (
-    FILTER_HELP,
+    FilterOpt,
     JsonOpt,
     OutOpt,
     OverwriteOpt,
@@ -43,8 +43,7 @@ def montecarlo(
     out: OutOpt,
     overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
-    bending_filter: Annotated[str, typer.Option(
-        "--filter", metavar="NAME", help=FILTER_HELP)] = "elliptic",
+    bending_filter: FilterOpt = "elliptic",
     runs: Annotated[int, typer.Option("--runs", min=1, max=10_000_000,
                                       help="Number of runs.")] = 100,
     spread: Annotated[float | None, typer.Option(
@@ -224,8 +223,7 @@ def robustness(
     out: OutOpt,
     overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
-    bending_filter: Annotated[str, typer.Option(
-        "--filter", metavar="NAME", help=FILTER_HELP)] = "elliptic",
+    bending_filter: FilterOpt = "elliptic",
     runs_per_level: Annotated[int, typer.Option(
         "--runs-per-level", min=0, help="Random runs per level, besides the 16 corners of "
         "the box.")] = 16,
@@ -296,8 +294,7 @@ def worst_case(
     out: OutOpt,
     overwrite: OverwriteOpt = False,
     vehicle: VehicleOpt = "falcon9",
-    bending_filter: Annotated[str, typer.Option(
-        "--filter", metavar="NAME", help=FILTER_HELP)] = "elliptic",
+    bending_filter: FilterOpt = "elliptic",
     spread: Annotated[float | None, typer.Option(
         "--spread", help="Required unless --campaign: the box of the paper's campaign, modal "
         "frequencies and shapes within +-spread (0.04 = +-4 %).")] = None,

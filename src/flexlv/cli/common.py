@@ -106,6 +106,7 @@ FILTER_HELP = ("Bending filter of the pitch and yaw channels: one the vehicle fi
                "([[filters]]; Falcon 9: the paper's notch G_N and elliptic G_E) or a built-in "
                "designed on the vehicle's own modes: notch, elliptic, butterworth, none "
                "(flexlv check lists them).")
+FilterOpt = Annotated[str, typer.Option("--filter", metavar="NAME", help=FILTER_HELP)]
 
 
 def warn_step_check(checks: dict) -> None:

@@ -11,7 +11,7 @@ from rich.markup import escape
 
 from flexlv.cli import disturbances as dist
 from flexlv.cli.common import (
-    FILTER_HELP,
+    FilterOpt,
     JsonOpt,
     OutOpt,
     OverwriteOpt,
@@ -51,8 +51,7 @@ def simulate(
         "--integrator", metavar="NAME",
         help="Plant integrator: exponential (the bending modes on their exact flow, RK4 "
         "on the rest; default) or rk4 (classical RK4 on the whole state).")] = "exponential",
-    bending_filter: Annotated[str, typer.Option(
-        "--filter", metavar="NAME", help=FILTER_HELP)] = "elliptic",
+    bending_filter: FilterOpt = "elliptic",
     engine_out: dist.EngineOutOpt = None,
     engine_out_transient: dist.EngineOutTransientOpt = 0.2,
     engine_out_latency: dist.EngineOutLatencyOpt = 0.1,
