@@ -265,6 +265,10 @@ def test_analyze_writes_margins(tmp_path: Path) -> None:
 def test_bad_filter_name_is_a_clear_error(tmp_path: Path) -> None:
     assert_clear_error(run_cli("analyze", "--filter", "chebyshev", "--out", str(tmp_path)),
                        "--filter", "elliptic")
+    # a comparison filter is named by its own option, before any linearisation
+    assert_clear_error(run_cli("analyze", "--filter", "notch", "--compare", "chebyshev",
+                               "--out", str(tmp_path / "compare")), "--compare chebyshev",
+                       "elliptic")
 
 
 def test_every_command_has_a_help_that_explains_its_options() -> None:

@@ -91,15 +91,16 @@ def prepare(vehicle: str):
     return prepare_vehicle(vehicle)
 
 
-def resolve_filter(v, name: str):
-    """The vehicle's filter named by ``--filter`` (unknown: one message, exit 2)."""
+def resolve_filter(v, name: str, option: str = "--filter"):
+    """The vehicle's filter named by ``option`` (unknown: one message naming the option,
+    exit 2)."""
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
     from flexlv.errors import VehicleFileError
 
     try:
         return v.filter(name)
     except VehicleFileError:
-        fail(f"--filter {name}: {v.name} has the filters {', '.join(v.filters)}")
+        fail(f"{option} {name}: {v.name} has the filters {', '.join(v.filters)}")
 
 
 FILTER_HELP = ("Bending filter of the pitch and yaw channels: one the vehicle file declares "

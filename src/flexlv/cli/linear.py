@@ -176,7 +176,8 @@ def analyze(
     # the chosen filter first, then the comparisons asked for (each analysis costs
     # seconds along the trajectory: none is made that was not asked for)
     names = list(dict.fromkeys([chosen_filter.name]
-                               + [resolve_filter(v, n).name for n in compare or ()]))
+                               + [resolve_filter(v, n, "--compare").name
+                                  for n in compare or ()]))
     with console.status("linearising along the trajectory"):
         lin = linearize_trajectory(v)
     warn_rigid_loop(v, chosen_filter, lin)
