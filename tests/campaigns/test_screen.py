@@ -120,6 +120,28 @@ def test_coarse_grid_gives_the_verdicts_of_every_time(falcon9) -> None:
     assert coarse.grid_check["missed"] == 0
 
 
+def test_verdicts_do_not_depend_on_the_batch_size_or_the_threads(falcon9, monkeypatch) -> None:
+    """Every per-case output bit for bit equal whatever the batch size and the number of
+    threads (each case judged from its own matrices alone), on a spread where cases are
+    refined (medium grid and every time) and some fail."""
+    import flexlv.campaigns.screen as screen
+
+    v, lin = falcon9
+    spec = CampaignSpec(vehicle=v, bending_filter="elliptic", runs=160, seed=2,
+                        dispersions=paper_dispersions(0.38))
+    runs = []
+    for batch, threads in ((8192, 1), (97, 2), (13 * 165, 2)):
+        monkeypatch.setattr(screen, "BATCH_MATRICES", batch)
+        runs.append(run_screen(spec, linearization=lin, pilot_cases=8, threads=threads))
+    ref = runs[0]
+    assert 0 < ref.stable.sum() < spec.runs and ref.refined[16:].any()
+    for r in runs[1:]:
+        for name in ("stable", "growth", "max_abs_z", "critical_index", "growth_start_index",
+                     "growth_end_index", "refined"):
+            np.testing.assert_array_equal(getattr(r, name), getattr(ref, name), err_msg=name)
+    assert ref.growth.dtype == np.float32 and ref.critical_index.dtype == np.int16
+
+
 # regression: 4.7 % / 35.6 % are flexlv's recorded nonlinear thresholds (35d8894)
 @pytest.mark.regression
 @pytest.mark.parametrize(("name", "nonlinear"), [("notch", 0.047), ("elliptic", 0.356)])

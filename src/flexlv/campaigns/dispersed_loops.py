@@ -48,7 +48,8 @@ def case_scales(spec, columns: list[str], values: np.ndarray, numbers: Sequence[
     Returns
     -------
     dict
-        ``f``, ``s`` (cases, modes), ``zeta``, ``act_w``, ``act_z`` (cases,) [-].
+        ``f``, ``s`` (cases, modes), ``zeta``, ``act_w``, ``act_z`` (cases,) [-];
+        ``zeta_dispersed``, ``actuator_dispersed`` (bool: any case off nominal).
     """
     n = values.shape[0]
     nums = np.asarray(numbers, int)
@@ -75,7 +76,11 @@ def case_scales(spec, columns: list[str], values: np.ndarray, numbers: Sequence[
                 act_w += v
             else:
                 act_z += v
-    return {"f": f, "s": s, "zeta": zeta, "act_w": act_w, "act_z": act_z}
+    # whether the campaign disperses them at all (decided once, for every batch alike: a
+    # batch's matrices must not depend on which cases it holds)
+    return {"f": f, "s": s, "zeta": zeta, "act_w": act_w, "act_z": act_z,
+            "zeta_dispersed": bool(np.any(zeta != 1.0)),
+            "actuator_dispersed": bool(np.any(act_w != 1.0) or np.any(act_z != 1.0))}
 
 
 def sub_stack(st, idx: np.ndarray):  # noqa: ANN001, ANN201
@@ -92,8 +97,8 @@ def sub_stack(st, idx: np.ndarray):  # noqa: ANN001, ANN201
                                k_int=st.k_int[idx], k_rate=st.k_rate[idx])
 
 
-def closed_loop_cases(st, sc: dict, rows: np.ndarray, wn: float, zeta_a: float, servo: bool
-                  ) -> np.ndarray:
+def closed_loop_cases(st, sc: dict, rows: np.ndarray, wn: float, zeta_a: float, servo: bool,
+                      expm=None) -> np.ndarray:
     """Discrete closed-loop matrices (rows, T, N, N) of the cases ``rows``.
 
     Parameters
@@ -110,6 +115,8 @@ def closed_loop_cases(st, sc: dict, rows: np.ndarray, wn: float, zeta_a: float, 
         The servo's damping ratio [-].
     servo : bool
         Whether the loop has the servo's two states.
+    expm : callable, optional
+        Matrix exponential of the hold (:func:`flexlv.control.batched_loops.closed_loop_matrices`).
     """
     f = sc["f"][rows][:, None, :]
     s = sc["s"][rows][:, None, :]
@@ -118,15 +125,15 @@ def closed_loop_cases(st, sc: dict, rows: np.ndarray, wn: float, zeta_a: float, 
                         np.broadcast_to(st.B, (m, *st.B.shape)),
                         np.broadcast_to(st.C, (m, *st.C.shape)), st.positions, f, s)
     z = sc["zeta"][rows]
-    if np.any(z != 1.0):
+    if sc.get("zeta_dispersed", bool(np.any(z != 1.0))):
         r = st.positions[2]
         A[..., r, r] *= z[:, None, None]
     if servo:
         a, b = sc["act_w"][rows], sc["act_z"][rows]
-        if np.any(a != 1.0) or np.any(b != 1.0):
+        if sc.get("actuator_dispersed", bool(np.any(a != 1.0) or np.any(b != 1.0))):
             n = A.shape[-1] - 2
             w = (wn * a)[:, None]
             A[..., n + 1, n] = -w**2
             A[..., n + 1, n + 1] = -2.0 * (zeta_a * b)[:, None] * w
             B[..., n + 1, 0] = w**2
-    return closed_loop_matrices(st, A, B, C)
+    return closed_loop_matrices(st, A, B, C, expm=expm)

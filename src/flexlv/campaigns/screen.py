@@ -61,7 +61,9 @@ from flexlv.campaigns.runs import (
 from flexlv.campaigns.spec import CampaignSpec, paper_dispersions
 from flexlv.control.batched_loops import (
     closed_loop_eigenvalues,
+    expm_each,
     mode_numbers_from_planes,
+    spectral_radius,
     stack_loops,
 )
 from flexlv.control.loops import flight_loop_elements, pitch_gain_table
@@ -153,6 +155,14 @@ def growth_exponent(times_s: np.ndarray, rho: np.ndarray, sample_time_s: float,
         Exponent [-] and the stretch [s].
     """
     t = np.asarray(times_s, float)
+    a, i0, j = _growth_indices(t, rho, sample_time_s, start_level)
+    return a, t[i0], t[j]
+
+
+def _growth_indices(t: np.ndarray, rho: np.ndarray, sample_time_s: float,
+                    start_level: np.ndarray | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`growth_exponent` with the stretch as indices into ``t``."""
     sigma = np.log(np.asarray(rho, float)) / float(sample_time_s)
     # a neutral root (a drift, an integrator: flexlv.control.stability) neither grows nor
     # decays: its rounding either side of |z| = 1 is not integrated
@@ -160,7 +170,7 @@ def growth_exponent(times_s: np.ndarray, rho: np.ndarray, sample_time_s: float,
     b = np.zeros(t.size) if start_level is None else np.asarray(start_level, float)
     if t.size == 1:
         a = np.broadcast_to(b[0], sigma.shape[:-1]).astype(float)
-        return a, np.full(a.shape, t[0]), np.full(a.shape, t[0])
+        return a, np.zeros(a.shape, int), np.zeros(a.shape, int)
     seg = 0.5 * (sigma[..., 1:] + sigma[..., :-1]) * np.diff(t)
     S = np.concatenate([np.zeros((*seg.shape[:-1], 1)), np.cumsum(seg, axis=-1)], axis=-1)
     entry = S - b  # a = S(t2) - min_{t1 <= t2} (S(t1) - b(t1))
@@ -171,7 +181,7 @@ def growth_exponent(times_s: np.ndarray, rho: np.ndarray, sample_time_s: float,
     emin = np.take_along_axis(run_min, j[..., None], axis=-1)
     idx = np.arange(S.shape[-1])
     i0 = np.argmax((idx <= j[..., None]) & (entry == emin), axis=-1)
-    return a, t[i0], t[j]
+    return a, i0, j
 
 
 # ------------------------------------------------------------------------------------------
@@ -251,27 +261,106 @@ def corner_count(spec, n_modes_per_plane: int, n_engines: int) -> int:
 # ------------------------------------------------------------------------------------------
 
 
-def _rho(st, sc: dict, rows: np.ndarray, wn: float, zeta_a: float, servo: bool
-         ) -> np.ndarray:
-    """Spectral radius (rows, T) of the closed loop of the cases ``rows``."""
-    return np.abs(np.linalg.eigvals(closed_loop_cases(st, sc, rows, wn, zeta_a, servo))
-                  ).max(axis=-1)
+#: Closed-loop matrices per batch: a batch's memory (about 40 MB with its temporaries) is
+#: fixed whatever the number of cases; each case of a batch is judged from its own matrices
+#: alone (:func:`flexlv.control.batched_loops.expm_each`, ``spectral_radius``), so the
+#: verdicts do not depend on the batch size or on the threads.
+BATCH_MATRICES = 8192
 
 
-def _rho_cases(st, sc: dict, rows: np.ndarray, wn: float, zeta_a: float, servo: bool,
-               threads: int, chunk_matrices: int = 24_000) -> np.ndarray:
-    """:func:`_rho` in chunks of cases, on ``threads`` threads (the batched LAPACK calls
-    release the interpreter lock)."""
-    T = st.A.shape[0]
-    per = max(1, chunk_matrices // max(T, 1))
-    chunks = [rows[i:i + per] for i in range(0, rows.size, per)]
-    if not chunks:
-        return np.empty((0, T))
-    if threads <= 1 or len(chunks) == 1:
-        return np.concatenate([_rho(st, sc, c, wn, zeta_a, servo) for c in chunks])
+@dataclass(frozen=True)
+class _Loop:
+    """What a batch of cases needs: the channel's loops, the cases' scales, the servo."""
+
+    st: object
+    sc: dict
+    wn: float
+    zeta_a: float
+    servo: bool
+    dt: float
+
+
+def _rho(loop: _Loop, st, rows: np.ndarray) -> np.ndarray:  # noqa: ANN001
+    """Spectral radius (rows, T) of the closed loop of the cases ``rows`` on the loops
+    ``st``."""
+    return spectral_radius(closed_loop_cases(st, loop.sc, rows, loop.wn, loop.zeta_a,
+                                             loop.servo, expm=expm_each))
+
+
+def _batches(rows: np.ndarray, times: int) -> list[np.ndarray]:
+    """``rows`` in batches of at most :data:`BATCH_MATRICES` matrices."""
+    per = max(1, BATCH_MATRICES // max(int(times), 1))
+    return [rows[i:i + per] for i in range(0, rows.size, per)]
+
+
+def _run_batches(fn: Callable, batches, threads: int):  # noqa: ANN202
+    """``fn`` of each batch, in order, on ``threads`` threads (the compiled kernels and the
+    batched numpy calls release the interpreter lock)."""
+    if threads <= 1:
+        yield from map(fn, batches)
+        return
     with concurrent.futures.ThreadPoolExecutor(threads) as ex:
-        parts = list(ex.map(lambda c: _rho(st, sc, c, wn, zeta_a, servo), chunks))
-    return np.concatenate(parts)
+        # a bounded window of batches in flight: memory stays that of 2 x threads batches
+        pending: list = []
+        for b in batches:
+            pending.append(ex.submit(fn, b))
+            if len(pending) >= 2 * threads:
+                yield pending.pop(0).result()
+        for f in pending:
+            yield f.result()
+
+
+def _rho_cases(loop: _Loop, st, rows: np.ndarray, threads: int) -> np.ndarray:  # noqa: ANN001
+    """:func:`_rho` in batches (for the pilot and the checks: small sets of cases)."""
+    T = st.A.shape[0]
+    parts = list(_run_batches(lambda c: _rho(loop, st, c), _batches(rows, T), threads))
+    return np.concatenate(parts) if parts else np.empty((0, T))
+
+
+@dataclass
+class _Verdicts:
+    """The per-case outputs of a screen, compact: verdict and refinement flags (bool), growth
+    (float32: 7 digits, the verdict itself is decided in float64 before it is stored),
+    largest root modulus (float64: its distance to 1, 1e-7 for a drift, needs the digits),
+    the times as indices into the linearisation times (exact)."""
+
+    stable: np.ndarray
+    growth: np.ndarray
+    max_abs_z: np.ndarray
+    critical: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    refined: np.ndarray
+
+    @classmethod
+    def empty(cls, n: int, T: int) -> _Verdicts:
+        it = np.int16 if T < 2**15 else np.int32
+        return cls(stable=np.zeros(n, bool), growth=np.zeros(n, np.float32),
+                   max_abs_z=np.zeros(n), critical=np.full(n, T - 1, it),
+                   start=np.zeros(n, it), end=np.zeros(n, it), refined=np.zeros(n, bool))
+
+
+def _judge(loop: _Loop, st, times: np.ndarray, idx: np.ndarray, rows: np.ndarray,  # noqa: ANN001
+           limit: float) -> tuple:
+    """The cases ``rows`` judged on the linearisation times ``idx``: rows, growth (float64),
+    verdict, largest modulus, and the times (indices into all times) of that modulus and
+    of the stretch of largest growth."""
+    rho = _rho(loop, sub_stack(st, idx), rows)
+    g, i0, i1 = _growth_indices(times[idx], rho, loop.dt)
+    k = np.argmax(rho, axis=1)
+    return rows, g, g < limit, rho[np.arange(rows.size), k], idx[k], idx[i0], idx[i1]
+
+
+def _store(out: _Verdicts, res: tuple) -> np.ndarray:
+    """Write a batch's :func:`_judge` into ``out``; returns its growth (float64)."""
+    rows, g, ok, z, k, a, b = res
+    out.stable[rows] = ok
+    out.growth[rows] = g
+    out.max_abs_z[rows] = z
+    out.critical[rows] = k
+    out.start[rows] = a
+    out.end[rows] = b
+    return g
 
 
 # ------------------------------------------------------------------------------------------
@@ -292,18 +381,18 @@ class ScreenResult:
     factors : ndarray (cases, columns)
         Factor values.
     stable : ndarray of bool (cases,)
-        Verdict: the loop's growth stays below ``ln(amplitude_ratio)``.
-    growth : ndarray (cases,)
-        Growth exponent g [-] (:func:`growth_exponent`).
+        Verdict: the loop's growth stays below ``ln(amplitude_ratio)`` (decided on the
+        float64 growth).
+    growth : ndarray of float32 (cases,)
+        Growth exponent g [-] (:func:`growth_exponent`; 7 digits).
     max_abs_z : ndarray (cases,)
         Largest closed-loop root modulus over the times judged [-].
-    critical_time_s : ndarray (cases,)
-        Time [s] of that largest modulus.
-    growth_start_s, growth_end_s : ndarray (cases,)
-        The stretch of largest growth [s].
+    critical_index, growth_start_index, growth_end_index : ndarray of int16 (cases,)
+        Index into ``times_s`` of that largest modulus and of the stretch of largest
+        growth (``critical_time_s``, ``growth_start_s``, ``growth_end_s``: the times [s]).
     refined : ndarray of bool (cases,)
         Judged on every linearisation time (the pilot and the refined cases; else on the
-        coarse grid).
+        coarse or the medium grid).
     channel : str
         Channel of the bulk screen ("pitch"); ``channel_check`` compares the other.
     amplitude_ratio : float
@@ -337,9 +426,9 @@ class ScreenResult:
     stable: np.ndarray = field(repr=False)
     growth: np.ndarray = field(repr=False)
     max_abs_z: np.ndarray = field(repr=False)
-    critical_time_s: np.ndarray = field(repr=False)
-    growth_start_s: np.ndarray = field(repr=False)
-    growth_end_s: np.ndarray = field(repr=False)
+    critical_index: np.ndarray = field(repr=False)
+    growth_start_index: np.ndarray = field(repr=False)
+    growth_end_index: np.ndarray = field(repr=False)
     refined: np.ndarray = field(repr=False)
     channel: str
     amplitude_ratio: float
@@ -358,27 +447,51 @@ class ScreenResult:
         return int(self.stable.size)
 
     @property
+    def critical_time_s(self) -> np.ndarray:
+        """Time [s] of each case's largest root modulus."""
+        return self.times_s[self.critical_index]
+
+    @property
+    def growth_start_s(self) -> np.ndarray:
+        """Start [s] of each case's stretch of largest growth."""
+        return self.times_s[self.growth_start_index]
+
+    @property
+    def growth_end_s(self) -> np.ndarray:
+        """End [s] of each case's stretch of largest growth."""
+        return self.times_s[self.growth_end_index]
+
+    @property
     def margin(self) -> np.ndarray:
         """``ln(amplitude_ratio) - growth`` [-]: > 0 stable; near 0 at the boundary."""
         return math.log(self.amplitude_ratio) - self.growth
 
-    def to_pandas(self):
+    def to_pandas(self, rows: slice | None = None):  # noqa: ANN201
         """One row per case: index, factors, status ("ok"/"unstable"), growth,
-        amplification, max_abs_z, critical_time_s, the growth stretch, refined."""
+        amplification, max_abs_z, critical_time_s, the growth stretch, refined.
+
+        Parameters
+        ----------
+        rows : slice, optional
+            The cases (default all; a file of a million cases is written a slice at a time).
+        """
         import pandas as pd
 
-        d = {"index": np.arange(self.cases)}
+        r = slice(None) if rows is None else rows
+        g = self.growth[r].astype(float)
+        d = {"index": np.arange(self.cases)[r]}
         for j, c in enumerate(self.columns):
-            d[c] = self.factors[:, j]
-        d["status"] = np.where(self.stable, "ok", "unstable")
-        d["growth"] = self.growth
-        d["amplification"] = np.exp(np.minimum(self.growth, 700.0))
-        d["margin"] = self.margin
-        d["max_abs_z"] = self.max_abs_z
-        d["critical_time_s"] = self.critical_time_s
-        d["growth_start_s"] = self.growth_start_s
-        d["growth_end_s"] = self.growth_end_s
-        d["refined"] = self.refined
+            d[c] = self.factors[r, j]
+        d["status"] = pd.Categorical.from_codes((~self.stable[r]).astype(np.int8),
+                                                ["ok", "unstable"])
+        d["growth"] = g
+        d["amplification"] = np.exp(np.minimum(g, 700.0))
+        d["margin"] = math.log(self.amplitude_ratio) - g
+        d["max_abs_z"] = self.max_abs_z[r]
+        d["critical_time_s"] = self.times_s[self.critical_index[r]]
+        d["growth_start_s"] = self.times_s[self.growth_start_index[r]]
+        d["growth_end_s"] = self.times_s[self.growth_end_index[r]]
+        d["refined"] = self.refined[r]
         return pd.DataFrame(d)
 
     def boundary_cases(self, n: int) -> np.ndarray:
@@ -423,9 +536,11 @@ def screen_setup(vehicle, bending_filter, linearization):  # noqa: ANN001, ANN20
     return v, bf, lin, el, times, gains
 
 
-@checked_arguments(minimum={"pilot_cases": 0, "threads": 1})
+@checked_arguments(minimum={"pilot_cases": 0, "threads": 1, "refine_step_s": 0.0,
+                            "medium_band_fraction": 0.0})
 def run_screen(spec: CampaignSpec, *, linearization: TrajectoryLinearization | None = None,
                coarse_step_s: float = 80.0, pilot_cases: int = 256, refine_fraction: float = 0.25,
+               refine_step_s: float = 10.0, medium_band_fraction: float = 0.1,
                amplitude_ratio: float | None = None, threads: int | None = None,
                channel: str = "pitch", on_stage: Callable[[str], None] | None = None
                ) -> ScreenResult:
@@ -437,7 +552,12 @@ def run_screen(spec: CampaignSpec, *, linearization: TrajectoryLinearization | N
     quarter step apart at least); every
     other case is judged there; (3) a case with a root on or outside the unit circle on
     the coarse grid, or a coarse growth above ``refine_fraction`` of the limit, is judged
-    again on every time. The pilot's random cases check the coarse rule:
+    again on a *medium grid* (every ``refine_step_s`` and the coarse times), and on every
+    time when its medium growth lies within a band about the limit (twice the medium
+    grid's largest error on the pilot, ``medium_band_fraction`` of the limit at least).
+    Cases are judged in batches of a fixed number of matrices on ``threads`` threads, each
+    case from its own matrices: the verdicts do not depend on the batch or the threads.
+    The pilot's random cases check the coarse rule:
     ``grid_check["missed"]`` counts those failing on the full grid that the coarse rule
     would not have refined.
 
@@ -455,7 +575,16 @@ def run_screen(spec: CampaignSpec, *, linearization: TrajectoryLinearization | N
         Random cases of the pilot (besides the corners).
     refine_fraction : float
         Coarse growth, as a fraction of ``ln(amplitude_ratio)``, above which a case is
-        judged on every time [-].
+        refined [-].
+    refine_step_s : float
+        Spacing of the medium grid a refined case is judged on first [s] (with the coarse
+        times); 0, or a medium grid of more than half the times, judges it on every time
+        at once.
+    medium_band_fraction : float
+        Smallest half-width of the band about the limit, as a fraction of
+        ``ln(amplitude_ratio)``, inside which a case's medium-grid growth sends it to
+        every time [-]; the band is at least twice the medium grid's largest error on
+        the pilot.
     amplitude_ratio : float, optional
         Amplification that fails a case [-] (default: the nonlinear judge's
         ``OutcomeCriteria.amplitude_ratio`` over :data:`SEED_LEVEL`, 10 / 0.1 = 100).
@@ -498,91 +627,124 @@ def run_screen(spec: CampaignSpec, *, linearization: TrajectoryLinearization | N
     sc = case_scales(spec, columns, values, numbers, n_pp, n_eng)
     st = stack_loops(getattr(lin, channel), el, gains, bf)
     servo = bool(el.actuator_wn_rad_s)
-    if servo and getattr(lin.pitch[0], "E", None) is not None and (
-            np.any(sc["act_w"] != 1) or np.any(sc["act_z"] != 1)):
+    if servo and getattr(lin.pitch[0], "E", None) is not None and sc["actuator_dispersed"]:
         raise ScreenInputError("actuator dispersions with tail-wags-dog coupling are not "
                                "carried by the linear screen")
-    wn, za = float(el.actuator_wn_rad_s or 0.0), float(el.actuator_zeta or 0.0)
     dt = float(el.sample_time_s)
-    level = np.zeros(times.size)
+    loop = _Loop(st=st, sc=sc, wn=float(el.actuator_wn_rad_s or 0.0),
+                 zeta_a=float(el.actuator_zeta or 0.0), servo=servo, dt=dt)
     n = values.shape[0]
     T = times.size
-    g = np.zeros(n)
-    t0 = np.full(n, times[0])
-    t1 = np.full(n, times[0])
-    max_z = np.zeros(n)
-    t_crit = np.full(n, times[-1])
-    full = np.zeros(n, bool)
+    out = _Verdicts.empty(n, T)
+    every = np.arange(T)
 
-    def judge_full(rows: np.ndarray) -> np.ndarray:
-        rho = _rho_cases(st, sc, rows, wn, za, servo, threads)
-        gg, a, b = growth_exponent(times, rho, dt, level)
-        k = np.argmax(rho, axis=1)
-        g[rows], t0[rows], t1[rows] = gg, a, b
-        max_z[rows] = rho[np.arange(rows.size), k]
-        t_crit[rows] = times[k]
-        full[rows] = True
-        return rho
+    def judge(rows: np.ndarray, idx: np.ndarray) -> tuple:
+        return _judge(loop, st, times, idx, rows, limit)
+
+    def judge_all(row_batches, idx: np.ndarray, then=None) -> None:  # noqa: ANN001
+        for res in _run_batches(lambda r: judge(r, idx), row_batches, threads):
+            g = _store(out, res)
+            if then is not None:
+                then(res[0], g)
 
     stage("pilot")
     n_corner = corner_count(spec, n_pp, n_eng)
     coarse = coarse_step_s > 0.0 and T > 1
+    medium_check = None
     if coarse:
         rng = np.random.default_rng(np.random.SeedSequence([int(spec.seed), SCREEN_STREAM, 1]))
         rest = np.arange(n_corner, n)
         rand = np.sort(rng.choice(rest, size=min(int(pilot_cases), rest.size), replace=False))
         pilot = np.r_[np.arange(n_corner), rand].astype(int)
-        rho_p = judge_full(pilot)
+        rho_p = _rho_cases(loop, st, pilot, threads)
+        g_p, i0, i1 = _growth_indices(times, rho_p, dt)
+        k = np.argmax(rho_p, axis=1)
+        _store(out, (pilot, g_p, g_p < limit, rho_p[np.arange(pilot.size), k], k, i0, i1))
+        out.refined[pilot] = True
         step = max(1, int(round(coarse_step_s / max(float(np.median(np.diff(times))), 1e-9))))
         regular = np.arange(T - 1, -1, -step)[::-1]
         # the pilot's two hottest times, apart from each other and from the grid by a
         # quarter of the step at least (neighbouring frozen-time models are alike)
         chosen = list(regular)
-        for k in np.argsort(rho_p.max(axis=0), kind="stable")[::-1]:
+        for kk in np.argsort(rho_p.max(axis=0), kind="stable")[::-1]:
             if len(chosen) >= regular.size + 2:
                 break
-            if min(abs(int(k) - c) for c in chosen) >= max(1, step // 4):
-                chosen.append(int(k))
+            if min(abs(int(kk) - c) for c in chosen) >= max(1, step // 4):
+                chosen.append(int(kk))
         ci = np.unique(np.r_[chosen, T - 1]).astype(int)
+        # the medium grid of the refinement: every refine_step_s and the coarse times
+        mstep = (max(1, int(round(refine_step_s / max(float(np.median(np.diff(times))),
+                                                        1e-9)))) if refine_step_s > 0 else 1)
+        mi = np.unique(np.r_[np.arange(T - 1, -1, -mstep)[::-1], ci]).astype(int)
+        medium = 2 * mi.size < T
         # the check of the coarse rule on the pilot's random cases
         rr = np.searchsorted(pilot, rand)
-        gc, _, _ = growth_exponent(times[ci], rho_p[rr][:, ci], dt, level[ci])
+        gc, _, _ = _growth_indices(times[ci], rho_p[rr][:, ci], dt)
         flagged = (_growing(rho_p[rr][:, ci].max(axis=1), dt)
                    | (gc >= refine_fraction * limit))
-        failing = g[rand] >= limit
+        failing = g_p[rr] >= limit
         grid_check = {"cases": int(rand.size), "failing": int(failing.sum()),
                       "missed": int(np.sum(failing & ~flagged)),
                       "refined": int(flagged.sum())}
+        # the medium grid's error on the pilot (every pilot case: corners included) sets
+        # the band about the limit inside which a case is judged on every time
+        band = 0.0
+        if medium:
+            gm, _, _ = _growth_indices(times[mi], rho_p[:, mi], dt)
+            err = float(np.max(np.abs(gm - g_p), initial=0.0))
+            band = max(2.0 * err, medium_band_fraction * limit)
+            medium_check = {"times": int(mi.size), "pilot_error": err, "band": band}
         stage("coarse")
-        others = np.setdiff1d(np.arange(n), pilot)
-        rho_c = _rho_cases(sub_stack(st, ci), sc, others, wn, za, servo, threads)
-        gc, a, b = growth_exponent(times[ci], rho_c, dt, level[ci])
-        k = np.argmax(rho_c, axis=1)
-        g[others], t0[others], t1[others] = gc, a, b
-        max_z[others] = rho_c[np.arange(others.size), k]
-        t_crit[others] = times[ci][k]
-        refine = others[_growing(max_z[others], dt) | (gc >= refine_fraction * limit)]
+        in_pilot = np.zeros(n, bool)
+        in_pilot[pilot] = True
+        flag = np.zeros(n, bool)
+
+        def mark(rows: np.ndarray, g: np.ndarray) -> None:
+            flag[rows] = (_growing(out.max_abs_z[rows], dt)
+                          | (g >= refine_fraction * limit))
+
+        per = max(1, BATCH_MATRICES // ci.size)
+        ranges = (np.arange(i, min(i + per, n)) for i in range(0, n, per))
+        judge_all((b for b in (r[~in_pilot[r]] for r in ranges) if b.size), ci, mark)
+        refine = np.flatnonzero(flag)
+        if medium and refine.size:
+            stage("refine (medium grid)")
+            near = np.zeros(n, bool)
+
+            def mark_near(rows: np.ndarray, g: np.ndarray) -> None:
+                near[rows] = np.abs(g - limit) <= band
+
+            judge_all(_batches(refine, mi.size), mi, mark_near)
+            refine = np.flatnonzero(near)
+            if medium_check is not None:
+                medium_check.update(cases=int(flag.sum()), full=int(refine.size))
         stage("refine")
         if refine.size:
-            judge_full(refine)
+            judge_all(_batches(refine, T), every)
+            out.refined[refine] = True
+        if medium_check is not None and grid_check is not None:
+            grid_check["medium"] = medium_check
     else:
         ci = np.arange(T)
         grid_check = None
         stage("full")
-        judge_full(np.arange(n))
+        judge_all(_batches(np.arange(n), T), every)
+        out.refined[:] = True
     check = None
     if n and T:
         stage("channel check")
-        near = np.flatnonzero(full)
-        sample = near[np.argsort(np.abs(limit - g[near]), kind="stable")[:64]]
+        near = np.flatnonzero(out.refined)
+        gnear = out.growth[near].astype(float)
+        sample = near[np.argsort(np.abs(limit - gnear), kind="stable")[:64]]
         other = "yaw" if channel == "pitch" else "pitch"
         st_o = stack_loops(getattr(lin, other), el, gains, bf)
-        rho_o = _rho_cases(st_o, sc, sample, wn, za, servo, threads)
-        go, _, _ = growth_exponent(times, rho_o, dt, level)
+        rho_o = _rho_cases(loop, st_o, sample, threads)
+        go, _, _ = _growth_indices(times, rho_o, dt)
         check = {"channel": other, "cases": int(sample.size),
                  "max_abs_z_difference": float(np.max(np.abs(rho_o.max(axis=1)
-                                                              - max_z[sample]))),
-                 "verdict_differences": int(np.sum((go < limit) != (g[sample] < limit)))}
+                                                              - out.max_abs_z[sample]),
+                                                       initial=0.0)),
+                 "verdict_differences": int(np.sum((go < limit) != out.stable[sample]))}
     # the nominal loop at every time, by the one stability decision (as analyze and the
     # linear robustness judge it): neutral roots listed, never called unstable
     nominal = frozen_time_stability(times, closed_loop_eigenvalues(
@@ -591,12 +753,12 @@ def run_screen(spec: CampaignSpec, *, linearization: TrajectoryLinearization | N
     names = list(timings)
     tim = {k: timings[names[i + 1]] - timings[k] for i, k in enumerate(names[:-1])}
     return ScreenResult(
-        spec=spec, columns=tuple(columns), factors=values, stable=g < limit, growth=g,
-        max_abs_z=max_z, critical_time_s=t_crit, growth_start_s=t0, growth_end_s=t1,
-        refined=full, channel=channel, amplitude_ratio=ratio, times_s=times,
-        coarse_times_s=times[ci], wall_time_s=time.perf_counter() - start, timings=tim,
-        channel_check=check, grid_check=grid_check, bending_filter=bf.name,
-        nominal_stability=nominal)
+        spec=spec, columns=tuple(columns), factors=values, stable=out.stable,
+        growth=out.growth, max_abs_z=out.max_abs_z, critical_index=out.critical,
+        growth_start_index=out.start, growth_end_index=out.end, refined=out.refined,
+        channel=channel, amplitude_ratio=ratio, times_s=times, coarse_times_s=times[ci],
+        wall_time_s=time.perf_counter() - start, timings=tim, channel_check=check,
+        grid_check=grid_check, bending_filter=bf.name, nominal_stability=nominal)
 
 
 @checked_arguments(minimum={"random_cases": 0, "threads": 1, "seed": 0})
@@ -775,7 +937,7 @@ def confirm(result: ScreenResult, *, boundary: int = 16, random: int = 8, seed: 
                       "growth_stretch_s": [float(result.growth_start_s[i]),
                                            float(result.growth_end_s[i])],
                       "margin": float(result.margin[i]),
-                      "amplification": float(np.exp(min(result.growth[i], 700.0))),
+                      "amplification": math.exp(min(float(result.growth[i]), 700.0)),
                       "factors": {c: float(result.factors[i, j])
                                   for j, c in enumerate(result.columns)},
                       "agree": screen_ok == flight_ok})

@@ -10,7 +10,7 @@ stability of its eigenvalues is judged by :mod:`flexlv.control.stability`.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,6 +21,7 @@ from flexlv.control.loops import (
     digital_filter,
     zoh_discretize,
 )
+from flexlv.core.eigen import expm_stack, spectral_radii
 from flexlv.linear.linearize import LinearModel
 from flexlv.model.filters import BendingFilter
 from flexlv.model.structure import mode_labels
@@ -200,7 +201,8 @@ def stack_loops(models: Sequence[LinearModel], elements: LoopElements, gains: np
                   dt=float(elements.sample_time_s), delay=float(elements.computation_delay_s))
 
 
-def closed_loop_matrices(st: LoopStack, A: np.ndarray, B: np.ndarray, C: np.ndarray
+def closed_loop_matrices(st: LoopStack, A: np.ndarray, B: np.ndarray, C: np.ndarray,
+                         expm: Callable[[np.ndarray], np.ndarray] | None = None
                          ) -> np.ndarray:
     """Discrete closed-loop matrices ``(..., N, N)`` of the flight loop around plants
     ``(..., T, n, n)`` (servo included), state ``[x, v, x_f (, u_prev)]``.
@@ -216,9 +218,13 @@ def closed_loop_matrices(st: LoopStack, A: np.ndarray, B: np.ndarray, C: np.ndar
         The stacked loops (gains, filter, sampling).
     A, B, C : ndarray
         The (possibly dispersed) servo-actuated plants, stacked.
+    expm : callable, optional
+        Matrix exponential of a stack for the hold (default
+        :func:`flexlv.control.loops.expm_batched`; :func:`expm_each` judges each matrix
+        alone).
     """
     dt = st.dt
-    Phi, G0, G1 = zoh_discretize(A, B, dt, st.delay)
+    Phi, G0, G1 = zoh_discretize(A, B, dt, st.delay, expm=expm)
     Af, Bf, Cf, Df = st.filt
     na, nfl = A.shape[-1], Af.shape[0]
     lead = A.shape[:-2]
@@ -305,3 +311,40 @@ def eigenvalues_of_stack(st: LoopStack, f: np.ndarray | None = None,
                         np.broadcast_to(st.B, (f.shape[0], *st.B.shape)),
                         np.broadcast_to(st.C, (f.shape[0], *st.C.shape)), st.positions, f, s)
     return np.linalg.eigvals(closed_loop_matrices(st, A, B, C))
+
+
+def expm_each(M: np.ndarray) -> np.ndarray:
+    """Matrix exponentials of a stack ``(..., n, n)``, each matrix from its own entries
+    (balanced, scaled and squared alone: :func:`flexlv.core.eigen.expm_stack`), so that a
+    matrix's result does not depend on the others batched with it.
+
+    Parameters
+    ----------
+    M : ndarray (..., n, n)
+    """
+    M = np.asarray(M, float)
+    n = M.shape[-1]
+    return expm_stack(np.ascontiguousarray(M.reshape(-1, n, n))).reshape(M.shape)
+
+
+def spectral_radius(M: np.ndarray) -> np.ndarray:
+    """Largest eigenvalue modulus of each matrix of a stack ``(..., N, N)`` (compiled QR,
+    :func:`flexlv.core.eigen.spectral_radii`; a matrix on which it does not converge by
+    ``numpy.linalg.eigvals``), each matrix from its own entries.
+
+    Parameters
+    ----------
+    M : ndarray (..., N, N)
+
+    Returns
+    -------
+    ndarray (...)
+    """
+    M = np.asarray(M, float)
+    n = M.shape[-1]
+    flat = np.ascontiguousarray(M.reshape(-1, n, n))
+    rho = spectral_radii(flat)
+    bad = np.flatnonzero(np.isnan(rho))
+    if bad.size:
+        rho[bad] = np.abs(np.linalg.eigvals(flat[bad])).max(axis=-1)
+    return rho.reshape(M.shape[:-2])

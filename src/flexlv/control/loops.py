@@ -31,6 +31,7 @@ Two loop conventions (docs/decisions.md, "The loop judged as it flies"):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import control
@@ -365,7 +366,8 @@ def expm_batched(M: np.ndarray, order: int = 16) -> np.ndarray:
     return E
 
 
-def zoh_discretize(A: np.ndarray, B: np.ndarray, dt_s: float, delay_s: float = 0.0
+def zoh_discretize(A: np.ndarray, B: np.ndarray, dt_s: float, delay_s: float = 0.0,
+                   expm: Callable[[np.ndarray], np.ndarray] | None = None
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Zero-order-hold discretisation with a computation delay, batched.
 
@@ -383,13 +385,15 @@ def zoh_discretize(A: np.ndarray, B: np.ndarray, dt_s: float, delay_s: float = 0
         Sample period [s].
     delay_s : float
         Computation delay [s], in ``[0, dt_s)``.
+    expm : callable, optional
+        Matrix exponential of a stack (default :func:`expm_batched`).
 
     Returns
     -------
     Phi, G0, G1 : ndarray
         ``(..., n, n)``, ``(..., n, 1)``, ``(..., n, 1)``; ``G1`` is zero without delay.
     """
-    expm = expm_batched
+    expm = expm_batched if expm is None else expm
     A = np.asarray(A, float)
     B = np.asarray(B, float)
     n, m = A.shape[-1], B.shape[-1]
