@@ -147,9 +147,15 @@ def screen(
 
     summary = screen_summary(result, threshold=th, confirmation=conf, confidence=confidence,
                              spread=spread)
-    df = result.to_pandas()
     with writing(out):
-        df.to_parquet(out / "cases.parquet", index=False)
+        _write_cases(result, out / "cases.parquet")
+        # the figures need the factors and the verdicts only (not the 15 columns of a
+        # million rows)
+        import pandas as pd
+
+        df = pd.DataFrame({c: result.factors[:, j] for j, c in enumerate(result.columns)})
+        df["status"] = pd.Categorical.from_codes((~result.stable).astype("int8"),
+                                                 ["ok", "unstable"])
         for name, fig in screen_figures(df, summary).items():
             save_figure(fig, str(out / f"screen_{name}.png"))
         lap("write", t0)
@@ -176,3 +182,27 @@ def screen(
                       highlight=False, markup=False)
     if strict and conf and conf["disagreements"]:
         raise typer.Exit(1)
+
+
+#: Cases per row group of cases.parquet (the file is written a slice at a time: its memory
+#: is that of one slice whatever the number of cases).
+PARQUET_ROWS = 131_072
+
+
+def _write_cases(result, path: Path) -> None:  # noqa: ANN001
+    """Write every case of a screen (:meth:`ScreenResult.to_pandas`) to a Parquet file, a
+    slice of :data:`PARQUET_ROWS` rows at a time."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    writer = None
+    try:
+        for i in range(0, max(result.cases, 1), PARQUET_ROWS):
+            table = pa.Table.from_pandas(result.to_pandas(slice(i, i + PARQUET_ROWS)),
+                                         preserve_index=False)
+            if writer is None:
+                writer = pq.ParquetWriter(path, table.schema)
+            writer.write_table(table)
+    finally:
+        if writer is not None:
+            writer.close()
