@@ -26,8 +26,19 @@ therefore not a failure, as in flight (decision #29).
 
 Time grid: every case is first judged on a coarse sub-grid of the linearisation times
 (``coarse_step_s``); every case with any ``rho >= 1`` there, or a coarse growth above
-``refine_fraction`` of the limit, is judged again on every linearisation time, and its
-verdict and growth are those of the full grid.
+``refine_fraction`` of the limit, is judged again on a medium grid (every
+``refine_step_s``), and on every linearisation time when its medium growth lies within a
+band about the limit that the pilot sets (twice the medium grid's largest error on the
+pilot's cases); a refined case's verdict and growth are those of the finest grid it was
+judged on (decision #87: the refinement's cost then follows the cases at the verdict's
+boundary, not those merely near a root modulus of 1).
+
+Batches (decision #87): the cases are judged in batches of :data:`BATCH_MATRICES`
+closed-loop matrices on ``threads`` threads (compiled kernels of
+:mod:`flexlv.core.eigen`, which release the interpreter lock), each matrix's exponential
+and spectral radius from its own entries alone, so that the verdicts are bit for bit
+those of any other batch size or thread count; the per-case outputs are compact
+(:class:`ScreenResult`), so a screen's memory is its batches' plus about 50 bytes a case.
 """
 
 from __future__ import annotations
@@ -273,7 +284,7 @@ class _Loop:
     """What a batch of cases needs: the channel's loops, the cases' scales, the servo."""
 
     st: object
-    sc: dict
+    scales: Callable  # rows -> case_scales of those cases (made per batch: memory)
     wn: float
     zeta_a: float
     servo: bool
@@ -283,8 +294,9 @@ class _Loop:
 def _rho(loop: _Loop, st, rows: np.ndarray) -> np.ndarray:  # noqa: ANN001
     """Spectral radius (rows, T) of the closed loop of the cases ``rows`` on the loops
     ``st``."""
-    return spectral_radius(closed_loop_cases(st, loop.sc, rows, loop.wn, loop.zeta_a,
-                                             loop.servo, expm=expm_each))
+    sc = loop.scales(rows)
+    return spectral_radius(closed_loop_cases(st, sc, np.arange(rows.size), loop.wn,
+                                             loop.zeta_a, loop.servo, expm=expm_each))
 
 
 def _batches(rows: np.ndarray, times: int) -> list[np.ndarray]:
@@ -624,14 +636,25 @@ def run_screen(spec: CampaignSpec, *, linearization: TrajectoryLinearization | N
     n_eng = int(v.params.engine_lambda.shape[0])
     stage("draw")
     columns, values = draw_cases(spec, n_pp, n_eng)
-    sc = case_scales(spec, columns, values, numbers, n_pp, n_eng)
+    # the scales of a batch's cases are made with the batch (a million cases' scales
+    # would be 90 MB); whether the campaign disperses the damping or the servo is decided
+    # once, from every case, so that every batch's matrices are made alike
+    flags = {"zeta_dispersed": False, "actuator_dispersed": False}
+    for i in range(0, values.shape[0], 65536):
+        part = case_scales(spec, columns, values[i:i + 65536], numbers, n_pp, n_eng)
+        for key in flags:
+            flags[key] |= part[key]
+
+    def scales(rows: np.ndarray) -> dict:
+        return case_scales(spec, columns, values[rows], numbers, n_pp, n_eng) | flags
+
     st = stack_loops(getattr(lin, channel), el, gains, bf)
     servo = bool(el.actuator_wn_rad_s)
-    if servo and getattr(lin.pitch[0], "E", None) is not None and sc["actuator_dispersed"]:
+    if servo and getattr(lin.pitch[0], "E", None) is not None and flags["actuator_dispersed"]:
         raise ScreenInputError("actuator dispersions with tail-wags-dog coupling are not "
                                "carried by the linear screen")
     dt = float(el.sample_time_s)
-    loop = _Loop(st=st, sc=sc, wn=float(el.actuator_wn_rad_s or 0.0),
+    loop = _Loop(st=st, scales=scales, wn=float(el.actuator_wn_rad_s or 0.0),
                  zeta_a=float(el.actuator_zeta or 0.0), servo=servo, dt=dt)
     n = values.shape[0]
     T = times.size
