@@ -39,6 +39,12 @@ closed-loop matrices on ``threads`` threads (compiled kernels of
 and spectral radius from its own entries alone, so that the verdicts are bit for bit
 those of any other batch size or thread count; the per-case outputs are compact
 (:class:`ScreenResult`), so a screen's memory is its batches' plus about 50 bytes a case.
+
+Why one long module: the screen's stages (pilot, coarse grid, medium grid, every time),
+its batches and its result share one definition of a case's verdict and the pilot's
+state; the threshold and the confirmation are the screen run again or flown, and split
+apart they would import each other's private pieces. A split of the batch machinery into
+its own module is the next step when the file grows again.
 """
 
 from __future__ import annotations
