@@ -35,7 +35,7 @@ def test_frozen_stable_but_growing_system_is_not_certified() -> None:
     # linear interpolation between 40 knots shortens the rotating matrices; measured -3.8 %)
     growth = np.linalg.norm(ltv.transition(0.0, PERIOD), 2)
     assert growth == pytest.approx(np.exp(np.pi), rel=0.05) and growth > 1.0
-    w = certify_window(ltv, alpha_range=(-1.0, 1.0), tolerance=1e-3)
+    w = certify_window(ltv, alpha_range=(-1.0, 1.0), tolerance=1e-3, relative_tolerance=0.0)
     assert not w.certified
     assert w.decay_rate_per_s == pytest.approx(-0.5, abs=2e-3)
     # a valid bound, and tight: it cannot be below the true growth
@@ -52,7 +52,7 @@ def test_stable_system_with_a_known_lyapunov_function_is_certified() -> None:
         return np.array([[-1.0, a], [-a, -1.0]])
 
     ltv = PiecewiseLTV(KNOTS, np.stack([stable(t) for t in KNOTS]))
-    w = certify_window(ltv, alpha_range=(-1.0, 2.0), tolerance=1e-3)
+    w = certify_window(ltv, alpha_range=(-1.0, 2.0), tolerance=1e-3, relative_tolerance=0.0)
     assert w.certified
     assert w.decay_rate_per_s == pytest.approx(1.0, abs=2e-3)
     assert w.growth_bound < np.exp(-0.99 * PERIOD)

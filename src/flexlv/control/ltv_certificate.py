@@ -38,20 +38,18 @@ the certificate unchanged), and ``P`` is reported back in the loop's own coordin
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import matrix_balance
 
-from flexlv.control.loops import (
-    LoopElements,
-    closed_loop,
-    pade_loop_elements,
-    vehicle_pitch_controller,
-)
+from flexlv.control.stability import NEUTRAL_GROWTH_RATE_PER_S
 
-__all__ = ["PiecewiseLTV", "LyapunovLMIs", "WindowCertificate", "LTVCertificate",
-           "certify_window", "certify_ltv", "lyapunov_lmis_feasible"]
+__all__ = ["PiecewiseLTV", "LyapunovLMIs", "LMISolution", "LyapunovCheck", "verify_lyapunov",
+           "VERDICTS", "window_verdict", "WindowCertificate", "LTVCertificate",
+           "certify_window", "certify_windows", "certify_ltv", "lyapunov_lmis_feasible",
+           "WindowPool", "window_holds", "windows_hold"]
 
 #: Solver of the LMIs (cvxpy's interface): Clarabel, an interior-point conic solver.
 SOLVER = "CLARABEL"
@@ -59,6 +57,10 @@ SOLVER = "CLARABEL"
 #: growth rate (ln 1.02 / 200 s = 9.9e-5 1/s, control.stability), below which a rate is
 #: not told from zero anyway.
 ALPHA_TOLERANCE_PER_S = 1e-4
+#: Solver options: the certificate does not rest on the solver's accuracy (every candidate
+#: is checked in double precision by :func:`verify_lyapunov`), so Clarabel stops at 1e-7
+#: instead of its default 1e-8 (about 15 % fewer iterations on the Falcon 9 loop).
+SOLVER_OPTIONS = {"CLARABEL": {"tol_gap_abs": 1e-7, "tol_gap_rel": 1e-7, "tol_feas": 1e-7}}
 
 
 @dataclass(frozen=True)
@@ -165,6 +167,27 @@ class PiecewiseLTV:
         return np.array([np.max(np.linalg.eigvals(a).real) for a in self.A])
 
 
+class LMISolution(NamedTuple):
+    """One solve of :class:`LyapunovLMIs`.
+
+    Attributes
+    ----------
+    feasible : bool
+        The solver found the conditions feasible (before the exact check).
+    status : str
+        The solver's status (or its error).
+    P : list of numpy.ndarray or None
+        The Lyapunov matrices at the knots (None if not feasible).
+    solve_time_s : float
+        Wall time of the solve [s].
+    """
+
+    feasible: bool
+    status: str
+    P: list | None
+    solve_time_s: float
+
+
 class LyapunovLMIs:
     """The piecewise-linear Lyapunov conditions of a window as one cvxpy problem with the
     decay rate a parameter: built (canonicalised) once, solved for each ``alpha`` of the
@@ -175,7 +198,8 @@ class LyapunovLMIs:
     fixed norm of ``P_start``: ``|x(t1)|_P0 <= exp(-alpha T) |x(t0)|_P0``; without it a
     Lyapunov matrix that shrinks along the window would "certify" a growing state), and
     ``M_00, M_01, M_11 <= 0`` on every piece (module docstring). Objective: the smallest
-    ``lambda_max(P_start)`` (a tight growth bound).
+    ``lambda_max(P_start)`` (a tight growth bound). What the solver returns is only a
+    candidate: :func:`verify_lyapunov` checks it.
 
     Parameters
     ----------
@@ -183,9 +207,13 @@ class LyapunovLMIs:
         The window's system (its times are the knots); best balanced already.
     solver : str, optional
         cvxpy solver name (default Clarabel).
+    tight : bool, optional
+        Minimise ``lambda_max(P_start)`` (default); False: any feasible point (a yes or
+        no question, e.g. :func:`window_holds`).
     """
 
-    def __init__(self, ltv: PiecewiseLTV, solver: str = SOLVER) -> None:
+    def __init__(self, ltv: PiecewiseLTV, solver: str = SOLVER, *,
+                 tight: bool = True) -> None:
         import cvxpy as cp
 
         n = ltv.n_states
@@ -206,11 +234,11 @@ class LyapunovLMIs:
             m11 = D + A1.T @ P1 + P1 @ A1 + 2.0 * a * P1
             m01 = D + 0.5 * (A0.T @ P1 + P1 @ A0 + A1.T @ P0 + P0 @ A1) + a * (P0 + P1)
             cons += [0.5 * (M + M.T) << 0 for M in (m00, m01, m11)]
-        self.problem = cp.Problem(cp.Minimize(self.top), cons)
+        # without the objective a feasibility problem (about a third fewer iterations)
+        self.problem = cp.Problem(cp.Minimize(self.top if tight else 0.0), cons)
 
-    def solve(self, alpha: float) -> tuple[bool, str, list[np.ndarray] | None]:
-        """Whether the conditions hold with the decay rate ``alpha``: (feasible, the
-        solver's status, the Lyapunov matrices at the knots or None).
+    def solve(self, alpha: float) -> LMISolution:
+        """A candidate Lyapunov function for the decay rate ``alpha``.
 
         Parameters
         ----------
@@ -220,20 +248,24 @@ class LyapunovLMIs:
         import cvxpy as cp
 
         self.alpha.value = float(alpha)
+        start = time.perf_counter()
         try:
-            self.problem.solve(solver=self.solver)
+            self.problem.solve(solver=self.solver, **SOLVER_OPTIONS.get(self.solver, {}))
         except cp.error.SolverError as exc:
-            return False, f"solver error: {exc}", None
+            return LMISolution(False, f"solver error: {exc}", None,
+                               time.perf_counter() - start)
         ok = (self.problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
               and self.P[0].value is not None)
-        return ok, str(self.problem.status), (
-            [np.asarray(Pk.value) for Pk in self.P] if ok else None)
+        return LMISolution(ok, str(self.problem.status),
+                           [np.asarray(Pk.value) for Pk in self.P] if ok else None,
+                           time.perf_counter() - start)
 
 
 def lyapunov_lmis_feasible(ltv: PiecewiseLTV, alpha: float, *, solver: str = SOLVER
                            ) -> tuple[bool, str, list[np.ndarray] | None]:
     """Whether the piecewise-linear Lyapunov conditions (:class:`LyapunovLMIs`) hold on
-    ``ltv`` with decay rate ``alpha`` [1/s]: (feasible, status, P at the knots or None).
+    ``ltv`` with decay rate ``alpha`` [1/s]: (feasible, status, P at the knots or None),
+    the candidate checked by :func:`verify_lyapunov`.
 
     Parameters
     ----------
@@ -244,7 +276,114 @@ def lyapunov_lmis_feasible(ltv: PiecewiseLTV, alpha: float, *, solver: str = SOL
     solver : str, optional
         cvxpy solver name (default Clarabel).
     """
-    return LyapunovLMIs(ltv, solver).solve(alpha)
+    sol = LyapunovLMIs(ltv, solver).solve(alpha)
+    if not sol.feasible:
+        return False, sol.status, None
+    check = verify_lyapunov(ltv, sol.P)
+    ok = check.positive and check.decay_rate_per_s >= alpha - ALPHA_TOLERANCE_PER_S
+    return ok, sol.status, sol.P if ok else None
+
+
+class LyapunovCheck(NamedTuple):
+    """What a given piecewise-linear Lyapunov matrix proves about a window
+    (:func:`verify_lyapunov`).
+
+    Attributes
+    ----------
+    decay_rate_per_s : float
+        The largest ``alpha`` with which every piece's three end-point matrices are
+        negative semidefinite [1/s]: ``V' <= -2 alpha V`` on the whole window (-inf if a
+        Lyapunov matrix is not positive definite).
+    contraction : float
+        Bound on ``|x(t1)|_P0 / |x(t0)|_P0`` in the norm of the window's first matrix:
+        ``sqrt(lambda_max(P_1^-1 P_0)) exp(-alpha T)``.
+    growth_bound : float
+        Bound on ``|x(t1)| / |x(t0)|`` (Euclidean): ``sqrt(lambda_max(P_0) /
+        lambda_min(P_1)) exp(-alpha T)``.
+    positive : bool
+        Every ``P_k`` positive definite.
+    """
+
+    decay_rate_per_s: float
+    contraction: float
+    growth_bound: float
+    positive: bool
+
+
+def verify_lyapunov(ltv: PiecewiseLTV, P: list[np.ndarray]) -> LyapunovCheck:
+    """Check a candidate Lyapunov matrix on a window in double precision, independently of
+    the solver that proposed it: the decay rate it proves and the bounds that follow.
+
+    On each piece the three end-point matrices are ``N + 2 alpha W`` (module docstring:
+    ``W = P_0``, ``(P_0 + P_1) / 2``, ``P_1``), so the largest ``alpha`` for which all are
+    negative semidefinite is ``min -lambda_max(N, W) / 2`` over the generalized eigenvalue
+    problems (``scipy.linalg.eigh``): a fixed ``P`` gives its exact rate without another
+    solve.
+
+    Parameters
+    ----------
+    ltv : PiecewiseLTV
+        The window's system (its times are the knots of ``P``).
+    P : list of numpy.ndarray
+        Symmetric Lyapunov matrices at the knots, shape ``(n_x, n_x)`` each.
+    """
+    from scipy.linalg import eigh
+
+    Ps = [0.5 * (Pk + Pk.T) for Pk in P]
+    if len(Ps) != ltv.times_s.size:
+        raise ValueError(f"need one Lyapunov matrix per knot ({ltv.times_s.size}), got "
+                         f"{len(Ps)}")
+    low = min(float(np.linalg.eigvalsh(Pk)[0]) for Pk in Ps)
+    T = float(ltv.times_s[-1] - ltv.times_s[0])
+    if not low > 0.0:
+        return LyapunovCheck(-np.inf, np.inf, np.inf, False)
+    rate = np.inf
+    for k in range(ltv.times_s.size - 1):
+        h = float(ltv.times_s[k + 1] - ltv.times_s[k])
+        A0, A1, P0, P1 = ltv.A[k], ltv.A[k + 1], Ps[k], Ps[k + 1]
+        D = (P1 - P0) / h
+        for N, W in ((D + A0.T @ P0 + P0 @ A0, P0),
+                     (D + 0.5 * (A0.T @ P1 + P1 @ A0 + A1.T @ P0 + P0 @ A1), 0.5 * (P0 + P1)),
+                     (D + A1.T @ P1 + P1 @ A1, P1)):
+            top = float(eigh(0.5 * (N + N.T), W, eigvals_only=True)[-1])
+            rate = min(rate, -0.5 * top)
+    first, last = Ps[0], Ps[-1]
+    stretch = float(eigh(first, last, eigvals_only=True)[-1])  # lambda_max(P_1^-1 P_0)
+    decay = np.exp(-rate * T)
+    return LyapunovCheck(
+        float(rate), float(np.sqrt(stretch) * decay),
+        float(np.sqrt(np.linalg.eigvalsh(first)[-1] / np.linalg.eigvalsh(last)[0]) * decay),
+        True)
+
+
+#: The verdicts of a window: the state decays at a certified rate above the neutral rate;
+#: it grows at most at the neutral rate (:data:`flexlv.control.stability.
+#: NEUTRAL_GROWTH_RATE_PER_S`, the frozen-time verdicts' own tolerance); or no Lyapunov
+#: function of this form bounds it within the neutral rate.
+VERDICTS = ("certified", "neutral", "not certified")
+
+
+def window_verdict(decay_rate_per_s: float, contraction: float, duration_s: float) -> str:
+    """:data:`VERDICTS` of a window from its verified decay rate [1/s] and contraction in
+    the norm of its first Lyapunov matrix over ``duration_s`` [s].
+
+    Parameters
+    ----------
+    decay_rate_per_s : float
+        Verified Lyapunov decay rate [1/s] (NaN: none found).
+    contraction : float
+        Bound on ``|x(t1)|_P0 / |x(t0)|_P0`` [-].
+    duration_s : float
+        Window length [s].
+    """
+    nu = NEUTRAL_GROWTH_RATE_PER_S
+    if not np.isfinite(decay_rate_per_s):
+        return "not certified"
+    if decay_rate_per_s >= nu and contraction < 1.0:
+        return "certified"
+    if decay_rate_per_s > -nu and contraction <= np.exp(nu * duration_s):
+        return "neutral"
+    return "not certified"
 
 
 @dataclass(frozen=True)
@@ -255,40 +394,65 @@ class WindowCertificate:
     ----------
     t0_s, t1_s : float
         The window [s].
-    certified : bool
-        Exponentially stable with a certified decay rate > 0.
+    verdict : str
+        One of :data:`VERDICTS`.
     decay_rate_per_s : float
-        The largest decay rate ``alpha`` the conditions hold with [1/s] (negative: the
-        smallest growth rate; NaN if none in the searched range).
+        The largest verified decay rate ``alpha`` [1/s] (negative: the smallest growth rate
+        a Lyapunov function bounds; NaN if none in the searched range).
+    contraction : float
+        Bound on ``|x(t1)|_P0 / |x(t0)|_P0`` (NaN without a Lyapunov function).
     growth_bound : float
-        ``sup |x(t1)| / |x(t0)|`` the certificate bounds (NaN without one).
+        Bound on ``|x(t1)| / |x(t0)|`` (NaN without one).
     frozen_max_real_per_s : float
         The frozen-time verdict over the window: the largest real part of the models'
         eigenvalues [1/s].
     solves : int
         LMI problems solved.
     solve_time_s : float
-        Their wall time [s].
+        Wall time of the window (solves and checks) [s].
     status : str
-        Solver status of the last feasible problem (or of the last one).
+        Solver status of the solve that gave the certificate (or of the last one).
+    lyapunov_start, lyapunov_end : numpy.ndarray or None
+        The Lyapunov matrix at the window's ends, in the loop's coordinates (None without
+        one).
     """
 
     t0_s: float
     t1_s: float
-    certified: bool
+    verdict: str
     decay_rate_per_s: float
+    contraction: float
     growth_bound: float
     frozen_max_real_per_s: float
     solves: int
     solve_time_s: float
     status: str
+    lyapunov_start: np.ndarray | None = field(default=None, repr=False, compare=False)
+    lyapunov_end: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def certified(self) -> bool:
+        """Exponentially stable at a certified rate above the neutral rate."""
+        return self.verdict == "certified"
+
+    @property
+    def holds(self) -> bool:
+        """Certified or neutral: the state grows at most at the neutral rate."""
+        return self.verdict != "not certified"
 
     def to_dict(self) -> dict:
-        """A JSON-ready record."""
-        return {"t0_s": self.t0_s, "t1_s": self.t1_s, "certified": self.certified,
-                "decay_rate_per_s": self.decay_rate_per_s, "growth_bound": self.growth_bound,
+        """A JSON-ready record (without the matrices)."""
+        return {"t0_s": self.t0_s, "t1_s": self.t1_s, "verdict": self.verdict,
+                "certified": self.certified,
+                "decay_rate_per_s": _finite(self.decay_rate_per_s),
+                "contraction": _finite(self.contraction),
+                "growth_bound": _finite(self.growth_bound),
                 "frozen_max_real_per_s": self.frozen_max_real_per_s, "solves": self.solves,
                 "solve_time_s": self.solve_time_s, "status": self.status}
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
 
 def _balanced(ltv: PiecewiseLTV) -> tuple[PiecewiseLTV, np.ndarray]:
@@ -301,10 +465,21 @@ def _balanced(ltv: PiecewiseLTV) -> tuple[PiecewiseLTV, np.ndarray]:
 
 
 def certify_window(ltv: PiecewiseLTV, *, alpha_range: tuple[float, float] = (-2.0, 2.0),
-                   tolerance: float = ALPHA_TOLERANCE_PER_S, solver: str = SOLVER
-                   ) -> WindowCertificate:
+                   tolerance: float = ALPHA_TOLERANCE_PER_S,
+                   relative_tolerance: float = 0.01, max_solves: int = 12,
+                   solver: str = SOLVER) -> WindowCertificate:
     """The largest decay rate the piecewise-linear Lyapunov conditions certify on the whole
-    span of ``ltv``, by bisection.
+    span of ``ltv``: bisection on the rate, every candidate checked exactly
+    (:func:`verify_lyapunov`), whose own rate (at least the one asked, often more) raises
+    the bracket's floor at once.
+
+    The first rate tried is just below the search's ceiling, the frozen-time decay rate:
+    on one piece the conditions at its ends with ``P_1 >= P_0`` need ``A_0 + alpha I`` and
+    ``A_1 + alpha I`` Hurwitz, so the least stable end's frozen rate bounds the certified
+    one (several pieces: the most stable model's, a search bound only). A slowly varying
+    loop is certified there in one solve; otherwise the bisection starts at ``alpha = 0``
+    (the question that matters: does the state grow?). The bisection stops at a width of
+    ``tolerance`` or ``relative_tolerance`` of the ceiling, whichever is larger.
 
     Parameters
     ----------
@@ -314,43 +489,85 @@ def certify_window(ltv: PiecewiseLTV, *, alpha_range: tuple[float, float] = (-2.
         Decay rates searched [1/s] (default -2 .. 2).
     tolerance : float, optional
         Width at which the bisection stops [1/s].
+    relative_tolerance : float, optional
+        Or at this fraction of the ceiling (default 1 %: a rate is not asked to more
+        digits than the frozen-time rate that bounds it).
+    max_solves : int, optional
+        Most LMI problems solved.
     solver : str, optional
         cvxpy solver (default Clarabel).
     """
     start = time.perf_counter()
     z, T = _balanced(ltv)
-    Ti = np.linalg.inv(T)
-    lo, hi = alpha_range
+    frozen_rates = ltv.frozen_growth_rates()
+    floor, ceiling = alpha_range
+    frozen_ceiling = (-np.max(frozen_rates) if ltv.times_s.size == 2
+                      else -np.min(frozen_rates))
+    ceiling = min(ceiling, float(frozen_ceiling))
+    width = max(tolerance, relative_tolerance * abs(ceiling))
     lmis = LyapunovLMIs(z, solver)
-    solves = 0
-    best: tuple[float, list[np.ndarray], str] | None = None
+    lo, hi = floor, ceiling
+    best: tuple[LyapunovCheck, list[np.ndarray], str] | None = None
     status = ""
-    ok, status, P = lmis.solve(lo)
-    solves += 1
-    if ok:
-        best = (lo, P, status)
-        while hi - lo > tolerance:
-            mid = 0.5 * (lo + hi)
-            ok, st, P = lmis.solve(mid)
-            solves += 1
-            if ok:
-                lo, best = mid, (mid, P, st)
-            else:
-                hi = mid
-            status = st
-    frozen = float(np.max(ltv.frozen_growth_rates()))
+    solves = 0
+    alpha = float(np.clip(ceiling - 0.5 * width, floor, ceiling))
+    while solves < max_solves:
+        sol = lmis.solve(alpha)
+        solves += 1
+        status = sol.status
+        check = verify_lyapunov(z, sol.P) if sol.feasible else None
+        if check is not None and check.positive and check.decay_rate_per_s >= lo:
+            if best is None or check.decay_rate_per_s > best[0].decay_rate_per_s:
+                best = (check, sol.P, sol.status)
+            lo = max(lo, check.decay_rate_per_s)
+            if lo >= hi:
+                break
+        else:
+            hi = alpha
+        if hi - lo <= width:
+            break
+        if best is None and alpha <= floor:
+            break
+        alpha = 0.0 if (solves == 1 and best is None and floor < 0.0 < hi) else 0.5 * (lo + hi)
+    frozen = float(np.max(frozen_rates))
     t0, t1 = float(ltv.times_s[0]), float(ltv.times_s[-1])
+    elapsed = time.perf_counter() - start
     if best is None:
-        return WindowCertificate(t0, t1, False, float("nan"), float("nan"), frozen, solves,
-                                 time.perf_counter() - start, status)
-    alpha, P, status = best
-    # back to the loop's coordinates: V = z^T P z = x^T (T^-T P T^-1) x
-    P0 = Ti.T @ P[0] @ Ti
-    P1 = Ti.T @ P[-1] @ Ti
-    bound = float(np.sqrt(np.linalg.eigvalsh(P0)[-1] / np.linalg.eigvalsh(P1)[0])
-                  * np.exp(-alpha * (t1 - t0)))
-    return WindowCertificate(t0, t1, alpha > 0.0, float(alpha), bound, frozen, solves,
-                             time.perf_counter() - start, status)
+        return WindowCertificate(t0, t1, "not certified", float("nan"), float("nan"),
+                                 float("nan"), frozen, solves, elapsed, status)
+    check, P, status = best
+    Ti = np.linalg.inv(T)
+    # back to the loop's coordinates: V = z^T P z = x^T (T^-T P T^-1) x (a similarity
+    # leaves the rate and the contraction alone; the Euclidean bound is the loop's own)
+    first, last = Ti.T @ P[0] @ Ti, Ti.T @ P[-1] @ Ti
+    growth = float(np.sqrt(np.linalg.eigvalsh(first)[-1] / np.linalg.eigvalsh(last)[0])
+                   * np.exp(-check.decay_rate_per_s * (t1 - t0)))
+    return WindowCertificate(
+        t0, t1, window_verdict(check.decay_rate_per_s, check.contraction, t1 - t0),
+        check.decay_rate_per_s, check.contraction, growth, frozen, solves, elapsed, status,
+        first, last)
+
+
+def certify_windows(ltv: PiecewiseLTV, windows_s: list[tuple[float, float]],
+                     knot_step_s: float | None, alpha_range: tuple[float, float],
+                     tolerance: float) -> list[WindowCertificate]:
+    """Certify consecutive windows in this process (the unit of work of a worker).
+
+    Parameters
+    ----------
+    ltv : PiecewiseLTV
+        The whole system.
+    windows_s : list of (float, float)
+        Windows [s].
+    knot_step_s : float or None
+        Knot spacing inside each window [s].
+    alpha_range : tuple of float
+        Decay rates searched [1/s].
+    tolerance : float
+        Width at which each bisection stops [1/s].
+    """
+    return [certify_window(ltv.window(a, b, knot_step_s), alpha_range=alpha_range,
+                           tolerance=tolerance) for a, b in windows_s]
 
 
 @dataclass(frozen=True)
@@ -365,11 +582,17 @@ class LTVCertificate:
         What was certified (vehicle, filter, axis, loop).
     knot_step_s : float or None
         The Lyapunov matrix's knot spacing [s] (None: the models' times).
+    wall_time_s : float
+        Wall time of the whole certificate [s] (windows in parallel: less than the sum of
+        their times).
+    meta : dict
+        What else the caller records (vehicle, filter, loop, axis).
     """
 
     windows: tuple[WindowCertificate, ...]
     label: str = ""
     knot_step_s: float | None = None
+    wall_time_s: float = 0.0
     meta: dict = field(default_factory=dict)
 
     @property
@@ -378,16 +601,26 @@ class LTVCertificate:
         return all(w.certified for w in self.windows)
 
     @property
+    def holds(self) -> bool:
+        """Every window certified or neutral."""
+        return all(w.holds for w in self.windows)
+
+    def counts(self) -> dict[str, int]:
+        """Windows per verdict (:data:`VERDICTS`)."""
+        return {v: sum(w.verdict == v for w in self.windows) for v in VERDICTS}
+
+    @property
     def growth_bound(self) -> float:
-        """Bound on ``|x(end)| / |x(start)|`` over all the windows (the product)."""
+        """Bound on ``|x(end)| / |x(start)|`` over all the windows (the product: each
+        window's Euclidean bound chained)."""
         return float(np.prod([w.growth_bound for w in self.windows]))
 
     @property
     def solve_time_s(self) -> float:
-        """Solver wall time of all windows [s]."""
+        """Solver wall time of all windows [s] (their sum)."""
         return float(sum(w.solve_time_s for w in self.windows))
 
-    def to_pandas(self):
+    def to_pandas(self):  # noqa: ANN201
         """One row per window."""
         import pandas as pd
 
@@ -395,16 +628,20 @@ class LTVCertificate:
 
     def to_dict(self) -> dict:
         """A JSON-ready record."""
-        return {"label": self.label, "certified": self.certified,
-                "growth_bound": self.growth_bound, "solve_time_s": self.solve_time_s,
+        return {"label": self.label, "certified": self.certified, "holds": self.holds,
+                "counts": self.counts(), "growth_bound": _finite(self.growth_bound),
+                "solve_time_s": self.solve_time_s, "wall_time_s": self.wall_time_s,
                 "knot_step_s": self.knot_step_s, "solver": SOLVER, **self.meta,
                 "windows": [w.to_dict() for w in self.windows]}
 
 
 def certify_ltv(ltv: PiecewiseLTV, windows_s: list[tuple[float, float]], *,
                 knot_step_s: float | None = None, label: str = "",
-                alpha_range: tuple[float, float] = (-2.0, 2.0)) -> LTVCertificate:
-    """Certify each window of ``ltv`` (:func:`certify_window`).
+                alpha_range: tuple[float, float] = (-2.0, 2.0),
+                tolerance: float = ALPHA_TOLERANCE_PER_S, workers: int = 1,
+                meta: dict | None = None) -> LTVCertificate:
+    """Certify each window of ``ltv`` (:func:`certify_window`), the windows shared among
+    ``workers`` processes.
 
     Parameters
     ----------
@@ -418,53 +655,132 @@ def certify_ltv(ltv: PiecewiseLTV, windows_s: list[tuple[float, float]], *,
         What is certified.
     alpha_range : tuple of float, optional
         Decay rates searched [1/s].
+    tolerance : float, optional
+        Width at which each window's bisection stops [1/s].
+    workers : int, optional
+        Processes (default 1).
+    meta : dict, optional
+        Recorded with the result.
     """
-    out = tuple(certify_window(ltv.window(a, b, knot_step_s), alpha_range=alpha_range)
-                for a, b in windows_s)
-    return LTVCertificate(out, label=label, knot_step_s=knot_step_s)
+    start = time.perf_counter()
+    windows = [(float(a), float(b)) for a, b in windows_s]
+    with WindowPool(workers) as pool:
+        done = pool.map(certify_windows, [(ltv, c, knot_step_s, alpha_range, tolerance)
+                                          for c in pool.split(windows)])
+    by_start = {w.t0_s: w for part in done for w in part}
+    out = tuple(by_start[a] for a, _ in windows)
+    return LTVCertificate(out, label=label, knot_step_s=knot_step_s,
+                          wall_time_s=time.perf_counter() - start, meta=dict(meta or {}))
 
 
-#: The loops a certificate is made for: the flight loop's continuous check (servo and the
-#: hold's half-period delay as a first-order Pade, :func:`flexlv.control.loops.
-#: pade_loop_elements`) or the paper's convention (gimbal following the command).
-LOOPS = ("continuous", "paper")
-
-
-def loop_ltv(vehicle, bending_filter, linearization, *, axis: str = "pitch",
-             loop: str = "continuous", gain_factor: float = 1.0) -> PiecewiseLTV:
-    """The closed attitude loop of a vehicle along its trajectory as a piecewise-linear
-    time-varying system: the closed-loop state matrix at each linearisation time
-    (:func:`flexlv.control.loops.closed_loop`, the vehicle's scheduled gains there), linear
-    between them.
+class WindowPool:
+    """Worker processes kept for the whole of a certificate and its gain search (spawned
+    once: each imports cvxpy once), or this process when ``workers`` is 1.
 
     Parameters
     ----------
-    vehicle : Vehicle
-        The prepared vehicle.
-    bending_filter : BendingFilter or str
-        The filter (or one of the vehicle's filters by name).
-    linearization : TrajectoryLinearization
-        The frozen-time models (their times are the pieces' ends).
-    axis : {"pitch", "yaw"}, optional
-        The channel (default pitch).
-    loop : {"continuous", "paper"}, optional
-        :data:`LOOPS` (default the flight loop's continuous check).
-    gain_factor : float, optional
-        Factor on the actuator command (the gain uncertainty of the robust bound).
+    workers : int
+        Processes.
     """
 
-    if loop not in LOOPS:
-        raise ValueError(f"loop must be one of {', '.join(LOOPS)}, got {loop!r}")
-    if axis not in ("pitch", "yaw"):
-        raise ValueError(f"axis must be pitch or yaw, got {axis!r}")
-    bf = vehicle.filter(bending_filter) if isinstance(bending_filter, str) else bending_filter
-    elements = pade_loop_elements(vehicle.file) if loop == "continuous" else LoopElements()
-    models = linearization.pitch if axis == "pitch" else linearization.yaw
-    mats = []
-    for t, model in zip(linearization.times, models, strict=True):
-        ctrl = vehicle_pitch_controller(vehicle.file, bf, float(t))
-        if gain_factor != 1.0:
-            ctrl = replace(ctrl, k_att=ctrl.k_att * gain_factor,
-                           k_rate=ctrl.k_rate * gain_factor)
-        mats.append(np.asarray(closed_loop(model, ctrl, elements).A, float))
-    return PiecewiseLTV(np.asarray(linearization.times, float), np.stack(mats))
+    def __init__(self, workers: int = 1) -> None:
+        self.workers = max(1, int(workers))
+        self._pool = None
+
+    def __enter__(self) -> WindowPool:
+        if self.workers > 1:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"))
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+
+    def map(self, fn, tasks: list[tuple]) -> list:  # noqa: ANN001
+        """``[fn(*task) for task in tasks]`` in task order, over the workers.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (picklable).
+        tasks : list of tuple
+            Its arguments, one tuple per call.
+        """
+        if self._pool is None or len(tasks) <= 1:
+            return [fn(*task) for task in tasks]
+        return list(self._pool.map(fn, *zip(*tasks, strict=True)))
+
+    def split(self, items: list) -> list[list]:
+        """``items`` dealt round-robin into one chunk per worker (fewer if fewer items)."""
+        n = max(1, min(self.workers, len(items)))
+        return [items[i::n] for i in range(n)]
+
+
+def window_holds(ltv: PiecewiseLTV, lyapunov: list[np.ndarray] | None = None,
+                 solver: str = SOLVER) -> tuple[bool, list[np.ndarray] | None, int]:
+    """Whether a window's state grows at most at the neutral rate (verdict certified or
+    neutral, :func:`window_verdict`): first with the given Lyapunov matrices at its knots
+    (loop coordinates; checked, no solve), else by one feasibility solve at ``alpha =
+    -nu / 2``. Returns (holds, the matrices that prove it in loop coordinates or None, solves).
+
+    Parameters
+    ----------
+    ltv : PiecewiseLTV
+        The window's system (its times are the knots).
+    lyapunov : list of numpy.ndarray, optional
+        Candidate matrices at the knots, loop coordinates (e.g. a nearby gain's).
+    solver : str, optional
+        cvxpy solver.
+    """
+    nu = NEUTRAL_GROWTH_RATE_PER_S
+    duration = float(ltv.times_s[-1] - ltv.times_s[0])
+    z, T = _balanced(ltv)
+
+    def proves(Pz: list[np.ndarray]) -> bool:
+        check = verify_lyapunov(z, Pz)
+        return check.positive and window_verdict(check.decay_rate_per_s, check.contraction,
+                                                 duration) != "not certified"
+
+    if lyapunov is not None and len(lyapunov) == ltv.times_s.size:
+        if proves([T.T @ P @ T for P in lyapunov]):
+            return True, list(lyapunov), 0
+    # asked at half the neutral rate: a candidate at the edge of what is asked fails the
+    # check by the solver's tolerance
+    sol = LyapunovLMIs(z, solver, tight=False).solve(-0.5 * nu)
+    if sol.feasible and proves(sol.P):
+        Ti = np.linalg.inv(T)
+        return True, [Ti.T @ P @ Ti for P in sol.P], 1
+    return False, None, 1
+
+
+def windows_hold(ltv: PiecewiseLTV, windows_s: list[tuple[float, float]],
+                  lyapunov: list, stop_at_first: bool) -> list[tuple]:
+    """:func:`window_holds` for each window in order (the unit of work of a worker); with
+    ``stop_at_first`` the rest are skipped after a window that does not hold. Returns
+    ``(t0, t1, holds, proof, solves)`` per window judged.
+
+    Parameters
+    ----------
+    ltv : PiecewiseLTV
+        The whole system.
+    windows_s : list of (float, float)
+        Windows [s].
+    lyapunov : list
+        Per window, candidate matrices at its knots (or None).
+    stop_at_first : bool
+        Stop after the first window that does not hold.
+    """
+    out = []
+    for (a, b), P in zip(windows_s, lyapunov, strict=True):
+        ok, proof, solves = window_holds(ltv.window(a, b), P)
+        out.append((a, b, ok, proof, solves))
+        if stop_at_first and not ok:
+            break
+    return out
+
+
