@@ -65,6 +65,10 @@ PUBLIC_API: dict[str, str] = {
     "calibrate_aerodynamics": "flexlv.linear.calibration",
     "AeroCalibrationResult": "flexlv.linear.calibration",
     # loops and margins
+    "certify_loop": "flexlv.control.loop_certificate",
+    "LoopCertificate": "flexlv.control.loop_certificate",
+    "PiecewiseLTV": "flexlv.control.ltv_certificate",
+    "certify_ltv": "flexlv.control.ltv_certificate",
     "analyze": "flexlv.control.loop_analysis",
     "LoopAnalysis": "flexlv.control.loop_analysis",
     "loop_margins": "flexlv.control.margins",
@@ -123,6 +127,7 @@ __all__ = [  # the names of PUBLIC_API, written out for tools that read __all__ 
     "SimulationOptions", "SimulationResult", "classify_flight", "Outcome", "OutcomeCriteria",
     "linearize_trajectory", "linearize_point", "TrajectoryLinearization", "LinearModel",
     "slosh_analysis", "calibrate_aerodynamics", "AeroCalibrationResult",
+    "certify_loop", "LoopCertificate", "PiecewiseLTV", "certify_ltv",
     "analyze", "LoopAnalysis", "loop_margins", "disk_margin", "LoopMargins",
     "DiskMargin", "Requirements", "DEFAULT_REQUIREMENTS", "load_requirements",
     "requirement_table", "RequirementTable", "Dispersion", "CampaignSpec", "paper_dispersions",
@@ -163,6 +168,8 @@ if TYPE_CHECKING:  # for type checkers and the documentation, which read imports
     from flexlv.campaigns.spec import CampaignSpec, Dispersion, paper_dispersions
     from flexlv.campaigns.store import CampaignStore
     from flexlv.control.loop_analysis import LoopAnalysis, analyze
+    from flexlv.control.loop_certificate import LoopCertificate, certify_loop
+    from flexlv.control.ltv_certificate import PiecewiseLTV, certify_ltv
     from flexlv.control.margins import DiskMargin, LoopMargins, disk_margin, loop_margins
     from flexlv.control.requirements import (
         DEFAULT_REQUIREMENTS,

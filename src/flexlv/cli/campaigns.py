@@ -265,6 +265,10 @@ def robustness(
     dashboard: Annotated[bool, typer.Option(
         "--dashboard", help="Start the local cluster's Dask dashboard (on 127.0.0.1 only) "
         "and print its address; default: no dashboard.")] = False,
+    certify: Annotated[bool, typer.Option(
+        "--certify", help="Also certify the time-varying pitch loop along the flight and "
+        "its certified gain bounds beside the frozen-time margins (flexlv certify; about "
+        "a minute on two cores): robustness.json 'certificate'.")] = False,
     as_json: JsonOpt = False,
 ) -> None:
     """Largest variation of the modal frequencies and shapes (varied together, the paper's
@@ -292,14 +296,27 @@ def robustness(
                                    workers=worker_count(workers), scheduler=cluster,
                                    on_level=show,
                                    on_dashboard=show_dashboard if dashboard else None)
+    record = res.to_dict()
+    cert = None
+    if certify:
+        # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
+        from flexlv.control.loop_certificate import certify_loop
+        from flexlv.linear.linearize import linearize_trajectory
+
+        with console.status(f"certifying the {filt.name} pitch loop"):
+            cert = certify_loop(v, filt, linearize_trajectory(v),
+                                workers=worker_count(workers))
+        record["certificate"] = cert.summary()
     with writing(out):
-        (out / "robustness.json").write_text(json_text(res.to_dict()))
+        (out / "robustness.json").write_text(json_text(record))
         save_figure(plot_robustness_levels({filt.name: list(res.levels)}),
                     str(out / "robustness_levels.png"))
     warn_step_check(res.step_check or {})
     if as_json:
-        typer.echo(json_text(res.to_dict() | {"out": str(out)}))
+        typer.echo(json_text(record | {"out": str(out)}))
         return
+    if cert is not None:
+        console.print(f"certificate: {cert.line()}", highlight=False, markup=False)
     lin = res.linear
     linear = ("" if lin is None else f"; linear flight loop stable up to "
               f"+-{100 * lin.threshold_fraction:.1f} % (set at t = {lin.critical_time_s:g} s, "

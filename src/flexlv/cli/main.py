@@ -12,7 +12,7 @@ from typing import Annotated
 import typer
 from rich.markup import escape
 
-from flexlv.cli import campaigns, design, flight, linear, studies
+from flexlv.cli import campaigns, certify, design, flight, linear, studies
 from flexlv.cli.common import alert_console, console, err_console
 from flexlv.cli.screen import screen
 from flexlv.errors import FlexlvInputError, JobStoppedError, one_line
@@ -74,7 +74,7 @@ for _command in (flight.simulate, flight.modes, linear.linearize, linear.calibra
                  linear.analyze, campaigns.montecarlo, campaigns.robustness,
                  campaigns.worst_case, studies.reproduce, studies.telemetry, flight.check,
                  flight.vehicles,
-                 screen, design.design, studies.margins):
+                 screen, design.design, studies.margins, certify.certify):
     # typer's own name for worst_case would be the same; said here so that every
     # command's name is the one `flexlv --help` shows
     app.command(name=_command.__name__.replace("_", "-"))(_command)

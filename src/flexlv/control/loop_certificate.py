@@ -9,7 +9,7 @@ same loop (:func:`certified_gain_bound`); :func:`certify_loop` is the entry poin
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -28,6 +28,10 @@ from flexlv.control.ltv_certificate import (
     windows_hold,
 )
 from flexlv.control.stability import NEUTRAL_GROWTH_RATE_PER_S
+from flexlv.linear.linearize import TrajectoryLinearization, linearize_trajectory
+from flexlv.model.filters import BendingFilter
+from flexlv.model.prepared import Vehicle, as_vehicle
+from flexlv.validation import checked_arguments
 
 __all__ = ["LOOPS", "loop_ltv", "GainFamily", "gain_family", "GainBound",
            "certified_gain_bound", "flight_windows", "LoopCertificate", "certify_loop"]
@@ -38,8 +42,9 @@ __all__ = ["LOOPS", "loop_ltv", "GainFamily", "gain_family", "GainBound",
 LOOPS = ("continuous", "paper")
 
 
-def loop_ltv(vehicle, bending_filter, linearization, *, axis: str = "pitch",
-             loop: str = "continuous", gain_factor: float = 1.0) -> PiecewiseLTV:
+def loop_ltv(vehicle, bending_filter, linearization, *, axis: str = "pitch",  # noqa: ANN001
+             loop: str = "continuous", gain_factor: float = 1.0,
+             span_s: tuple[float, float] | None = None) -> PiecewiseLTV:
     """The closed attitude loop of a vehicle along its trajectory as a piecewise-linear
     time-varying system: the closed-loop state matrix at each linearisation time
     (:func:`flexlv.control.loops.closed_loop`, the vehicle's scheduled gains there), linear
@@ -59,8 +64,29 @@ def loop_ltv(vehicle, bending_filter, linearization, *, axis: str = "pitch",
         :data:`LOOPS` (default the flight loop's continuous check).
     gain_factor : float, optional
         Factor on the actuator command (the gain uncertainty of the robust bound).
+    span_s : tuple of float, optional
+        Only the models within this span [s], and the ones just outside it (so that the
+        span's ends lie between models).
     """
+    times = np.asarray(linearization.times, float)
+    index = _span_indices(times, span_s)
+    return PiecewiseLTV(times[index], np.stack(_loop_matrices(
+        vehicle, bending_filter, linearization, axis, loop, gain_factor, index)))
 
+
+def _span_indices(times: np.ndarray, span_s: tuple[float, float] | None) -> np.ndarray:
+    """Indices of the models a span needs: those inside and one beyond each end."""
+    if span_s is None:
+        return np.arange(times.size)
+    a, b = span_s
+    first = max(0, int(np.searchsorted(times, a + 1e-9, side="right")) - 1)
+    last = min(times.size - 1, int(np.searchsorted(times, b - 1e-9, side="left")))
+    return np.arange(first, last + 1)
+
+
+def _loop_matrices(vehicle, bending_filter, linearization, axis: str, loop: str,  # noqa: ANN001
+                   gain_factor: float, index: np.ndarray) -> list[np.ndarray]:
+    """The closed loop's state matrices [1/s] at the models ``index``."""
     if loop not in LOOPS:
         raise ValueError(f"loop must be one of {', '.join(LOOPS)}, got {loop!r}")
     if axis not in ("pitch", "yaw"):
@@ -69,13 +95,14 @@ def loop_ltv(vehicle, bending_filter, linearization, *, axis: str = "pitch",
     elements = pade_loop_elements(vehicle.file) if loop == "continuous" else LoopElements()
     models = linearization.pitch if axis == "pitch" else linearization.yaw
     mats = []
-    for t, model in zip(linearization.times, models, strict=True):
-        ctrl = vehicle_pitch_controller(vehicle.file, bf, float(t))
+    for i in index:
+        t = float(linearization.times[i])
+        ctrl = vehicle_pitch_controller(vehicle.file, bf, t)
         if gain_factor != 1.0:
             ctrl = replace(ctrl, k_att=ctrl.k_att * gain_factor,
                            k_rate=ctrl.k_rate * gain_factor)
-        mats.append(np.asarray(closed_loop(model, ctrl, elements).A, float))
-    return PiecewiseLTV(np.asarray(linearization.times, float), np.stack(mats))
+        mats.append(np.asarray(closed_loop(models[i], ctrl, elements).A, float))
+    return mats
 
 
 @dataclass(frozen=True)
@@ -102,12 +129,14 @@ class GainFamily:
         """The piecewise-linear loop with the factor ``factor`` [-] on the command."""
         return PiecewiseLTV(self.times_s, self.A_open + float(factor) * self.A_gain)
 
-    def frozen_margins_db(self, *, top_db: float = 40.0, step_db: float = 0.05
+    def frozen_margins_db(self, *, top_db: float = 40.0, step_db: float = 0.25
                           ) -> tuple[np.ndarray, np.ndarray]:
         """Per model time, the frozen-time gain margins of this loop [dB]: the smallest
         increase and the smallest reduction of the factor (from 1) at which a closed-loop
         eigenvalue's real part passes the neutral rate (scan at ``step_db``, then
-        bisection to 0.001 dB; ``top_db`` where none is found within it).
+        bisection to 0.001 dB; ``top_db`` where none is found within it). An unstable band
+        narrower than the scan step would be missed: the rigid loop's margins are
+        crossings of the whole low- or high-frequency gain, not narrow bands.
 
         Parameters
         ----------
@@ -118,31 +147,31 @@ class GainFamily:
         """
         nu = NEUTRAL_GROWTH_RATE_PER_S
 
-        def unstable(db: np.ndarray, sign: float) -> np.ndarray:
+        def unstable(db: np.ndarray, sign: float, idx: np.ndarray) -> np.ndarray:
             k = 10.0 ** (sign * db / 20.0)
-            A = self.A_open + k[:, None, None] * self.A_gain
+            A = self.A_open[idx] + k[:, None, None] * self.A_gain[idx]
             return np.max(np.linalg.eigvals(A).real, axis=1) > nu
 
         out = []
-        grid = np.arange(step_db, top_db + 0.5 * step_db, step_db)
         n = self.times_s.size
         for sign in (1.0, -1.0):
             margin = np.full(n, top_db)
-            lo = np.zeros(n)
             found = np.zeros(n, bool)
-            for db in grid:
-                hit = ~found & unstable(np.full(n, db), sign)
-                margin[hit], found[hit] = db, True
-                lo[~found] = db
-                if found.all():
+            for db in np.arange(step_db, top_db + 0.5 * step_db, step_db):
+                idx = np.flatnonzero(~found)
+                if idx.size == 0:
                     break
-            hi = margin.copy()
-            for _ in range(6):  # 0.05 dB -> below 0.001 dB
+                hit = idx[unstable(np.full(idx.size, db), sign, idx)]
+                margin[hit], found[hit] = db, True
+            idx = np.flatnonzero(found)
+            hi = margin[idx]
+            lo = np.maximum(hi - step_db, 0.0)
+            while idx.size and float(np.max(hi - lo)) > 1e-3:
                 mid = 0.5 * (lo + hi)
-                bad = unstable(mid, sign)
-                hi = np.where(found & bad, mid, hi)
-                lo = np.where(found & ~bad, mid, lo)
-            out.append(np.where(found, hi, top_db))
+                bad = unstable(mid, sign, idx)
+                hi, lo = np.where(bad, mid, hi), np.where(bad, lo, mid)
+            margin[idx] = hi
+            out.append(margin)
         return out[0], out[1]
 
 
@@ -200,7 +229,8 @@ CRITICAL_WINDOWS = 8
 
 
 def certified_gain_bound(family: GainFamily, certificate: LTVCertificate, direction: str,
-                         *, tolerance_db: float = 0.1, pool: WindowPool | None = None
+                         *, tolerance_db: float = 0.1, pool: WindowPool | None = None,
+                         frozen_margins_db: tuple[np.ndarray, np.ndarray] | None = None
                          ) -> GainBound:
     """The largest change of the actuator command's gain (one direction) for which every
     window of ``certificate`` still holds, by bisection in dB.
@@ -225,6 +255,8 @@ def certified_gain_bound(family: GainFamily, certificate: LTVCertificate, direct
         Width of the final bracket [dB].
     pool : WindowPool, optional
         Worker processes (default: this one).
+    frozen_margins_db : tuple of numpy.ndarray, optional
+        :meth:`GainFamily.frozen_margins_db` if already computed.
     """
     if direction not in ("increase", "reduction"):
         raise ValueError(f"direction must be increase or reduction, got {direction!r}")
@@ -232,7 +264,7 @@ def certified_gain_bound(family: GainFamily, certificate: LTVCertificate, direct
     pool = pool or WindowPool(1)
     sign = 1.0 if direction == "increase" else -1.0
     windows = [(w.t0_s, w.t1_s) for w in certificate.windows]
-    up, down = family.frozen_margins_db()
+    up, down = frozen_margins_db or family.frozen_margins_db()
     margins = up if sign > 0 else down
     ts = family.times_s
 
@@ -299,9 +331,11 @@ def certified_gain_bound(family: GainFamily, certificate: LTVCertificate, direct
 
 
 def gain_family(vehicle, bending_filter, linearization, *, axis: str = "pitch",  # noqa: ANN001
-                loop: str = "continuous") -> GainFamily:
+                loop: str = "continuous", span_s: tuple[float, float] | None = None
+                ) -> GainFamily:
     """The loop of :func:`loop_ltv` with a factor on the actuator command, as
-    :class:`GainFamily`: built at the factors 0 and 1 and checked affine at 2.
+    :class:`GainFamily`: built at the factors 0 and 1 and checked affine at 2 (on the
+    first, middle and last model).
 
     Parameters
     ----------
@@ -315,15 +349,19 @@ def gain_family(vehicle, bending_filter, linearization, *, axis: str = "pitch", 
         The channel.
     loop : {"continuous", "paper"}, optional
         :data:`LOOPS`.
+    span_s : tuple of float, optional
+        Only the models this span needs (:func:`loop_ltv`).
     """
-    def at(k: float) -> PiecewiseLTV:
-        return loop_ltv(vehicle, bending_filter, linearization, axis=axis, loop=loop,
-                        gain_factor=k)
-
-    zero, one, two = at(0.0), at(1.0), at(2.0)
-    family = GainFamily(one.times_s, zero.A, one.A - zero.A)
-    scale = float(np.max(np.abs(two.A))) or 1.0
-    if float(np.max(np.abs(family.at(2.0).A - two.A))) > 1e-9 * scale:
+    times = np.asarray(linearization.times, float)
+    index = _span_indices(times, span_s)
+    zero, one = (np.stack(_loop_matrices(vehicle, bending_filter, linearization, axis, loop,
+                                         k, index)) for k in (0.0, 1.0))
+    family = GainFamily(times[index], zero, one - zero)
+    probe = np.unique([0, index.size // 2, index.size - 1])
+    two = np.stack(_loop_matrices(vehicle, bending_filter, linearization, axis, loop, 2.0,
+                                  index[probe]))
+    scale = float(np.max(np.abs(two))) or 1.0
+    if float(np.max(np.abs(family.at(2.0).A[probe] - two))) > 1e-9 * scale:
         raise ValueError("the loop's state matrix is not affine in the command's gain")
     return family
 
@@ -373,6 +411,8 @@ class LoopCertificate:
         Per window.
     gain : tuple of GainBound
         Increase and reduction (empty if not asked).
+    times_s, frozen_increase_db, frozen_reduction_db : numpy.ndarray
+        The frozen-time gain margins of the same loop at every model time [s], [dB].
     wall_time_s : float
         Everything [s] (loops, windows, the gain search).
     """
@@ -383,36 +423,81 @@ class LoopCertificate:
     loop: str
     certificate: LTVCertificate
     gain: tuple[GainBound, ...] = ()
+    times_s: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    frozen_increase_db: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    frozen_reduction_db: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     wall_time_s: float = 0.0
+
+    @property
+    def label(self) -> str:
+        """Filter and axis."""
+        return f"{self.bending_filter} {self.axis}"
+
+    def line(self) -> str:
+        """One line for the command line."""
+        c = self.certificate.counts()
+        ws = self.certificate.windows
+        rates = [w.decay_rate_per_s for w in ws if np.isfinite(w.decay_rate_per_s)]
+        text = (f"{self.label} ({self.loop} loop), {ws[0].t0_s:g}-{ws[-1].t1_s:g} s in "
+                f"{len(ws)} windows: {c['certified']} certified, {c['neutral']} neutral, "
+                f"{c['not certified']} not certified")
+        if rates:
+            text += f"; decay rate {min(rates):.2e} to {max(rates):.2e} 1/s"
+        for g in self.gain:
+            bound = "none" if g.certified_db is None else f"{g.certified_db:.2f} dB"
+            text += (f"; gain {g.direction} certified {bound} (frozen-time "
+                     f"{g.frozen_db:.2f} dB at {g.frozen_time_s:g} s)")
+        return text + f"; {self.wall_time_s:.1f} s"
 
     def to_pandas(self):  # noqa: ANN201
         """One row per window."""
         return self.certificate.to_pandas()
+
+    def summary(self) -> dict:
+        """The verdicts and the gain bounds without the windows (what robustness.json and
+        the report show beside the frozen-time and nonlinear figures)."""
+        ws = self.certificate.windows
+        rates = [w.decay_rate_per_s for w in ws if np.isfinite(w.decay_rate_per_s)]
+        return {"bending_filter": self.bending_filter, "axis": self.axis, "loop": self.loop,
+                "span_s": [ws[0].t0_s, ws[-1].t1_s], "windows": len(ws),
+                "counts": self.certificate.counts(),
+                "decay_rate_per_s": [min(rates), max(rates)] if rates else None,
+                "chained_contraction": self.certificate.chained_contraction(),
+                "gain": {g.direction: g.to_dict() for g in self.gain},
+                "solve_time_s": self.certificate.solve_time_s,
+                "wall_time_s": self.wall_time_s}
 
     def to_dict(self) -> dict:
         """``certificate.json`` content for this loop."""
         return {"vehicle": self.vehicle, "bending_filter": self.bending_filter,
                 "axis": self.axis, "loop": self.loop,
                 "gain": {g.direction: g.to_dict() for g in self.gain},
+                "frozen_margins": {"times_s": self.times_s.tolist(),
+                                   "increase_db": self.frozen_increase_db.tolist(),
+                                   "reduction_db": self.frozen_reduction_db.tolist()},
                 "wall_time_s": self.wall_time_s, **self.certificate.to_dict()}
 
 
-def certify_loop(vehicle, bending_filter, linearization, *, axis: str = "pitch",  # noqa: ANN001
-                 loop: str = "continuous", window_s: tuple[float, float] | None = None,
+@checked_arguments(minimum={"workers": 1})
+def certify_loop(vehicle: Vehicle | str = "falcon9",
+                 bending_filter: BendingFilter | str = "elliptic",
+                 linearization: TrajectoryLinearization | None = None, *,
+                 axis: str = "pitch", loop: str = "continuous",
+                 window_s: tuple[float, float] | None = None,
                  window_length_s: float | None = None, gain_bound: bool = True,
                  tolerance_db: float = 0.1, workers: int = 1) -> LoopCertificate:
     """The LMI certificate of a vehicle's attitude loop along its trajectory, per window,
     and (with ``gain_bound``) the certified gain change in both directions beside the
-    frozen-time gain margins of the same loop.
+    frozen-time gain margins of the same loop (one entry point).
 
     Parameters
     ----------
-    vehicle : Vehicle
-        The prepared vehicle.
+    vehicle : Vehicle or str
+        The prepared vehicle (or a name or path, prepared once).
     bending_filter : BendingFilter or str
         The filter (a value or one of the vehicle's filter names).
-    linearization : TrajectoryLinearization
-        The frozen-time models.
+    linearization : TrajectoryLinearization, optional
+        The frozen-time models (default: made here).
     axis : {"pitch", "yaw"}, optional
         The channel.
     loop : {"continuous", "paper"}, optional
@@ -428,9 +513,12 @@ def certify_loop(vehicle, bending_filter, linearization, *, axis: str = "pitch",
     workers : int, optional
         Processes (default 1).
     """
+    vehicle = as_vehicle(vehicle)
+    if linearization is None:
+        linearization = linearize_trajectory(vehicle)
     start = time.perf_counter()
     bf = vehicle.filter(bending_filter) if isinstance(bending_filter, str) else bending_filter
-    family = gain_family(vehicle, bf, linearization, axis=axis, loop=loop)
+    family = gain_family(vehicle, bf, linearization, axis=axis, loop=loop, span_s=window_s)
     t0, t1 = (None, None) if window_s is None else window_s
     windows = flight_windows(family.times_s, t0, t1, window_length_s)
     ltv = family.at(1.0)
@@ -442,8 +530,10 @@ def certify_loop(vehicle, bending_filter, linearization, *, axis: str = "pitch",
         by_start = {w.t0_s: w for part in parts for w in part}
         cert = LTVCertificate(tuple(by_start[a] for a, _ in windows), label=label,
                               wall_time_s=time.perf_counter() - w_start)
+        margins = family.frozen_margins_db()
         gains = (tuple(certified_gain_bound(family, cert, d, tolerance_db=tolerance_db,
-                                            pool=pool) for d in ("increase", "reduction"))
+                                            pool=pool, frozen_margins_db=margins)
+                       for d in ("increase", "reduction"))
                  if gain_bound else ())
-    return LoopCertificate(vehicle.name, bf.name, axis, loop, cert, gains,
-                           time.perf_counter() - start)
+    return LoopCertificate(vehicle.name, bf.name, axis, loop, cert, gains, family.times_s,
+                           margins[0], margins[1], time.perf_counter() - start)

@@ -38,6 +38,7 @@ the certificate unchanged), and ``P`` is reported back in the loop's own coordin
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -45,6 +46,7 @@ import numpy as np
 from scipy.linalg import matrix_balance
 
 from flexlv.control.stability import NEUTRAL_GROWTH_RATE_PER_S
+from flexlv.validation import checked_arguments
 
 __all__ = ["PiecewiseLTV", "LyapunovLMIs", "LMISolution", "LyapunovCheck", "verify_lyapunov",
            "VERDICTS", "window_verdict", "WindowCertificate", "LTVCertificate",
@@ -615,6 +617,28 @@ class LTVCertificate:
         window's Euclidean bound chained)."""
         return float(np.prod([w.growth_bound for w in self.windows]))
 
+    def chained_contraction(self) -> float | None:
+        """Bound on ``|x(end)|_P / |x(start)|_P`` over consecutive windows, each window's
+        contraction times the change of norm where one window's last Lyapunov matrix meets
+        the next one's first (``sqrt(lambda_max(P_end^-1 P_next))``), in the norms of the
+        first window's first matrix and the last window's last one. None if a window has no
+        Lyapunov function or the windows leave a gap."""
+        from scipy.linalg import eigh
+
+        ws = self.windows
+        if not ws or any(w.lyapunov_start is None for w in ws):
+            return None
+        log = 0.0
+        for k, w in enumerate(ws):
+            log += float(np.log(w.contraction))
+            if k + 1 < len(ws):
+                nxt = ws[k + 1]
+                if abs(nxt.t0_s - w.t1_s) > 1e-9:
+                    return None
+                log += 0.5 * float(np.log(eigh(nxt.lyapunov_start, w.lyapunov_end,
+                                                eigvals_only=True)[-1]))
+        return float(np.exp(log))
+
     @property
     def solve_time_s(self) -> float:
         """Solver wall time of all windows [s] (their sum)."""
@@ -630,12 +654,14 @@ class LTVCertificate:
         """A JSON-ready record."""
         return {"label": self.label, "certified": self.certified, "holds": self.holds,
                 "counts": self.counts(), "growth_bound": _finite(self.growth_bound),
+                "chained_contraction": self.chained_contraction(),
                 "solve_time_s": self.solve_time_s, "wall_time_s": self.wall_time_s,
                 "knot_step_s": self.knot_step_s, "solver": SOLVER, **self.meta,
                 "windows": [w.to_dict() for w in self.windows]}
 
 
-def certify_ltv(ltv: PiecewiseLTV, windows_s: list[tuple[float, float]], *,
+@checked_arguments(minimum={"workers": 1})
+def certify_ltv(ltv: PiecewiseLTV, windows_s: Sequence[tuple[float, float]], *,
                 knot_step_s: float | None = None, label: str = "",
                 alpha_range: tuple[float, float] = (-2.0, 2.0),
                 tolerance: float = ALPHA_TOLERANCE_PER_S, workers: int = 1,

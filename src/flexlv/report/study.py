@@ -31,6 +31,7 @@ from flexlv.plots.campaign import (
     plot_outcome_scatter,
     plot_robustness_levels,
 )
+from flexlv.plots.certificate import plot_certificates
 from flexlv.plots.control import (
     plot_loop_bode_comparison,
     plot_margins_along_trajectory,
@@ -362,7 +363,18 @@ def write_study(res: StudyResult, out: Path) -> Path:
         fig("mc", "error_envelope.png", plot_error_envelope(*envelope),
             "Attitude-error envelope of the stable runs")
     for name, r in res.robustness.items():
-        (out / f"robustness_{name}.json").write_text(json_text(r.to_dict()))
+        cert = res.certificates.get(name)
+        (out / f"robustness_{name}.json").write_text(json_text(
+            r.to_dict() | ({} if cert is None else {"certificate": cert.summary()})))
+    if res.certificates:
+        (out / "certificate.json").write_text(json_text(
+            {"vehicle": res.prepared.name,
+             "loops": [c.to_dict() for c in res.certificates.values()]}))
+        fig("certificate", "certificate.png", plot_certificates(
+            list(res.certificates.values()),
+            {c.label: (c.times_s, c.frozen_increase_db, c.frozen_reduction_db)
+             for c in res.certificates.values()}),
+            "Time-varying certificate per window and the certified gain bounds")
     fig("mc", "robustness_levels.png", plot_robustness_levels(
         {n: list(r.levels) for n, r in res.robustness.items()}),
         "Robustness to modal uncertainty: stable fraction of each level")
@@ -531,7 +543,7 @@ def report_context(res: StudyResult, out: Path, inertial: pd.DataFrame, summarie
     lin = res.linearization
     dp = lin.design_point()
     fig: dict[str, list] = {k: [] for k in ("modes", "linear", "control", "flights", "mc",
-                                            "telemetry", "couplings")}
+                                            "telemetry", "couplings", "certificate")}
     for section, name, caption in figs:
         fig.setdefault(section, []).append(
             {"caption": caption,
@@ -619,6 +631,7 @@ def report_context(res: StudyResult, out: Path, inertial: pd.DataFrame, summarie
                         for n, r in res.robustness.items()]},
         "couplings": couplings,
         "time_margins": _time_margin_rows(res),
+        "certificate": _certificate_rows(res),
         "telemetry": _telemetry_rows(res),
         "glossary": [(k.replace("_", " "), v) for k, v in MARGIN_CONVENTIONS.items()],
     }
@@ -641,6 +654,37 @@ def _telemetry_rows(res: StudyResult) -> dict | None:
                        "error [%]"], "rows": rows,
             "missions": ", ".join(f"{m.name} ({m.date})" for m in c.missions),
             "within": c.within(), "meco_s": c.meco_s}
+
+
+def _certificate_rows(res: StudyResult) -> dict | None:
+    """The time-varying certificate of each filter: windows by verdict, the certified
+    decay rates, and the certified gain bounds beside the frozen-time gain margins of the
+    same loop, with the solver and wall times (None when the study made none)."""
+    if not res.certificates:
+        return None
+    rows = []
+    for name, c in res.certificates.items():
+        s = c.summary()
+        n = s["counts"]
+        rate = s["decay_rate_per_s"]
+        g = s["gain"]
+
+        def bound(direction: str, key: str, g=g):  # noqa: ANN202
+            return None if direction not in g else g[direction][key]
+
+        rows.append([name, c.axis, s["windows"], n["certified"], n["neutral"],
+                     n["not certified"], None if rate is None else rate[0],
+                     bound("increase", "certified_db"), bound("increase", "frozen_db"),
+                     bound("reduction", "certified_db"), bound("reduction", "frozen_db"),
+                     s["solve_time_s"], s["wall_time_s"]])
+    first = next(iter(res.certificates.values()))
+    return {"header": ["filter", "axis", "windows", "certified", "neutral", "not certified",
+                       "smallest certified decay rate [1/s]",
+                       "gain increase: certified [dB]", "frozen-time [dB]",
+                       "gain reduction: certified [dB]", "frozen-time [dB]",
+                       "solver time [s]", "wall time [s]"], "rows": rows,
+            "loop": first.loop, "span": f"{first.certificate.windows[0].t0_s:g}-"
+            f"{first.certificate.windows[-1].t1_s:g} s"}
 
 
 def _time_margin_rows(res: StudyResult) -> dict | None:

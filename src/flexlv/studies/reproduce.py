@@ -17,6 +17,7 @@ from flexlv.campaigns.campaign import CampaignResult, run_campaign
 from flexlv.campaigns.robustness import RobustnessResult, robustness_threshold
 from flexlv.campaigns.spec import CampaignSpec, paper_dispersions
 from flexlv.control.loop_analysis import LoopAnalysis, analyze
+from flexlv.control.loop_certificate import LoopCertificate, certify_loop
 from flexlv.flight.simulate import SimulationOptions, SimulationResult, simulate
 from flexlv.linear.linearize import TrajectoryLinearization, linearize_trajectory
 from flexlv.model.modal import ModalAnalysisResult, modal_analysis
@@ -29,7 +30,7 @@ from flexlv.validation import checked_arguments
 #: The study's steps, in order (progress display).
 STEPS = ("vehicle data", "modal analysis", "nominal flights", "linear models",
          "loop analysis", "Monte-Carlo campaign", "robustness: elliptic", "robustness: notch",
-         "time-domain margins")
+         "time-domain margins", "time-varying certificate")
 
 
 @dataclass(frozen=True)
@@ -79,12 +80,17 @@ class StudySettings:
     #: half the step (the step check; a quick study leaves it out: it doubles the cost of
     #: the levels it checks).
     step_checks: bool = True
+    #: Certify the time-varying pitch loop of every filter along the whole flight, with
+    #: the certified gain bounds (:func:`certify_loop`; about a minute per filter on two
+    #: cores; a quick study leaves it out).
+    certificate: bool = True
 
     @classmethod
     def quick(cls, workers: int = 1) -> StudySettings:
         """A study in under a minute: corners only, 4 % bisection width, 32 runs, no
         coupling study, the loops analysed every 5 s, the time-domain margins of the
-        campaign's filter in pitch to 0.5 dB and 10 ms, no step check.
+        campaign's filter in pitch to 0.5 dB and 10 ms, no step check, no time-varying
+        certificate.
 
         Parameters
         ----------
@@ -94,7 +100,8 @@ class StudySettings:
         return cls(runs_per_level=0, tolerance=0.04, campaign_runs=32, envelope_runs=8,
                    workers=workers, couplings=False, loop_every_s=5.0,
                    time_margin_axes=("pitch",), time_margins_campaign_filter_only=True,
-                   time_margin_tolerances=(0.5, 0.01), step_checks=False)
+                   time_margin_tolerances=(0.5, 0.01), step_checks=False,
+                   certificate=False)
 
 
 @dataclass(frozen=True)
@@ -149,6 +156,8 @@ class StudyResult:
     #: The rigid nominal flight against flown telemetry (:class:`TelemetryComparison`),
     #: when the vehicle file names a data set (``[reference] telemetry``), else None.
     telemetry: TelemetryComparison | None = field(default=None, repr=False)
+    #: The time-varying certificate of each filter's pitch loop (:class:`LoopCertificate`).
+    certificates: dict[str, LoopCertificate] = field(default_factory=dict, repr=False)
 
     @property
     def is_paper_vehicle(self) -> bool:
@@ -202,6 +211,7 @@ def study_steps(vehicle: Vehicle, settings: StudySettings | None = None) -> tupl
     st = settings or StudySettings()
     return (*STEPS[:6], *(f"robustness: {n}" for n in _robustness_order(vehicle)),
             *(("time-domain margins",) if st.time_margin_axes else ()),
+            *(("time-varying certificate",) if st.certificate else ()),
             *(("telemetry",) if vehicle.file.reference.telemetry is not None else ()))
 
 
@@ -277,6 +287,11 @@ def reproduce_study(vehicle: Vehicle | str = "falcon9", settings: StudySettings 
             margins[name] = time_domain_margins(
                 v, name, axes=tuple(st.time_margin_axes), gain_tolerance_db=gain_tol,
                 delay_tolerance_s=delay_tol, linearization=lin)
+    certificates = {}
+    if st.certificate:
+        step("time-varying certificate")
+        for name in names:
+            certificates[name] = certify_loop(v, name, lin, workers=st.workers)
     couplings = None
     vf = v.file
     if st.couplings and ((vf.slosh is not None and vf.slosh.tanks)
@@ -295,4 +310,5 @@ def reproduce_study(vehicle: Vehicle | str = "falcon9", settings: StudySettings 
                        or v.name, vehicle_file=v.file, prepared=v, settings=st, modes=modes,
                        flights=flights, linearization=lin, loops=loops, campaign=campaign,
                        robustness=rob, filters=names, step_times_s=times,
-                       couplings=couplings, time_margins=margins, telemetry=comparison)
+                       couplings=couplings, time_margins=margins, telemetry=comparison,
+                       certificates=certificates)
