@@ -30,8 +30,10 @@ from flexlv.errors import FlexlvInputError
 UNCHECKED_FUNCTIONS = {"no_filter", "cascade"}
 #: Arguments left to the function, and why: arrays (any array-like is taken and converted)
 #: and python-control systems (their own type checks), and a scheduler that may be an
-#: address or a ``distributed.Client``.
+#: address or a ``distributed.Client``; the windows of a certificate (an array-like of
+#: (start, end) pairs, checked by the function).
 UNCHECKED_ARGUMENTS = {
+    ("certify_ltv", "windows_s"),
     ("classify_flight", "times"), ("classify_flight", "states"),
     ("linearize_trajectory", "times"), ("linearize_point", "allocation"),
     ("linearize_point", "x0"), ("linearize_point", "u0"), ("loop_margins", "L"),

@@ -126,7 +126,13 @@ class GainFamily:
     A_gain: np.ndarray
 
     def at(self, factor: float) -> PiecewiseLTV:
-        """The piecewise-linear loop with the factor ``factor`` [-] on the command."""
+        """The piecewise-linear loop with a factor on the command.
+
+        Parameters
+        ----------
+        factor : float
+            Factor on the actuator command [-] (1: the loop as designed).
+        """
         return PiecewiseLTV(self.times_s, self.A_open + float(factor) * self.A_gain)
 
     def frozen_margins_db(self, *, top_db: float = 40.0, step_db: float = 0.25

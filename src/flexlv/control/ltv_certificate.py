@@ -46,6 +46,7 @@ import numpy as np
 from scipy.linalg import matrix_balance
 
 from flexlv.control.stability import NEUTRAL_GROWTH_RATE_PER_S
+from flexlv.errors import FlexlvInputError
 from flexlv.validation import checked_arguments
 
 __all__ = ["PiecewiseLTV", "LyapunovLMIs", "LMISolution", "LyapunovCheck", "verify_lyapunov",
@@ -664,8 +665,8 @@ class LTVCertificate:
 def certify_ltv(ltv: PiecewiseLTV, windows_s: Sequence[tuple[float, float]], *,
                 knot_step_s: float | None = None, label: str = "",
                 alpha_range: tuple[float, float] = (-2.0, 2.0),
-                tolerance: float = ALPHA_TOLERANCE_PER_S, workers: int = 1,
-                meta: dict | None = None) -> LTVCertificate:
+                tolerance: float = ALPHA_TOLERANCE_PER_S, workers: int = 1
+                ) -> LTVCertificate:
     """Certify each window of ``ltv`` (:func:`certify_window`), the windows shared among
     ``workers`` processes.
 
@@ -685,18 +686,21 @@ def certify_ltv(ltv: PiecewiseLTV, windows_s: Sequence[tuple[float, float]], *,
         Width at which each window's bisection stops [1/s].
     workers : int, optional
         Processes (default 1).
-    meta : dict, optional
-        Recorded with the result.
     """
     start = time.perf_counter()
-    windows = [(float(a), float(b)) for a, b in windows_s]
+    pairs = np.asarray(windows_s, float)
+    if pairs.ndim != 2 or pairs.shape[1] != 2 or not np.all(np.isfinite(pairs)) or np.any(
+            pairs[:, 1] <= pairs[:, 0]):
+        raise FlexlvInputError(f"windows_s: expected (start, end) pairs with start < end, "
+                               f"got {windows_s!r}")
+    windows = [(float(a), float(b)) for a, b in pairs]
     with WindowPool(workers) as pool:
         done = pool.map(certify_windows, [(ltv, c, knot_step_s, alpha_range, tolerance)
                                           for c in pool.split(windows)])
     by_start = {w.t0_s: w for part in done for w in part}
     out = tuple(by_start[a] for a, _ in windows)
     return LTVCertificate(out, label=label, knot_step_s=knot_step_s,
-                          wall_time_s=time.perf_counter() - start, meta=dict(meta or {}))
+                          wall_time_s=time.perf_counter() - start)
 
 
 class WindowPool:
@@ -742,7 +746,13 @@ class WindowPool:
         return list(self._pool.map(fn, *zip(*tasks, strict=True)))
 
     def split(self, items: list) -> list[list]:
-        """``items`` dealt round-robin into one chunk per worker (fewer if fewer items)."""
+        """``items`` dealt round-robin into one chunk per worker (fewer if fewer items).
+
+        Parameters
+        ----------
+        items : list
+            What is shared out.
+        """
         n = max(1, min(self.workers, len(items)))
         return [items[i::n] for i in range(n)]
 
