@@ -17,10 +17,11 @@ FIGURES = ("bending_shapes.png", "bode_rigid_vs_flexible.png", "step_comparison.
            "loop_bode_comparison.png", "nichols.png", "euler_angles_notch.png",
            "euler_angles_elliptic.png", "controller_commands_elliptic.png",
            "outcome_scatter.png", "metric_histograms.png", "robustness_levels.png",
-           "error_envelope.png")
+           "error_envelope.png", "certificate.png")
 TABLES = ("inertial_data.csv", "mode_frequencies.csv", "mode_shapes.csv", "design_point.json",
           "linear_models.json", "margins_notch.json", "margins_elliptic.json", "flights.json",
-          "runs.csv", "robustness_elliptic.json", "robustness_notch.json")
+          "runs.csv", "robustness_elliptic.json", "robustness_notch.json",
+          "certificate.json")
 
 
 # Tolerance of each numeric row of the report's paper comparison (relative to the paper's
@@ -84,6 +85,14 @@ def test_quick_falcon9_study_report(tmp_path: Path) -> None:
         b = pitch["time_domain"][key]
         assert 0.0 < b["ok"] < b["not_ok"] <= b["ok"] + width + 1e-9, key
     assert "<h2>Time-domain margins</h2>" in text and "gain increase [dB]" in text
+    # issue 34: the time-varying certificate of each filter about the design point (the
+    # quick study's two seconds), beside the frozen-time gain margins in robustness.json
+    assert "<h2>Time-varying certificate</h2>" in text
+    for name in ("elliptic", "notch"):
+        cert = json.loads((tmp_path / f"robustness_{name}.json").read_text())["certificate"]
+        assert cert["counts"]["not certified"] == 0 and cert["windows"] == 2
+        for g in cert["gain"].values():
+            assert 0.0 < g["certified_db"] <= g["frozen_db"] + 1e-9
     # issue 17: the loop broken at each of the nine engines' 18 gimbal commands
     assert "The loop broken at each engine's actuator" in text
     for k in range(9):

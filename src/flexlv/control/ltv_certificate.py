@@ -616,7 +616,9 @@ class LTVCertificate:
     def growth_bound(self) -> float:
         """Bound on ``|x(end)| / |x(start)|`` over all the windows (the product: each
         window's Euclidean bound chained)."""
-        return float(np.prod([w.growth_bound for w in self.windows]))
+        total = float(np.sum([np.log(w.growth_bound) for w in self.windows]))
+        # beyond double precision's range the bound is no bound at all: inf, not a warning
+        return float(np.exp(total)) if total < 709.0 else float("inf")
 
     def chained_contraction(self) -> float | None:
         """Bound on ``|x(end)|_P / |x(start)|_P`` over consecutive windows, each window's
