@@ -25,6 +25,7 @@ from flexlv.control.ltv_certificate import (
     PiecewiseLTV,
     WindowPool,
     certify_windows,
+    proves_window,
     windows_hold,
 )
 from flexlv.control.stability import NEUTRAL_GROWTH_RATE_PER_S
@@ -229,6 +230,9 @@ class GainBound:
                 "wall_time_s": self.wall_time_s}
 
 
+#: Fewest windows a worker process is started for (its start costs about 2 s, some ten
+#: window solves).
+WINDOWS_PER_WORKER = 16
 #: The critical windows a gain search starts from: this many of the lowest frozen margins;
 #: the bound found on them is then checked on every window (a failing one joins them).
 CRITICAL_WINDOWS = 8
@@ -313,13 +317,29 @@ def certified_gain_bound(family: GainFamily, certificate: LTVCertificate, direct
                     first_bad = (a, b)
         return first_bad
 
+    def reach(window: tuple, start_db: float, stop_db: float) -> float:
+        """The largest level in ``[start_db, stop_db]`` the window's proof still proves
+        (bisection on exact checks, no solve): a feasible point is seldom at the edge."""
+        proof = proofs.get(window)
+        if proof is None:
+            return start_db
+        lo_, hi_ = start_db, stop_db
+        while hi_ - lo_ > 0.25 * tolerance_db:
+            m = 0.5 * (lo_ + hi_)
+            if proves_window(family.at(10.0 ** (sign * m / 20.0)).window(*window), proof):
+                lo_ = m
+            else:
+                hi_ = m
+        return lo_
+
     lo, hi = 0.0, frozen_db + tolerance_db
     while True:
         while hi - lo > tolerance_db:
             mid = 0.5 * (lo + hi)
             bad = judge(mid, critical, True)
             if bad is None:
-                lo = mid
+                # every critical window holds at mid; their proofs may reach further
+                lo = max(mid, min(reach(w, mid, hi) for w in critical))
             else:
                 hi, failed_at = mid, bad
         if lo == 0.0:
@@ -529,7 +549,9 @@ def certify_loop(vehicle: Vehicle | str = "falcon9",
     windows = flight_windows(family.times_s, t0, t1, window_length_s)
     ltv = family.at(1.0)
     label = f"{vehicle.name} {bf.name} {axis} ({loop} loop)"
-    with WindowPool(workers) as pool:
+    # a worker process costs about 2 s to start (it imports cvxpy): worth it for more
+    # than WINDOWS_PER_WORKER windows each
+    with WindowPool(min(workers, -(-len(windows) // WINDOWS_PER_WORKER))) as pool:
         w_start = time.perf_counter()
         parts = pool.map(certify_windows, [
             (ltv, c, None, (-2.0, 2.0), ALPHA_TOLERANCE_PER_S) for c in pool.split(windows)])

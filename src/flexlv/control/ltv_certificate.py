@@ -38,6 +38,7 @@ the certificate unchanged), and ``P`` is reported back in the loop's own coordin
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -52,7 +53,7 @@ from flexlv.validation import checked_arguments
 __all__ = ["PiecewiseLTV", "LyapunovLMIs", "LMISolution", "LyapunovCheck", "verify_lyapunov",
            "VERDICTS", "window_verdict", "WindowCertificate", "LTVCertificate",
            "certify_window", "certify_windows", "certify_ltv", "lyapunov_lmis_feasible",
-           "WindowPool", "window_holds", "windows_hold"]
+           "WindowPool", "proves_window", "window_holds", "windows_hold"]
 
 #: Solver of the LMIs (cvxpy's interface): Clarabel, an interior-point conic solver.
 SOLVER = "CLARABEL"
@@ -253,7 +254,11 @@ class LyapunovLMIs:
         self.alpha.value = float(alpha)
         start = time.perf_counter()
         try:
-            self.problem.solve(solver=self.solver, **SOLVER_OPTIONS.get(self.solver, {}))
+            with warnings.catch_warnings():
+                # "solution may be inaccurate": the candidate is checked exactly anyway
+                # (verify_lyapunov), so the status is recorded, not shouted
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(solver=self.solver, **SOLVER_OPTIONS.get(self.solver, {}))
         except cp.error.SolverError as exc:
             return LMISolution(False, f"solver error: {exc}", None,
                                time.perf_counter() - start)
@@ -759,6 +764,33 @@ class WindowPool:
         return [items[i::n] for i in range(n)]
 
 
+def _proves_balanced(z: PiecewiseLTV, Pz: list[np.ndarray]) -> bool:
+    check = verify_lyapunov(z, Pz)
+    duration = float(z.times_s[-1] - z.times_s[0])
+    return check.positive and window_verdict(check.decay_rate_per_s, check.contraction,
+                                             duration) != "not certified"
+
+
+def proves_window(ltv: PiecewiseLTV, lyapunov: list[np.ndarray], *,
+                  balanced: tuple[PiecewiseLTV, np.ndarray] | None = None) -> bool:
+    """Whether the given Lyapunov matrices (loop coordinates, one per knot) prove that the
+    window holds (certified or neutral), checked exactly (:func:`verify_lyapunov`).
+
+    Parameters
+    ----------
+    ltv : PiecewiseLTV
+        The window's system.
+    lyapunov : list of numpy.ndarray
+        Matrices at its knots, loop coordinates.
+    balanced : tuple, optional
+        The window already balanced (system, transform), if at hand.
+    """
+    if len(lyapunov) != ltv.times_s.size:
+        return False
+    z, T = balanced or _balanced(ltv)
+    return _proves_balanced(z, [T.T @ P @ T for P in lyapunov])
+
+
 def window_holds(ltv: PiecewiseLTV, lyapunov: list[np.ndarray] | None = None,
                  solver: str = SOLVER) -> tuple[bool, list[np.ndarray] | None, int]:
     """Whether a window's state grows at most at the neutral rate (verdict certified or
@@ -776,21 +808,13 @@ def window_holds(ltv: PiecewiseLTV, lyapunov: list[np.ndarray] | None = None,
         cvxpy solver.
     """
     nu = NEUTRAL_GROWTH_RATE_PER_S
-    duration = float(ltv.times_s[-1] - ltv.times_s[0])
     z, T = _balanced(ltv)
-
-    def proves(Pz: list[np.ndarray]) -> bool:
-        check = verify_lyapunov(z, Pz)
-        return check.positive and window_verdict(check.decay_rate_per_s, check.contraction,
-                                                 duration) != "not certified"
-
-    if lyapunov is not None and len(lyapunov) == ltv.times_s.size:
-        if proves([T.T @ P @ T for P in lyapunov]):
-            return True, list(lyapunov), 0
+    if lyapunov is not None and proves_window(ltv, lyapunov, balanced=(z, T)):
+        return True, list(lyapunov), 0
     # asked at half the neutral rate: a candidate at the edge of what is asked fails the
     # check by the solver's tolerance
     sol = LyapunovLMIs(z, solver, tight=False).solve(-0.5 * nu)
-    if sol.feasible and proves(sol.P):
+    if sol.feasible and _proves_balanced(z, sol.P):
         Ti = np.linalg.inv(T)
         return True, [Ti.T @ P @ Ti for P in sol.P], 1
     return False, None, 1

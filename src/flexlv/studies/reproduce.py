@@ -84,7 +84,7 @@ class StudySettings:
     #: the certified gain bounds (:func:`certify_loop`; about a minute per filter on two
     #: cores; a quick study leaves it out).
     certificate: bool = True
-    #: Certify only this many seconds about the design point (None: the whole flight).
+    #: Certify only this many seconds from the design point (None: the whole flight).
     certificate_span_s: float | None = None
 
     @classmethod
@@ -92,7 +92,7 @@ class StudySettings:
         """A study in under a minute: corners only, 4 % bisection width, 32 runs, no
         coupling study, the loops analysed every 5 s, the time-domain margins of the
         campaign's filter in pitch to 0.5 dB and 10 ms, no step check, the time-varying
-        certificate over the two seconds about the design point (gain bounds to 0.5 dB).
+        certificate of the second after the design point (gain bounds to 1 dB).
 
         Parameters
         ----------
@@ -103,7 +103,7 @@ class StudySettings:
                    workers=workers, couplings=False, loop_every_s=5.0,
                    time_margin_axes=("pitch",), time_margins_campaign_filter_only=True,
                    time_margin_tolerances=(0.5, 0.01), step_checks=False,
-                   certificate_span_s=2.0)
+                   certificate_span_s=1.0)
 
 
 @dataclass(frozen=True)
@@ -295,13 +295,12 @@ def reproduce_study(vehicle: Vehicle | str = "falcon9", settings: StudySettings 
         span = None
         if st.certificate_span_s is not None:
             t_design = float(lin.times[lin.design_index])
-            half = 0.5 * st.certificate_span_s
-            span = (max(float(lin.times[0]), t_design - half),
-                    min(float(lin.times[-1]), t_design + half))
+            t_start = min(t_design, float(lin.times[-1]) - st.certificate_span_s)
+            span = (max(float(lin.times[0]), t_start), t_start + st.certificate_span_s)
         for name in names:
             certificates[name] = certify_loop(
                 v, name, lin, window_s=span, workers=st.workers,
-                tolerance_db=0.1 if span is None else 0.5)
+                tolerance_db=0.1 if span is None else 1.0)
     couplings = None
     vf = v.file
     if st.couplings and ((vf.slosh is not None and vf.slosh.tanks)
