@@ -387,8 +387,17 @@ class FlightLog(NamedTuple):
 
 def run_flight(x0: np.ndarray, z0: np.ndarray, p: VehicleParams, fcp: FlightComputerParams,
                s: SimulationSettings) -> FlightLog:
-    """Fly from ``t = 0`` to ``s.t_final`` (or a hard failure): the compiled loop
-    :func:`fly_compiled`, its arrays returned as a :class:`FlightLog`.
+    """Fly from ``t = 0`` to ``s.t_final`` (or a hard failure), logging at the flight-computer
+    rate: the logs and every work array allocated here (numpy), the flight itself flown by
+    the compiled :func:`fly_kernel`.
+
+    Only the hard failures of the module docstring stop the flight; a flight that rides
+    its rate limit in a limit cycle flies on to ``t_final`` with ``STATUS_OK`` and is
+    classified afterwards (:func:`flexlv.flight.outcome.classify_flight`).
+
+    The allocation is Python's, not a compiled wrapper's: a compiled one linked and
+    optimised the whole kernel a second time, some 8 s of the first run's compile
+    (docs/decisions.md #89).
 
     Parameters
     ----------
@@ -403,29 +412,9 @@ def run_flight(x0: np.ndarray, z0: np.ndarray, p: VehicleParams, fcp: FlightComp
     s : SimulationSettings
         Settings of the run (SI: final time [s], steps [s], limits).
     """
-    times, states, commands, virtual, errors, meas, status, _ = fly_compiled(x0, z0, p, fcp, s)
-    return FlightLog(times, states, commands, virtual, errors, meas, int(status))
-
-
-@njit(cache=True)
-def fly_compiled(
-    x0: np.ndarray, z0: np.ndarray, p: VehicleParams, fcp: FlightComputerParams,
-    s: SimulationSettings,
-):
-    """Fly from ``t = 0`` to ``s.t_final`` (or divergence), logging at the flight-computer rate
-    (compiled; :func:`run_flight` wraps its tuple in a :class:`FlightLog`): the logs and
-    every work array allocated here, the flight itself flown by :func:`fly_kernel`.
-
-    Only the hard failures of the module docstring stop the flight; a flight that rides
-    its rate limit in a limit cycle flies on to ``t_final`` with ``STATUS_OK`` and is
-    classified afterwards (:func:`flexlv.flight.outcome.classify_flight`).
-
-    Returns
-    -------
-    tuple
-        The fields of :class:`FlightLog` in its order, then the number of valid samples.
-    """
     n_steps = int(np.round(s.t_final / fcp.dt))
+    x0 = np.ascontiguousarray(x0, dtype=np.float64)
+    z0 = np.ascontiguousarray(z0, dtype=np.float64)
     n_x = x0.shape[0]
     n_u = fcp.allocation.shape[0]
     times = np.empty(n_steps + 1)
@@ -435,11 +424,12 @@ def fly_compiled(
     errors = np.empty((n_steps + 1, 3))
     meas = np.empty((n_steps + 1, 7))
     status, n = fly_kernel(
-        x0.copy(), np.empty(n_x), np.empty((5, n_x)), modal_scratch(p),
-        derivative_scratch(p), z0.copy(), np.empty(z0.shape[0]), np.empty(n_u), np.empty(3),
-        np.empty(3), np.empty(4), np.empty(3), np.zeros(3), p, fcp, s, n_steps, times, states,
-        commands, virtual, errors, meas)
-    return times[:n], states[:n], commands[:n], virtual[:n], errors[:n], meas[:n], status, n
+        x0.copy(), np.empty(n_x), np.empty((5, n_x)), modal_scratch.py_func(p),
+        derivative_scratch.py_func(p), z0.copy(), np.empty(z0.shape[0]), np.empty(n_u),
+        np.empty(3), np.empty(3), np.empty(4), np.empty(3), np.zeros(3), p, fcp, s, n_steps,
+        times, states, commands, virtual, errors, meas)
+    return FlightLog(times[:n], states[:n], commands[:n], virtual[:n], errors[:n], meas[:n],
+                     int(status))
 
 
 @njit(cache=True, _nrt=False)
@@ -451,7 +441,7 @@ def fly_kernel(
     times: np.ndarray, states: np.ndarray, commands: np.ndarray, virtual: np.ndarray,
     errors: np.ndarray, meas: np.ndarray,
 ) -> tuple[int, int]:
-    """The flight loop of :func:`fly_compiled`: sensors, flight computer, plant steps and
+    """The flight loop of :func:`run_flight`: sensors, flight computer, plant steps and
     divergence checks at each flight-computer sample, every array given (the state ``x``
     and flight-computer state ``z`` are advanced in place with ``x_next`` and ``z_next``;
     the logs are written row by row).
