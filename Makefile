@@ -12,8 +12,13 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
+# the setup reports its own time: the install, then numba's cache filled for the flight
+# core on both cores (flexlv.flight.precompile; docs/decisions.md #89), so that the first
+# command pays no compile
 $(STAMP): pyproject.toml | $(BIN)/python
-	$(BIN)/python -m pip install --quiet -e .
+	@start=$$(date +%s); $(BIN)/python -m pip install --quiet -e . && \
+	  echo "setup: flexlv installed in $$(( $$(date +%s) - start )) s"
+	$(BIN)/python -m flexlv.flight.precompile
 	touch $(STAMP)
 
 # pyNastran (the `fe` extra) without its numpy<2 pin, so that the tests run on the

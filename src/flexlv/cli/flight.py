@@ -72,8 +72,10 @@ def simulate(
 ) -> None:
     """Fly the nonlinear 6-DOF ascent and write timeseries.csv, summary.json and plots."""
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
-    from flexlv.flight.simulate import SimulationOptions
+    from flexlv.flight.precompile import compile_flight
+    from flexlv.flight.simulate import SimulationOptions, flight_records
     from flexlv.flight.simulate import simulate as run_simulation
+    from flexlv.interop.csvfile import write_float_csv
     from flexlv.interop.netcdf import flight_dataset, write_netcdf
     from flexlv.plots.flight import (
         plot_controller_commands,
@@ -120,11 +122,13 @@ def simulate(
         # before the flight when it makes the rigid loop unstable
         warn_rigid_loop(v, filt)
     with console.status(f"simulating {escape(vf.vehicle.name)} (compiling on first use)"):
+        # a cold numba cache: the core compiled on two processes at once (decision #89)
+        compile_flight(*flight_records(v, opts))
         result = run_simulation(v, opts)
     df = result.to_pandas()
     summary = result.summary()
     with writing(out):
-        df.to_csv(out / "timeseries.csv", index=False, float_format="%.9g")
+        write_float_csv(df, out / "timeseries.csv")  # pandas' bytes, 0.3 s not 2.2 s
         write_netcdf(flight_dataset(result), out / "timeseries.nc")
         (out / "summary.json").write_text(json_text(summary))
         title = vf.vehicle.name.replace("$", r"\$") + ": "  # no mathtext from user text

@@ -441,6 +441,13 @@ def initial_conditions(p: VehicleParams, fcp: FlightComputerParams) -> tuple[np.
     return x0, z0
 
 
+def effectiveness(p: VehicleParams) -> np.ndarray:
+    """The normalised control effectiveness ``G`` (3, 2 n_eng) of the output channels
+    (``G delta``: the achieved virtual commands), at the mean CG of the mass table."""
+    return control_effectiveness(p.engine_lambda, p.engine_radius, p.gimbal_station,
+                                 float(np.mean(p.xcg_nodes)))
+
+
 def fly(p: VehicleParams, fcp: FlightComputerParams, opts: SimulationOptions,
         name: str = "", mode_labels: tuple[str, ...] = (),
         engines_out: tuple[EngineFailure, ...] = ()) -> SimulationResult:
@@ -476,9 +483,7 @@ def fly(p: VehicleParams, fcp: FlightComputerParams, opts: SimulationOptions,
     times, states = log.times, log.states
     outcome = classify_flight(times, states, p, opts.outcome, log.status,
                               opts.reference_modal_amplitude)
-    G = control_effectiveness(p.engine_lambda, p.engine_radius, p.gimbal_station,
-                              float(np.mean(p.xcg_nodes)))
-    outputs = flight_outputs(times, states, p, fcp, G)
+    outputs = flight_outputs(times, states, p, fcp, effectiveness(p))
     return SimulationResult(
         vehicle=name,
         status=outcome.status,
@@ -524,12 +529,31 @@ def simulate(vehicle: Vehicle | VehicleFile | str | Path,
         raise TypeError(f"simulate(options=...) must be a SimulationOptions, got {options!r}")
     opts = options or SimulationOptions()
     v = as_vehicle(vehicle)
-    p = v.plant(rigid=opts.rigid, wind_knots=opts.wind_knots)
-    fcp = v.flight_computer(opts.bending_filter)
-    p, fcp = disturbed_records(v.file, p, fcp, opts)
+    p, fcp = vehicle_records(v, opts)
     labels = v.modes.labels if (v.modes is not None and p.n_modes) else ()
     return fly(p, fcp, opts, name=v.name, mode_labels=labels,
                engines_out=tuple(opts.engine_out))
+
+
+def vehicle_records(v: Vehicle, opts: SimulationOptions
+                    ) -> tuple[VehicleParams, FlightComputerParams]:
+    """The plant and flight-computer records :func:`simulate` flies for ``v`` and
+    ``opts`` (the options' faults and disturbances built in: :func:`disturbed_records`)."""
+    p = v.plant(rigid=opts.rigid, wind_knots=opts.wind_knots)
+    fcp = v.flight_computer(opts.bending_filter)
+    return disturbed_records(v.file, p, fcp, opts)
+
+
+def flight_records(vehicle: Vehicle | VehicleFile | str | Path,
+                   options: SimulationOptions | None = None):  # noqa: ANN201
+    """``(p, fcp, s, x0, z0)``: the records, settings and initial states of the flight
+    :func:`simulate` flies (for :func:`flexlv.flight.precompile.compile_flight`)."""
+    opts = options or SimulationOptions()
+    p, fcp = vehicle_records(as_vehicle(vehicle), opts)
+    t_final = p.burn_time if opts.t_final is None else float(opts.t_final)
+    s = simulation_settings(opts, t_final, p, fcp.dt)
+    x0, z0 = initial_conditions(p, fcp)
+    return p, fcp, s, x0, z0
 
 
 def disturbed_records(vf: VehicleFile, p: VehicleParams, fcp: FlightComputerParams,
