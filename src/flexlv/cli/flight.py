@@ -75,14 +75,6 @@ def simulate(
     from flexlv.flight.precompile import compile_flight
     from flexlv.flight.simulate import SimulationOptions, flight_records
     from flexlv.flight.simulate import simulate as run_simulation
-    from flexlv.interop.csvfile import write_float_csv
-    from flexlv.interop.netcdf import flight_dataset, write_netcdf
-    from flexlv.plots.flight import (
-        plot_controller_commands,
-        plot_euler_angles,
-        plot_trajectory,
-        save_figure,
-    )
 
     if t_final is not None and not (0.0 < t_final <= 3600.0):
         fail(f"--t-final {t_final}: must be in (0, 3600] s")
@@ -123,8 +115,17 @@ def simulate(
         warn_rigid_loop(v, filt)
     with console.status(f"simulating {escape(vf.vehicle.name)} (compiling on first use)"):
         # a cold numba cache: the core compiled on two processes at once (decision #89)
-        compile_flight(*flight_records(v, opts))
+        compile_flight(*flight_records(v, opts), meanwhile=_import_writers)
         result = run_simulation(v, opts)
+    from flexlv.interop.csvfile import write_float_csv
+    from flexlv.interop.netcdf import flight_dataset, write_netcdf
+    from flexlv.plots.flight import (
+        plot_controller_commands,
+        plot_euler_angles,
+        plot_trajectory,
+        save_figure,
+    )
+
     df = result.to_pandas()
     summary = result.summary()
     with writing(out):
@@ -143,6 +144,13 @@ def simulate(
         _print_flight_line(result, summary, out)
     if strict and result.status != "ok":
         raise typer.Exit(1)
+
+
+def _import_writers() -> None:
+    """The modules that write a flight's files (matplotlib, xarray: about 1 s), imported
+    while numba's cold cache is being filled by the other process."""
+    import flexlv.interop.netcdf  # noqa: F401
+    import flexlv.plots.flight  # noqa: F401
 
 
 def _print_flight_line(result, summary: dict, out: Path) -> None:

@@ -616,7 +616,7 @@ def solve_in_place(a: np.ndarray, b: np.ndarray, n: int) -> None:
         b[k] = acc / a[k, k]
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, no_cpython_wrapper=True)
 def slosh_coupled_accelerations(x: np.ndarray, ix_s: int, ns: int, m: float, J: tuple,
                                 Jdot: tuple, xcg: float, g_body: tuple, force: tuple,
                                 moment: tuple, axial_specific_force: float, fuel: float,

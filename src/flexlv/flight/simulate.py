@@ -546,14 +546,12 @@ def vehicle_records(v: Vehicle, opts: SimulationOptions
 
 def flight_records(vehicle: Vehicle | VehicleFile | str | Path,
                    options: SimulationOptions | None = None):  # noqa: ANN201
-    """``(p, fcp, s, x0, z0)``: the records, settings and initial states of the flight
-    :func:`simulate` flies (for :func:`flexlv.flight.precompile.compile_flight`)."""
+    """``(p, fcp, s)``: the records and settings of the flight :func:`simulate` flies
+    (for :func:`flexlv.flight.precompile.compile_flight`)."""
     opts = options or SimulationOptions()
     p, fcp = vehicle_records(as_vehicle(vehicle), opts)
     t_final = p.burn_time if opts.t_final is None else float(opts.t_final)
-    s = simulation_settings(opts, t_final, p, fcp.dt)
-    x0, z0 = initial_conditions(p, fcp)
-    return p, fcp, s, x0, z0
+    return p, fcp, simulation_settings(opts, t_final, p, fcp.dt)
 
 
 def disturbed_records(vf: VehicleFile, p: VehicleParams, fcp: FlightComputerParams,
