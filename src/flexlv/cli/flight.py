@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 from typing import Annotated
 
@@ -86,39 +88,64 @@ def simulate(
         fail(f"--delay-ms {delay_ms}: must be in [0, 10000] ms")
     if not (-60.0 <= loop_gain_db <= 60.0):
         fail(f"--loop-gain-db {loop_gain_db}: must be within +/-60 dB")
-    v = prepare(vehicle)
-    vf = v.file
-    filt = resolve_filter(v, bending_filter)
-    if not rigid and vf.modes is None:
-        err_console.print("note: this vehicle has no bending modes; flying it rigid",
-                          highlight=False)
+    plotter = _Plotter()  # imports matplotlib on the other core from now on
     try:
-        opts = SimulationOptions(t_final=t_final, wind_knots=wind_knots, substeps=substeps,
-                                 integrator=integrator, rigid=rigid, bending_filter=filt,
-                                 command_delay_s=delay_ms * 1e-3,
-                                 loop_gain=10.0 ** (loop_gain_db / 20.0),
-                                 **dist.disturbance_options(
-                                     engine_out, engine_out_transient, engine_out_latency,
-                                     wind_profile, gust, turbulence, turbulence_intensity,
-                                     sensor_noise, seed))
-        if opts.engine_out:
-            # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
-            from flexlv.model.engines import check_failures
+        v = prepare(vehicle)
+        vf = v.file
+        filt = resolve_filter(v, bending_filter)
+        if not rigid and vf.modes is None:
+            err_console.print("note: this vehicle has no bending modes; flying it rigid",
+                              highlight=False)
+        try:
+            opts = SimulationOptions(t_final=t_final, wind_knots=wind_knots, substeps=substeps,
+                                     integrator=integrator, rigid=rigid, bending_filter=filt,
+                                     command_delay_s=delay_ms * 1e-3,
+                                     loop_gain=10.0 ** (loop_gain_db / 20.0),
+                                     **dist.disturbance_options(
+                                         engine_out, engine_out_transient, engine_out_latency,
+                                         wind_profile, gust, turbulence, turbulence_intensity,
+                                         sensor_noise, seed))
+            if opts.engine_out:
+                # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
+                from flexlv.model.engines import check_failures
 
-            check_failures(opts.engine_out, len(vf.propulsion.engines))
-    except ValueError as exc:
-        fail(str(exc))
-    out = out_dir(out, "simulate", overwrite)  # every input checked before any work
-    if not rigid and filt.name not in v.declared_filters:
-        # a built-in filter (designed on the modes by a rule, not by the user): said
-        # before the flight when it makes the rigid loop unstable
-        warn_rigid_loop(v, filt)
-    with console.status(f"simulating {escape(vf.vehicle.name)} (compiling on first use)"):
-        # a cold numba cache: the core compiled on two processes at once (decision #89)
-        compile_flight(*flight_records(v, opts), meanwhile=_import_writers)
-        result = run_simulation(v, opts)
-    from flexlv.interop.csvfile import write_float_csv
-    from flexlv.interop.netcdf import flight_dataset, write_netcdf
+                check_failures(opts.engine_out, len(vf.propulsion.engines))
+        except ValueError as exc:
+            fail(str(exc))
+        out = out_dir(out, "simulate", overwrite)  # every input checked before any work
+        if not rigid and filt.name not in v.declared_filters:
+            # a built-in filter (designed on the modes by a rule, not by the user): said
+            # before the flight when it makes the rigid loop unstable
+            warn_rigid_loop(v, filt)
+        with console.status(f"simulating {escape(vf.vehicle.name)} (compiling on first use)"):
+            # a cold numba cache: the core compiled on two processes at once (decision #89)
+            compile_flight(*flight_records(v, opts), meanwhile=_import_writers)
+            result = run_simulation(v, opts)
+        from flexlv.interop.csvfile import write_float_csv
+        from flexlv.interop.netcdf import flight_dataset, write_netcdf
+
+        df = result.to_pandas()
+        summary = result.summary()
+        title = vf.vehicle.name.replace("$", r"\$") + ": "  # no mathtext from user text
+        with writing(out):
+            plotter.start(df, title, out)  # the figures on the other core meanwhile
+            write_float_csv(df, out / "timeseries.csv")  # pandas' bytes, 0.6 s not 2.2 s
+            write_netcdf(flight_dataset(result), out / "timeseries.nc")
+            (out / "summary.json").write_text(json_text(summary))
+            plotter.finish()
+        if as_json:
+            typer.echo(json_text(summary | {"out": str(out)}))
+        else:
+            _print_flight_line(result, summary, out)
+        if strict and result.status != "ok":
+            raise typer.Exit(1)
+    finally:
+        plotter.close()
+
+
+def _write_plots(df, title: str, out: Path) -> None:
+    """The flight's three figures (euler_angles.png, controller_commands.png,
+    trajectory.png)."""
     from flexlv.plots.flight import (
         plot_controller_commands,
         plot_euler_angles,
@@ -126,31 +153,83 @@ def simulate(
         save_figure,
     )
 
-    df = result.to_pandas()
-    summary = result.summary()
-    with writing(out):
-        write_float_csv(df, out / "timeseries.csv")  # pandas' bytes, 0.3 s not 2.2 s
-        write_netcdf(flight_dataset(result), out / "timeseries.nc")
-        (out / "summary.json").write_text(json_text(summary))
-        title = vf.vehicle.name.replace("$", r"\$") + ": "  # no mathtext from user text
-        save_figure(plot_euler_angles(df, title + "Euler angles and attitude errors"),
-                    str(out / "euler_angles.png"))
-        save_figure(plot_controller_commands(df, title + "controller commands"),
-                    str(out / "controller_commands.png"))
-        save_figure(plot_trajectory(df, title + "trajectory"), str(out / "trajectory.png"))
-    if as_json:
-        typer.echo(json_text(summary | {"out": str(out)}))
-    else:
-        _print_flight_line(result, summary, out)
-    if strict and result.status != "ok":
-        raise typer.Exit(1)
+    save_figure(plot_euler_angles(df, title + "Euler angles and attitude errors"),
+                str(out / "euler_angles.png"))
+    save_figure(plot_controller_commands(df, title + "controller commands"),
+                str(out / "controller_commands.png"))
+    save_figure(plot_trajectory(df, title + "trajectory"), str(out / "trajectory.png"))
+
+
+def _plot_worker(conn) -> None:  # noqa: ANN001
+    code = 1
+    try:
+        import flexlv.plots.flight  # noqa: F401 - matplotlib: imported while the flight runs
+
+        job = conn.recv()
+        if job is not None:
+            _write_plots(*job)
+            code = 0
+    except BaseException:  # noqa: BLE001 - the parent plots again and reports the error
+        code = 1
+    os._exit(code)  # no interpreter teardown in a forked child
+
+
+class _Plotter:
+    """The flight's figures drawn by a forked process: started with the command, it imports
+    matplotlib while this one prepares and flies the vehicle, and draws while this one
+    writes the tables (0.7 s of imports and 1.4 s of figures off the command's path on
+    two cores: docs/decisions.md #89). Without fork or a second core, or when the child
+    fails, the figures are drawn here."""
+
+    def __init__(self) -> None:
+        import multiprocessing
+
+        self.proc = self.conn = None
+        self.job = None
+        if sys.platform == "win32" or (os.cpu_count() or 1) < 2:
+            return
+        try:
+            ctx = multiprocessing.get_context("fork")
+            recv, self.conn = ctx.Pipe(duplex=False)
+            self.proc = ctx.Process(target=_plot_worker, args=(recv,), daemon=True)
+            self.proc.start()
+        except (OSError, ValueError):
+            self.proc = self.conn = None
+
+    def start(self, df, title: str, out: Path) -> None:
+        """Hand the table over (the figures are drawn meanwhile)."""
+        self.job = (df, title, out)
+        if self.proc is not None:
+            try:
+                self.conn.send(self.job)
+            except (OSError, ValueError):
+                self.close()
+
+    def finish(self) -> None:
+        """Wait for the figures; draw them here if the child did not."""
+        ok = False
+        if self.proc is not None:
+            self.proc.join()
+            ok = self.proc.exitcode == 0
+            self.proc = None
+        if not ok:
+            _write_plots(*self.job)
+
+    def close(self) -> None:
+        """Stop the child without figures (the command ended early)."""
+        if self.proc is not None:
+            try:
+                self.conn.send(None)
+            except (OSError, ValueError):
+                self.proc.terminate()
+            self.proc.join()
+            self.proc = None
 
 
 def _import_writers() -> None:
-    """The modules that write a flight's files (matplotlib, xarray: about 1 s), imported
-    while numba's cold cache is being filled by the other process."""
+    """The module that writes a flight's netCDF file (xarray: 0.4 s), imported while numba's
+    cold cache is being filled by the other process."""
     import flexlv.interop.netcdf  # noqa: F401
-    import flexlv.plots.flight  # noqa: F401
 
 
 def _print_flight_line(result, summary: dict, out: Path) -> None:
