@@ -1,7 +1,7 @@
 """Acceptance (issue 11): a vehicle of its own, first bending mode 1.1 Hz, 25-Hz flight
 computer and a ``[[filters]]`` entry of its own (tests/data/heavy_1hz.toml, ``heavy_notch``)
-is flown, analysed, run in a 20-run campaign (1 worker, 2 workers and Dask give identical
-runs.csv) and through ``reproduce --quick``, all with that filter."""
+is run in a 20-run campaign (1 worker, 2 workers and Dask give identical runs.csv) and
+through ``reproduce --quick`` (which flies and analyses it), all with that filter."""
 
 from __future__ import annotations
 
@@ -24,22 +24,6 @@ def test_the_declared_filter_is_its_own_and_sits_on_its_modes() -> None:
     zeros = np.abs(np.roots(v.filter("heavy_notch").num))
     for w in np.unique(np.round(v.bending_frequencies_rad_s(), 6)):
         assert np.min(np.abs(zeros - w) / w) < 0.01  # 6.91 and 15.04 rad/s
-
-
-@pytest.mark.slow
-def test_flown_and_analysed_with_its_filter(tmp_path: Path) -> None:
-    code, out, err = run_in_process("simulate", "--vehicle", str(HEAVY), "--filter",
-                                    "heavy_notch", "--out", str(tmp_path / "flight"))
-    assert code == 0, err
-    summary = json.loads((tmp_path / "flight" / "summary.json").read_text())
-    assert summary["status"] == "ok"
-    code, out, err = run_in_process("analyze", "--vehicle", str(HEAVY), "--filter",
-                                    "heavy_notch", "--no-flights", "--out",
-                                    str(tmp_path / "loop"))
-    assert code == 0, err
-    rec = json.loads((tmp_path / "loop" / "margins.json").read_text())
-    assert rec["filter"]["name"] == "heavy_notch"
-    assert rec["flexible_closed_loop_stable"] is True
 
 
 @pytest.mark.slow
@@ -84,3 +68,7 @@ def test_reproduce_quick_studies_its_own_filter(tmp_path: Path) -> None:
     rob = json.loads((tmp_path / "robustness_heavy_notch.json").read_text())
     assert rob["bending_filter"] == "heavy_notch"
     assert (tmp_path / "flight_heavy_notch.csv").exists()
+    # flown and analysed with it (the study's flight with the file's wind, and its loop:
+    # what a separate simulate + analyze of the filter gave, in one command)
+    assert json.loads((tmp_path / "flights.json").read_text())["heavy_notch"]["status"] == "ok"
+    assert rec["flexible_closed_loop_stable"] is True

@@ -96,23 +96,6 @@ def test_campaign_summary_reports_the_step_check(falcon9) -> None:
     assert 0.0 <= check["max_metric_change"] < 1e-2
 
 
-# regression: 42.6 deg / 8.92 dB recorded from flexlv's margins.json (e80b4f1)
-@pytest.mark.regression
-def test_margins_json_has_the_flight_loop_and_the_papers_convention(tmp_path) -> None:
-    code, out, err = run_in_process("analyze", "--filter", "notch", "--no-flights", "--out",
-                                    str(tmp_path))
-    assert code == 0, err
-    rec = json.loads((tmp_path / "margins.json").read_text())
-    paper = rec["paper_convention"]
-    assert paper["phase_margin_deg"] == pytest.approx(42.6, abs=0.1)
-    up = min(g["db"] for g in paper["gain_margins_db"] if g["db"] > 0)
-    assert up == pytest.approx(8.92, abs=0.02)
-    # the top level is the loop as it flies: a different, smaller phase margin
-    assert rec["convention"] == "flight"
-    assert rec["phase_margin_deg"] < paper["phase_margin_deg"]
-    assert "paper's convention" in out
-
-
 # paper, end of Nonlinear Simulation and Conclusion: the elliptic filter stays stable to
 # +-34 % of modal frequency and shape variation, the double notch to +-3 %
 PAPER_THRESHOLD = {"notch": 0.03, "elliptic": 0.34}

@@ -234,6 +234,8 @@ def test_linearize_writes_the_design_point_record(tmp_path: Path) -> None:
         assert (tmp_path / png).read_bytes().startswith(b"\x89PNG")
 
 
+# regression: 42.6 deg / 8.92 dB recorded from flexlv's margins.json (e80b4f1)
+@pytest.mark.regression
 def test_analyze_writes_margins(tmp_path: Path) -> None:
     # issue (control design) point 5: margins.json keys
     code, out, err = run_in_process("analyze", "--filter", "notch", "--no-flights", "--out",
@@ -260,6 +262,13 @@ def test_analyze_writes_margins(tmp_path: Path) -> None:
     assert "loop broken at each of 18 gimbal commands: stable" in out
     assert {"pitch", "yaw", "roll", "actuator_loops", "conventions"} <= set(m)
     assert m["pitch"]["gain_increase_margin_db"] > 0 and m["roll"]["filter"]["name"] == "none"
+    # the paper's convention beside the flight loop keeps the paper's notch margins; the
+    # top level is the loop as it flies: a different, smaller phase margin
+    paper = m["paper_convention"]
+    assert paper["phase_margin_deg"] == pytest.approx(42.6, abs=0.1)
+    assert min(g["db"] for g in paper["gain_margins_db"] if g["db"] > 0) == pytest.approx(
+        8.92, abs=0.02)
+    assert m["convention"] == "flight" and m["phase_margin_deg"] < paper["phase_margin_deg"]
 
 
 def test_bad_filter_name_is_a_clear_error(tmp_path: Path) -> None:

@@ -92,7 +92,26 @@ def inputs() -> dict[str, object]:
                                 {"spread": 0.4, "stable": 3, "runs": 8}]},
         "time_margins": _time_margins(),
         "telemetry": compare_with_telemetry(v),
+        "certificate": _certificate(),
     }
+
+
+def _certificate():  # noqa: ANN202
+    """A loop certificate made by hand (no solve): three windows, one of each verdict."""
+    import numpy as np
+
+    from flexlv.control.loop_certificate import GainBound, LoopCertificate
+    from flexlv.control.ltv_certificate import LTVCertificate, WindowCertificate
+
+    ws = tuple(WindowCertificate(t, t + 1.0, verdict, rate, 0.99, 1e6, -rate - 1e-4, 1, 0.3,
+                                 "optimal")
+               for t, verdict, rate in ((68.0, "certified", 0.03), (69.0, "neutral", 0.0),
+                                        (70.0, "not certified", -0.01)))
+    gains = (GainBound("increase", 6.4, 6.5, (69.0, 70.0), 6.6, 69.0, 5, 7, 1.0),
+             GainBound("reduction", 16.0, 16.1, (69.0, 70.0), 16.3, 69.0, 6, 9, 1.0))
+    times = np.arange(68.0, 72.0)
+    return LoopCertificate("falcon9", "elliptic", "pitch", "continuous", LTVCertificate(ws),
+                           gains, times, np.full(4, 6.6), np.full(4, 16.3), 2.0)
 
 
 def _time_margins():  # noqa: ANN202
@@ -133,6 +152,9 @@ def _call(name: str, fn, inputs: dict, **where):  # noqa: ANN001, ANN202
         "design.plot_tradeoff": d["design"]["front"],
         "control.plot_time_domain_margins": (d["time_margins"],),
         "campaign.plot_worst_case_search": ([0.2, 0.5, 0.4, 1.3], [0, 0, 1, 1], 0.6),
+        "certificate.plot_certificates": ([d["certificate"]], {"elliptic pitch": (
+            d["certificate"].times_s, d["certificate"].frozen_increase_db,
+            d["certificate"].frozen_reduction_db)}),
     }
     if name not in args:
         pytest.skip(f"{name}: no input in this test yet")

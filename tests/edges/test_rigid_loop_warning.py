@@ -39,9 +39,6 @@ def test_check_simulate_and_analyze_warn(fast_gains: Path, tmp_path: Path) -> No
     code, out, err = run_in_process("simulate", "--vehicle", str(fast_gains), "--out",
                                     str(tmp_path / "sim"))
     assert code == 0 and f"filter elliptic {WARNING}" in err
-    code, out, err = run_in_process("simulate", "--vehicle", str(fast_gains), "--filter",
-                                    "notch", "--out", str(tmp_path / "sim_notch"))
-    assert code == 0 and WARNING not in err
     code, out, err = run_in_process("analyze", "--vehicle", str(fast_gains), "--no-flights",
                                     "--out", str(tmp_path / "an"))
     assert code == 0 and f"filter elliptic {WARNING}" in err

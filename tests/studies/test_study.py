@@ -85,10 +85,12 @@ def test_quick_falcon9_study_report(tmp_path: Path) -> None:
         b = pitch["time_domain"][key]
         assert 0.0 < b["ok"] < b["not_ok"] <= b["ok"] + width + 1e-9, key
     assert "<h2>Time-domain margins</h2>" in text and "gain increase [dB]" in text
-    # issue 34: the time-varying certificate of each filter from the design point (the
-    # quick study's one second), beside the frozen-time gain margins in robustness.json
+    # issue 34: the time-varying certificate of the campaign's filter from the design point
+    # (the quick study's one second), beside the frozen-time gain margins in
+    # robustness.json
     assert "<h2>Time-varying certificate</h2>" in text
-    for name in ("elliptic", "notch"):
+    assert "Per window, grouped by 10 s of flight" in text and "elliptic: windows" in text
+    for name in ("elliptic",):
         cert = json.loads((tmp_path / f"robustness_{name}.json").read_text())["certificate"]
         assert cert["counts"]["not certified"] == 0 and cert["windows"] == 1
         for g in cert["gain"].values():

@@ -678,7 +678,31 @@ def _certificate_rows(res: StudyResult) -> dict | None:
                      bound("reduction", "certified_db"), bound("reduction", "frozen_db"),
                      s["solve_time_s"], s["wall_time_s"]])
     first = next(iter(res.certificates.values()))
-    return {"header": ["filter", "axis", "windows", "certified", "neutral", "not certified",
+    # per window, grouped by 10 s of flight: each filter's verdicts and its smallest
+    # verified decay rate there beside the frozen-time rate (certificate.json has them all)
+    edges = np.arange(np.floor(first.certificate.windows[0].t0_s / 10.0) * 10.0,
+                      first.certificate.windows[-1].t1_s + 10.0, 10.0)
+    per_window = []
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        row: list = [f"{a:g}-{b:g}"]
+        for c in res.certificates.values():
+            ws = [w for w in c.certificate.windows if a <= w.t0_s < b]
+            if not ws:
+                row += [None, None, None]
+                continue
+            verdicts = {v: sum(w.verdict == v for w in ws) for v in
+                        ("certified", "neutral", "not certified")}
+            row += [", ".join(f"{n} {v}" for v, n in verdicts.items() if n),
+                    min(w.decay_rate_per_s for w in ws),
+                    min(-w.frozen_max_real_per_s for w in ws)]
+        if len(row) > 1 and any(x is not None for x in row[1:]):
+            per_window.append(row)
+    window_header = ["time [s]"] + [
+        h for name in res.certificates
+        for h in (f"{name}: windows", f"{name}: smallest certified rate [1/s]",
+                  f"{name}: smallest frozen-time rate [1/s]")]
+    return {"window_header": window_header, "window_rows": per_window,
+            "header": ["filter", "axis", "windows", "certified", "neutral", "not certified",
                        "smallest certified decay rate [1/s]",
                        "gain increase: certified [dB]", "frozen-time [dB]",
                        "gain reduction: certified [dB]", "frozen-time [dB]",

@@ -86,13 +86,16 @@ class StudySettings:
     certificate: bool = True
     #: Certify only this many seconds from the design point (None: the whole flight).
     certificate_span_s: float | None = None
+    #: Certify the campaign's filter only (else every filter compared).
+    certificate_campaign_filter_only: bool = False
 
     @classmethod
     def quick(cls, workers: int = 1) -> StudySettings:
         """A study in under a minute: corners only, 4 % bisection width, 32 runs, no
         coupling study, the loops analysed every 5 s, the time-domain margins of the
         campaign's filter in pitch to 0.5 dB and 10 ms, no step check, the time-varying
-        certificate of the second after the design point (gain bounds to 1 dB).
+        certificate of the campaign's filter over the second after the design point (gain
+        bounds to 1 dB).
 
         Parameters
         ----------
@@ -103,7 +106,7 @@ class StudySettings:
                    workers=workers, couplings=False, loop_every_s=5.0,
                    time_margin_axes=("pitch",), time_margins_campaign_filter_only=True,
                    time_margin_tolerances=(0.5, 0.01), step_checks=False,
-                   certificate_span_s=1.0)
+                   certificate_span_s=1.0, certificate_campaign_filter_only=True)
 
 
 @dataclass(frozen=True)
@@ -297,7 +300,7 @@ def reproduce_study(vehicle: Vehicle | str = "falcon9", settings: StudySettings 
             t_design = float(lin.times[lin.design_index])
             t_start = min(t_design, float(lin.times[-1]) - st.certificate_span_s)
             span = (max(float(lin.times[0]), t_start), t_start + st.certificate_span_s)
-        for name in names:
+        for name in ((campaign_filter,) if st.certificate_campaign_filter_only else names):
             certificates[name] = certify_loop(
                 v, name, lin, window_s=span, workers=st.workers,
                 tolerance_db=0.1 if span is None else 1.0)
