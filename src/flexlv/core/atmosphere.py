@@ -66,7 +66,7 @@ _LOGRHO_UP = np.log(
 _Z_MIN = -5000.0
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def us1976(altitude_m: float) -> tuple[float, float, float, float]:
     """Standard atmosphere at a geometric altitude.
 

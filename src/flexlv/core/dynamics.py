@@ -29,7 +29,7 @@ from flexlv.core.params import (
 from flexlv.core.rotations import dcm_tuple, quat_product
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def fuel_fraction(t: float, burn_time: float, fuel_start: float, fuel_end: float
                   ) -> tuple[float, float]:
     """Fuel fraction [-] and its rate [1/s] at time ``t`` [s] (linear schedule of the paper).
@@ -45,7 +45,7 @@ def fuel_fraction(t: float, burn_time: float, fuel_start: float, fuel_end: float
     return fuel_start + rate * t, rate
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def burn_clock(t: float, clock: np.ndarray) -> tuple[float, float]:
     """Full-flow burn time elapsed at ``t`` [s] and its rate [-] (the burn clock).
 
@@ -71,7 +71,7 @@ def burn_clock(t: float, clock: np.ndarray) -> tuple[float, float]:
     return clock[1, i] + w * (clock[1, i + 1] - clock[1, i]), slope
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def vehicle_fuel(t: float, p: VehicleParams) -> tuple[float, float, float]:
     """Fuel fraction [-], its rate [1/s] and the burn clock tau [s] of the vehicle at ``t``
     [s]: :func:`fuel_fraction` on :func:`burn_clock` (``tau = t`` when the record has no
@@ -83,7 +83,7 @@ def vehicle_fuel(t: float, p: VehicleParams) -> tuple[float, float, float]:
     return f, fdot * rate, tau
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def engine_on_fraction(t: float, t_on: float, t_off: float, decay: float) -> float:
     """Fraction [-] of its thrust an engine gives at ``t`` [s]: 0 before ignition ``t_on``
     [s], 1 until ``t_off`` [s] (a planned cutoff or a failure), then a linear decay to 0
@@ -103,7 +103,7 @@ def engine_on_fraction(t: float, t_on: float, t_off: float, decay: float) -> flo
     return max(1.0 - (t - t_off) / decay, 0.0)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def mass_properties(f: float, fdot: float, fn: np.ndarray, mass: np.ndarray, xcg_nodes: np.ndarray,
                     J: np.ndarray):
     """Mass [kg], CG station from the nose [m], principal inertia and its rate.
@@ -139,7 +139,7 @@ def mass_properties(f: float, fdot: float, fn: np.ndarray, mass: np.ndarray, xcg
                                   k * (J[i + 1, 2] - J[i, 2]))
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def vehicle_mass_properties(t: float, p: VehicleParams):
     """Mass properties of the vehicle at time ``t`` [s]: :func:`vehicle_fuel` then
     :func:`mass_properties` on the vehicle's table."""
@@ -147,7 +147,7 @@ def vehicle_mass_properties(t: float, p: VehicleParams):
     return mass_properties(f, fdot, p.fuel_nodes, p.mass_nodes, p.xcg_nodes, p.inertia_nodes)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def engine_thrust(pressure_pa: float, t: float, thrust_vac: float, exit_area: float,
                   burn_time: float) -> float:
     """Thrust of one engine [N], Eq. thrust: ``T = 914.11 - 0.68 P`` [kN, P in kPa].
@@ -173,7 +173,7 @@ def engine_thrust(pressure_pa: float, t: float, thrust_vac: float, exit_area: fl
     return max(thrust_vac - exit_area * pressure_pa, 0.0)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def throttle_level(t: float, table: np.ndarray) -> float:
     """Throttle level [-] at ``t`` [s]: linear between the nodes of ``table`` (rows: time
     [s], level [-]), held beyond its ends.
@@ -191,7 +191,7 @@ def throttle_level(t: float, table: np.ndarray) -> float:
     return table[1, i] + w * (table[1, i + 1] - table[1, i])
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def vehicle_thrust(pressure_pa: float, t: float, tau: float, p: VehicleParams) -> float:
     """Thrust of one engine of thrust scale 1 [N] at ``t`` [s]: Eq. thrust with the
     vehicle's throttle, ``T = s(t) T_vac - A_e P`` (the exit pressure scales with the
@@ -222,7 +222,7 @@ def vehicle_thrust(pressure_pa: float, t: float, tau: float, p: VehicleParams) -
 SMALL_ANGLE = 0.25
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def _taylor_cos_sin(x: float) -> tuple[float, float]:
     z = x * x
     s = x + x * z * (-1.0 / 6.0 + z * (1.0 / 120.0 + z * (-1.0 / 5040.0 + z * (
@@ -232,7 +232,7 @@ def _taylor_cos_sin(x: float) -> tuple[float, float]:
     return c, s
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def small_angle_cos_sin(x: float) -> tuple[float, float]:
     """``(cos x, sin x)`` of an angle [rad] that is usually small: the Taylor series for
     ``|x| <= SMALL_ANGLE`` (within an ulp or two of libm, no call), libm beyond.
@@ -246,7 +246,7 @@ def small_angle_cos_sin(x: float) -> tuple[float, float]:
     return _taylor_cos_sin(x)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def gimbal_cos_sin_into(angles: np.ndarray, offsets: np.ndarray, c: np.ndarray,
                         s: np.ndarray) -> None:
     """Cosines and sines of the gimbal angles ``angles + offsets`` [rad], written into
@@ -266,7 +266,7 @@ def gimbal_cos_sin_into(angles: np.ndarray, offsets: np.ndarray, c: np.ndarray,
             c[j], s[j] = np.cos(a), np.sin(a)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def engine_force_trig(cos_lam: float, sin_lam: float, cos_mu: float, sin_mu: float,
                       cos_eta: float, sin_eta: float, thrust: float):
     """Eq. engineForce from the cosines and sines of the engine position angle
@@ -277,7 +277,7 @@ def engine_force_trig(cos_lam: float, sin_lam: float, cos_mu: float, sin_mu: flo
             thrust * (sin_lam * sin_mu * cos_eta - cos_lam * sin_eta))
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def engine_force_cs(cos_lam: float, sin_lam: float, mu: float, eta: float, thrust: float):
     """Thrust vector of one engine in body axes [N], Eq. engineForce.
 
@@ -301,14 +301,14 @@ def engine_force_cs(cos_lam: float, sin_lam: float, mu: float, eta: float, thrus
                              np.sin(eta), thrust)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def engine_force(lam: float, mu: float, eta: float, thrust: float):
     """Eq. engineForce for an engine at angular position ``lam`` [rad] (see
     :func:`engine_force_cs`); returns ``(Fx, Fy, Fz)`` [N] in body axes."""
     return engine_force_cs(np.cos(lam), np.sin(lam), mu, eta, thrust)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def engine_arm_cs(cos_lam: float, sin_lam: float, radius: float, gimbal_station: float,
                   xcg: float):
     """Position of an engine gimbal relative to the CG in body axes [m], Eq. ContForces.
@@ -319,13 +319,13 @@ def engine_arm_cs(cos_lam: float, sin_lam: float, radius: float, gimbal_station:
     return (-(gimbal_station - xcg), -radius * sin_lam, radius * cos_lam)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def engine_arm(lam: float, radius: float, gimbal_station: float, xcg: float):
     """Eq. ContForces moment arm for an engine at angular position ``lam`` [rad]."""
     return engine_arm_cs(np.cos(lam), np.sin(lam), radius, gimbal_station, xcg)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def modal_value(table: np.ndarray, i: int, w: float, k: int, j: int) -> float:
     """Component ``j`` of mode ``k`` of a (n_n, n_f, 3) modal table, linear between the
     fuel nodes ``i`` and ``i + 1`` with fraction ``w`` (a single node is constant)."""
@@ -334,7 +334,7 @@ def modal_value(table: np.ndarray, i: int, w: float, k: int, j: int) -> float:
     return table[i, k, j] + w * (table[i + 1, k, j] - table[i, k, j])
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def modal_frequency(omega: np.ndarray, i: int, w: float, k: int) -> float:
     """Natural frequency [rad/s] of mode ``k`` from the (n_n, n_f) table (see modal_value)."""
     if omega.shape[0] == 1:
@@ -342,7 +342,7 @@ def modal_frequency(omega: np.ndarray, i: int, w: float, k: int) -> float:
     return omega[i, k] + w * (omega[i + 1, k] - omega[i, k])
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def propulsion_loads(gimbal_cos: np.ndarray, gimbal_sin: np.ndarray, xi: np.ndarray,
                      thrust: float, xcg: float, cos_lam: np.ndarray, sin_lam: np.ndarray,
                      radius: np.ndarray, gimbal_station: float, phi_nozzle: np.ndarray,
@@ -430,7 +430,7 @@ def propulsion_loads(gimbal_cos: np.ndarray, gimbal_sin: np.ndarray, xi: np.ndar
     return (Fx, Fy, Fz), (Mx, My, Mz), (Ux, Uy, Uz)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def mass_flow_rate(f: float, fdot: float, fn: np.ndarray, mass: np.ndarray) -> float:
     """Propellant mass flow leaving the vehicle [kg/s] (positive while burning).
 
@@ -445,7 +445,7 @@ def mass_flow_rate(f: float, fdot: float, fn: np.ndarray, mass: np.ndarray) -> f
     return -fdot * (mass[i + 1] - mass[i]) / (fn[i + 1] - fn[i])
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def jet_damping_moment(omega: tuple, mdot_engine: float, cos_lam: np.ndarray,
                        sin_lam: np.ndarray, radius: np.ndarray, gimbal_station: float,
                        xcg: float):
@@ -480,7 +480,7 @@ def jet_damping_moment(omega: tuple, mdot_engine: float, cos_lam: np.ndarray,
     return Mx, My, Mz
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def tail_wags_dog_loads(gimbal_acc: np.ndarray, cos_lam: np.ndarray, sin_lam: np.ndarray,
                         radius: np.ndarray, gimbal_station: float, xcg: float,
                         moving_mass: float, cg_offset: float, inertia_gimbal: float):
@@ -540,7 +540,7 @@ def tail_wags_dog_loads(gimbal_acc: np.ndarray, cos_lam: np.ndarray, sin_lam: np
     return (Fx, Fy, Fz), (Mx, My, Mz), (Cx, Cy, Cz)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def slosh_frequency_squared(axial_specific_force: float, kappa: float) -> float:
     """Slosh natural frequency squared [rad^2/s^2] of a cylindrical tank mode.
 
@@ -556,7 +556,7 @@ def slosh_frequency_squared(axial_specific_force: float, kappa: float) -> float:
     return axial_specific_force * kappa
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def _table_value(table: np.ndarray, i: int, w: float, k: int) -> float:
     """Column ``k`` of a (n_n, n) table on fuel-fraction nodes, linear (one node: constant)."""
     if table.shape[0] == 1:
@@ -587,7 +587,7 @@ def derivative_scratch(p: VehicleParams) -> np.ndarray:
     return np.zeros((nn + 6, max(nn, 9, n_ax)))
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def solve_in_place(a: np.ndarray, b: np.ndarray, n: int) -> None:
     """Solve ``a[:n, :n] y = b[:n]`` in place (``b`` becomes ``y``; ``a`` is overwritten):
     Gaussian elimination with partial pivoting (Golub & Van Loan, *Matrix Computations*,
@@ -767,7 +767,7 @@ def slosh_coupled_accelerations(x: np.ndarray, ix_s: int, ns: int, m: float, J: 
     solve_in_place(M, r, nn)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def wind_velocity(altitude_m: float, wind_alt: np.ndarray, wind_ned: np.ndarray):
     """Wind (air-mass) velocity in the inertial NED frame [m/s] at ``altitude_m`` [m].
 
@@ -782,7 +782,7 @@ def wind_velocity(altitude_m: float, wind_alt: np.ndarray, wind_ned: np.ndarray)
             wind_ned[i, 2] + w * (wind_ned[i + 1, 2] - wind_ned[i, 2]))
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def aerodynamic_loads(vx: float, vy: float, vz: float, p_rate: float, q_rate: float,
                       r_rate: float, rho: float, sound_speed: float, xcg: float,
                       ref_area: float, ref_length: float, roll_ref_length: float,
@@ -846,7 +846,7 @@ def aerodynamic_loads(vx: float, vy: float, vz: float, p_rate: float, q_rate: fl
     return (Fx, Fy, Fz), (Mx, My, Mz)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def actuator_derivatives(angle: float, rate: float, command: float, wn: float, zeta: float,
                          rate_limit: float, position_limit: float):
     """Second-order TVC actuator with position and rate limits, per gimbal axis.
@@ -893,7 +893,7 @@ def actuator_derivatives(angle: float, rate: float, command: float, wn: float, z
     return d_angle, acc
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def air_data_t(x: np.ndarray, c: tuple, wind_alt: np.ndarray, wind_ned: np.ndarray):
     """:func:`air_data` with the rotation matrix as a row-major 9-tuple ``c`` (no array:
     the dynamics call this four times per RK4 step)."""
@@ -906,7 +906,7 @@ def air_data_t(x: np.ndarray, c: tuple, wind_alt: np.ndarray, wind_ned: np.ndarr
     return (vx, vy, vz), altitude, pressure, rho, a
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def air_data(x: np.ndarray, C: np.ndarray, wind_alt: np.ndarray, wind_ned: np.ndarray):
     """Air-relative velocity in body axes [m/s] and the atmosphere at the vehicle.
 

@@ -6,7 +6,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def grid_index(grid: np.ndarray, x: float) -> tuple[int, float]:
     """Interval index ``i`` and fraction ``w`` in [0, 1] of ``x`` on an increasing ``grid``.
 
@@ -30,7 +30,7 @@ def grid_index(grid: np.ndarray, x: float) -> tuple[int, float]:
     return lo, (x - grid[lo]) / (grid[lo + 1] - grid[lo])
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, forceinline=True)
 def bilinear(table: np.ndarray, i: int, wx: float, j: int, wy: float) -> float:
     """Bilinear blend of ``table`` in the cell ``(i, j)`` with fractions ``(wx, wy)``
     (from :func:`grid_index`; a grid of one point has ``i = 0, w = 0``)."""
