@@ -213,7 +213,7 @@ def modal_scratch(p: VehicleParams) -> np.ndarray:
     return modal
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray,
                     scratch: np.ndarray, t: float, x: np.ndarray, u: np.ndarray, h: float,
                     p: VehicleParams, exact_modes: bool) -> None:
