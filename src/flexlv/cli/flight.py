@@ -121,6 +121,7 @@ def simulate(
             # a cold numba cache: the core compiled on two processes at once (decision #89)
             compile_flight(*flight_records(v, opts), meanwhile=_import_writers)
             result = run_simulation(v, opts)
+        # start-up: the writers imported once the flight is flown (xarray: 0.4 s)
         from flexlv.interop.csvfile import write_float_csv
         from flexlv.interop.netcdf import flight_dataset, write_netcdf
 
@@ -146,6 +147,7 @@ def simulate(
 def _write_plots(df, title: str, out: Path) -> None:
     """The flight's three figures (euler_angles.png, controller_commands.png,
     trajectory.png)."""
+    # start-up: matplotlib (0.7 s), imported by the process that draws
     from flexlv.plots.flight import (
         plot_controller_commands,
         plot_euler_angles,
@@ -163,7 +165,8 @@ def _write_plots(df, title: str, out: Path) -> None:
 def _plot_worker(conn) -> None:  # noqa: ANN001
     code = 1
     try:
-        import flexlv.plots.flight  # noqa: F401 - matplotlib: imported while the flight runs
+        # start-up: matplotlib (0.7 s), imported in this child while the flight runs
+        import flexlv.plots.flight  # noqa: F401
 
         job = conn.recv()
         if job is not None:
@@ -229,6 +232,7 @@ class _Plotter:
 def _import_writers() -> None:
     """The module that writes a flight's netCDF file (xarray: 0.4 s), imported while numba's
     cold cache is being filled by the other process."""
+    # start-up: xarray (0.4 s), imported while this process would wait for the child
     import flexlv.interop.netcdf  # noqa: F401
 
 

@@ -34,6 +34,7 @@ from flexlv.core import dynamics as dyn
 from flexlv.core import engine, outputs
 from flexlv.core.flight_computer import flight_computer_state_size, guidance_quaternion
 from flexlv.core.params import IX_GIMBAL, IX_QUAT, state_size
+from flexlv.flight.simulate import SimulationOptions, effectiveness, flight_records
 
 
 def cache_is_cold() -> bool:
@@ -100,8 +101,6 @@ def _compile_late_helpers(p) -> None:
 
 def _compile_around(p, fcp) -> None:
     """Compile the functions a flight calls besides the loop, on a two-sample log."""
-    from flexlv.flight.simulate import effectiveness  # noqa: PLC0415 - circular
-
     guidance_quaternion(0.0, fcp)
     x0, _ = _initial_states(p, fcp)
     times = np.zeros(2)
@@ -153,8 +152,6 @@ def compile_flight(p, fcp, s, meanwhile: Callable[[], object] | None = None) -> 
 def main() -> None:
     """Fill numba's cache for a default flight and say how long it took."""
     start = time.perf_counter()
-    from flexlv.flight.simulate import SimulationOptions, flight_records  # noqa: PLC0415
-
     seconds = compile_flight(*flight_records("falcon9", SimulationOptions()))
     total = time.perf_counter() - start
     state = "compiled" if seconds > 2.0 else "loaded from numba's cache"

@@ -443,7 +443,13 @@ def initial_conditions(p: VehicleParams, fcp: FlightComputerParams) -> tuple[np.
 
 def effectiveness(p: VehicleParams) -> np.ndarray:
     """The normalised control effectiveness ``G`` (3, 2 n_eng) of the output channels
-    (``G delta``: the achieved virtual commands), at the mean CG of the mass table."""
+    (``G delta``: the achieved virtual commands), at the mean CG of the mass table.
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Plant parameter record (SI).
+    """
     return control_effectiveness(p.engine_lambda, p.engine_radius, p.gimbal_station,
                                  float(np.mean(p.xcg_nodes)))
 
@@ -538,7 +544,15 @@ def simulate(vehicle: Vehicle | VehicleFile | str | Path,
 def vehicle_records(v: Vehicle, opts: SimulationOptions
                     ) -> tuple[VehicleParams, FlightComputerParams]:
     """The plant and flight-computer records :func:`simulate` flies for ``v`` and
-    ``opts`` (the options' faults and disturbances built in: :func:`disturbed_records`)."""
+    ``opts`` (the options' faults and disturbances built in: :func:`disturbed_records`).
+
+    Parameters
+    ----------
+    v : Vehicle
+        The prepared vehicle.
+    opts : SimulationOptions
+        Simulation options.
+    """
     p = v.plant(rigid=opts.rigid, wind_knots=opts.wind_knots)
     fcp = v.flight_computer(opts.bending_filter)
     return disturbed_records(v.file, p, fcp, opts)
@@ -547,7 +561,15 @@ def vehicle_records(v: Vehicle, opts: SimulationOptions
 def flight_records(vehicle: Vehicle | VehicleFile | str | Path,
                    options: SimulationOptions | None = None):  # noqa: ANN201
     """``(p, fcp, s)``: the records and settings of the flight :func:`simulate` flies
-    (for :func:`flexlv.flight.precompile.compile_flight`)."""
+    (for :func:`flexlv.flight.precompile.compile_flight`).
+
+    Parameters
+    ----------
+    vehicle : Vehicle, VehicleFile, str or Path
+        As :func:`simulate`'s.
+    options : SimulationOptions, optional
+        As :func:`simulate`'s.
+    """
     opts = options or SimulationOptions()
     p, fcp = vehicle_records(as_vehicle(vehicle), opts)
     t_final = p.burn_time if opts.t_final is None else float(opts.t_final)
