@@ -20,11 +20,10 @@ from flexlv.control.loops import (
     vehicle_pitch_controller,
 )
 from flexlv.control.ltv_certificate import (
-    ALPHA_TOLERANCE_PER_S,
     LTVCertificate,
     PiecewiseLTV,
     WindowPool,
-    certify_windows,
+    certify_in_pool,
     proves_window,
     windows_hold,
 )
@@ -552,12 +551,7 @@ def certify_loop(vehicle: Vehicle | str = "falcon9",
     # a worker process costs about 2 s to start (it imports cvxpy): worth it for more
     # than WINDOWS_PER_WORKER windows each
     with WindowPool(min(workers, -(-len(windows) // WINDOWS_PER_WORKER))) as pool:
-        w_start = time.perf_counter()
-        parts = pool.map(certify_windows, [
-            (ltv, c, None, (-2.0, 2.0), ALPHA_TOLERANCE_PER_S) for c in pool.split(windows)])
-        by_start = {w.t0_s: w for part in parts for w in part}
-        cert = LTVCertificate(tuple(by_start[a] for a, _ in windows), label=label,
-                              wall_time_s=time.perf_counter() - w_start)
+        cert = certify_in_pool(ltv, windows, pool, label=label)
         margins = family.frozen_margins_db()
         gains = (tuple(certified_gain_bound(family, cert, d, tolerance_db=tolerance_db,
                                             pool=pool, frozen_margins_db=margins)

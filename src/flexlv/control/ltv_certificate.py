@@ -33,6 +33,11 @@ term is bounded by its Bernstein coefficients; finer knots reduce both).
 Conditioning: the loop's states span frequencies from 1e-3 to 1e2 rad/s, so each window is
 solved in coordinates balanced once for its middle matrix (a constant similarity leaves
 the certificate unchanged), and ``P`` is reported back in the loop's own coordinates.
+
+Why one long module: the solve, the exact check of its candidate, the window search and
+the windows' feasibility question share the private balancing and proof check; split apart
+they would import each other's private pieces. The worker pool (``WindowPool``) is the
+piece to move out when the file grows again.
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ from __future__ import annotations
 import time
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -52,7 +57,8 @@ from flexlv.validation import checked_arguments
 
 __all__ = ["PiecewiseLTV", "LyapunovLMIs", "LMISolution", "LyapunovCheck", "verify_lyapunov",
            "VERDICTS", "window_verdict", "WindowCertificate", "LTVCertificate",
-           "certify_window", "certify_windows", "certify_ltv", "lyapunov_lmis_feasible",
+           "certify_window", "certify_windows", "certify_ltv", "certify_in_pool",
+           "lyapunov_lmis_feasible",
            "WindowPool", "proves_window", "window_holds", "windows_hold"]
 
 #: Solver of the LMIs (cvxpy's interface): Clarabel, an interior-point conic solver.
@@ -702,12 +708,42 @@ def certify_ltv(ltv: PiecewiseLTV, windows_s: Sequence[tuple[float, float]], *,
                                f"got {windows_s!r}")
     windows = [(float(a), float(b)) for a, b in pairs]
     with WindowPool(workers) as pool:
-        done = pool.map(certify_windows, [(ltv, c, knot_step_s, alpha_range, tolerance)
-                                          for c in pool.split(windows)])
+        cert = certify_in_pool(ltv, windows, pool, knot_step_s=knot_step_s,
+                               alpha_range=alpha_range, tolerance=tolerance, label=label)
+    return replace(cert, wall_time_s=time.perf_counter() - start)
+
+
+def certify_in_pool(ltv: PiecewiseLTV, windows_s: list[tuple[float, float]],
+                    pool: WindowPool, *, knot_step_s: float | None = None,
+                    alpha_range: tuple[float, float] = (-2.0, 2.0),
+                    tolerance: float = ALPHA_TOLERANCE_PER_S, label: str = ""
+                    ) -> LTVCertificate:
+    """:func:`certify_ltv` on workers already started (a caller that keeps them for more
+    work, e.g. the gain search); the windows are taken as given.
+
+    Parameters
+    ----------
+    ltv : PiecewiseLTV
+        The whole system.
+    windows_s : list of (float, float)
+        Windows [s].
+    pool : WindowPool
+        The workers.
+    knot_step_s : float, optional
+        Knot spacing of the Lyapunov matrix inside each window [s].
+    alpha_range : tuple of float, optional
+        Decay rates searched [1/s].
+    tolerance : float, optional
+        Width at which each window's bisection stops [1/s].
+    label : str, optional
+        What is certified.
+    """
+    start = time.perf_counter()
+    done = pool.map(certify_windows, [(ltv, c, knot_step_s, alpha_range, tolerance)
+                                      for c in pool.split(windows_s)])
     by_start = {w.t0_s: w for part in done for w in part}
-    out = tuple(by_start[a] for a, _ in windows)
-    return LTVCertificate(out, label=label, knot_step_s=knot_step_s,
-                          wall_time_s=time.perf_counter() - start)
+    return LTVCertificate(tuple(by_start[a] for a, _ in windows_s), label=label,
+                          knot_step_s=knot_step_s, wall_time_s=time.perf_counter() - start)
 
 
 class WindowPool:
