@@ -24,6 +24,7 @@ from flexlv.control.loops import (
 from flexlv.core.eigen import expm_stack, spectral_radii
 from flexlv.linear.linearize import LinearModel
 from flexlv.model.filters import BendingFilter
+from flexlv.model.scheduled_filters import ScheduledFilter
 from flexlv.model.structure import mode_labels
 
 #: Channels analysed, with the plane of their bending modes.
@@ -172,7 +173,9 @@ class LoopStack:
     k_att: np.ndarray  # (T,)
     k_int: np.ndarray
     k_rate: np.ndarray
-    filt: tuple  # (Af, Bf, Cf, Df) of the digital filter
+    # (Af, Bf, Cf, Df) of the digital filter; a scheduled filter's are per time, with a
+    # leading time axis (T, ...): the sections flown at each model's time
+    filt: tuple
     dt: float
     delay: float
 
@@ -190,15 +193,54 @@ def stack_loops(models: Sequence[LinearModel], elements: LoopElements, gains: np
     gains : ndarray (T, 3)
         ``k_att``, ``k_int``, ``k_rate`` at each time.
     bf : BendingFilter
-        The filter, run as its Tustin sections.
+        The filter, run as its Tustin sections; a
+        :class:`~flexlv.model.scheduled_filters.ScheduledFilter` as the sections it flies at each
+        model's time (:func:`sections_state_space`, per time).
     """
     abc = [actuated_plant(m, elements) for m in models]
-    F = digital_filter(bf, float(elements.sample_time_s))
+    dt = float(elements.sample_time_s)
+    if isinstance(bf, ScheduledFilter):
+        per_time = [sections_state_space(bf.sos_at(float(m.t), dt)) for m in models]
+        filt = tuple(np.stack([f[k] for f in per_time]) for k in range(4))
+    else:
+        F = digital_filter(bf, dt)
+        filt = tuple(np.asarray(x, float) for x in (F.A, F.B, F.C, F.D))
     return LoopStack(A=np.stack([a for a, _, _ in abc]), B=np.stack([b for _, b, _ in abc]),
                   C=np.stack([c for _, _, c in abc]), positions=_modal_positions(models[0]),
                   k_att=gains[:, 0], k_int=gains[:, 1], k_rate=gains[:, 2],
-                  filt=tuple(np.asarray(x, float) for x in (F.A, F.B, F.C, F.D)),
-                  dt=float(elements.sample_time_s), delay=float(elements.computation_delay_s))
+                  filt=filt, dt=dt, delay=float(elements.computation_delay_s))
+
+
+def sections_state_space(sos: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``(A, B, C, D)`` of a cascade of discrete sections as the flight computer runs them
+    (direct form II transposed, :func:`flexlv.core.flight_computer.sos_step`): section
+    ``k`` with ``(b0, b1, b2, 1, a1, a2)`` has ``y = b0 u + s1``, ``s1' = b1 u - a1 y +
+    s2``, ``s2' = b2 u - a2 y`` (one state for a first-order section, ``b2 = a2 = 0``),
+    its ``y`` the next section's ``u``.
+
+    Parameters
+    ----------
+    sos : ndarray (n_sec, 6)
+        Sections normalised to ``a0 = 1``.
+    """
+    A, B, C, D = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1))
+    for sec in np.asarray(sos, float):
+        b0, b1, b2, a1, a2 = sec[0], sec[1], sec[2], sec[4], sec[5]
+        if b2 == 0.0 and a2 == 0.0:
+            As, Bs = np.array([[-a1]]), np.array([[b1 - a1 * b0]])
+            Cs = np.array([[1.0]])
+        else:
+            As = np.array([[-a1, 1.0], [-a2, 0.0]])
+            Bs = np.array([[b1 - a1 * b0], [b2 - a2 * b0]])
+            Cs = np.array([[1.0, 0.0]])
+        Ds = np.array([[b0]])
+        # series: u -> (A, B, C, D) -> (As, Bs, Cs, Ds)
+        n, m = A.shape[0], As.shape[0]
+        A = np.block([[A, np.zeros((n, m))], [Bs @ C, As]])
+        B = np.vstack([B, Bs @ D])
+        C = np.hstack([Ds @ C, Cs])
+        D = Ds @ D
+    return A, B, C, D
 
 
 def closed_loop_matrices(st: LoopStack, A: np.ndarray, B: np.ndarray, C: np.ndarray,
@@ -226,12 +268,17 @@ def closed_loop_matrices(st: LoopStack, A: np.ndarray, B: np.ndarray, C: np.ndar
     dt = st.dt
     Phi, G0, G1 = zoh_discretize(A, B, dt, st.delay, expm=expm)
     Af, Bf, Cf, Df = st.filt
-    na, nfl = A.shape[-1], Af.shape[0]
+    na, nfl = A.shape[-1], Af.shape[-1]
     lead = A.shape[:-2]
     ka, ki, kr = st.k_att, st.k_int, st.k_rate  # (T,) broadcast on the time axis
     c_th, c_q = C[..., 0, :], C[..., 2, :]
     Gx = -(ka * (1.0 + 0.5 * ki * dt))[..., None] * c_th - kr[..., None] * c_q  # (..., na)
     Gv = np.broadcast_to(ka * ki, lead)  # (...,)
+    if Af.ndim == 3:  # a scheduled filter: its sections at each time (T, ...)
+        if Af.shape[0] != lead[-1]:
+            raise ValueError(f"the scheduled filter's sections are given at {Af.shape[0]} "
+                             f"times, the plants at {lead[-1]}: subset the filter with them")
+        return _closed_loop_scheduled(Phi, G0, G1, Gx, Gv, c_th, st, lead)
     d = float(Df[0, 0])
     has_prev = st.delay > 0.0
     N = na + 1 + nfl + (1 if has_prev else 0)
@@ -247,6 +294,40 @@ def closed_loop_matrices(st: LoopStack, A: np.ndarray, B: np.ndarray, C: np.ndar
     M[..., iv, iv] = 1.0
     M[..., f0:f0 + nfl, :na] = Bf[:, 0][:, None] * Gx[..., None, :]
     M[..., f0:f0 + nfl, iv] = Bf[:, 0] * Gv[..., None]
+    M[..., f0:f0 + nfl, f0:f0 + nfl] = Af
+    if has_prev:
+        ip = N - 1
+        M[..., :na, ip] = G1[..., :, 0]
+        M[..., ip, :na] = u_x
+        M[..., ip, iv] = u_v
+        M[..., ip, f0:f0 + nfl] = u_f
+    return M
+
+
+def _closed_loop_scheduled(Phi: np.ndarray, G0: np.ndarray, G1: np.ndarray, Gx: np.ndarray,
+                           Gv: np.ndarray, c_th: np.ndarray, st: LoopStack, lead: tuple
+                           ) -> np.ndarray:
+    """:func:`closed_loop_matrices` with the filter's matrices per time (their leading
+    axis on the plants' time axis): the same rows, each time its own sections."""
+    Af, Bf, Cf, Df = st.filt
+    dt = st.dt
+    na, nfl = Phi.shape[-1], Af.shape[-1]
+    d = Df[:, 0, 0]  # (T,)
+    has_prev = st.delay > 0.0
+    N = na + 1 + nfl + (1 if has_prev else 0)
+    M = np.zeros((*lead, N, N))
+    iv, f0 = na, na + 1
+    u_x, u_v = d[:, None] * Gx, d * Gv
+    u_f = np.broadcast_to(Cf[:, 0, :], (*lead, nfl))
+    bf = Bf[:, :, 0]  # (T, nfl)
+    Gu = G0[..., :, 0]
+    M[..., :na, :na] = Phi + Gu[..., :, None] * u_x[..., None, :]
+    M[..., :na, iv] = Gu * u_v[..., None]
+    M[..., :na, f0:f0 + nfl] = Gu[..., :, None] * u_f[..., None, :]
+    M[..., iv, :na] = -dt * c_th
+    M[..., iv, iv] = 1.0
+    M[..., f0:f0 + nfl, :na] = bf[:, :, None] * Gx[..., None, :]
+    M[..., f0:f0 + nfl, iv] = bf * Gv[..., None]
     M[..., f0:f0 + nfl, f0:f0 + nfl] = Af
     if has_prev:
         ip = N - 1

@@ -39,6 +39,7 @@ import numpy as np
 
 from flexlv.linear.linearize import LinearModel
 from flexlv.model.filters import BendingFilter, filter_by_name, no_filter
+from flexlv.model.scheduled_filters import ScheduledFilter
 from flexlv.units import DEG
 
 #: Loop conventions: the loop as it flies and the paper's.
@@ -113,7 +114,9 @@ def paper_pitch_controller(bending_filter: BendingFilter | str = "elliptic"
 def vehicle_pitch_controller(vf, bending_filter: BendingFilter | str = "elliptic",
                              t_s: float = 0.0) -> ChannelController:
     """The pitch/yaw controller of a vehicle file (``[control.pitch_yaw]``, deg per rad) at
-    flight time ``t_s`` [s] (scheduled gains interpolated as the flight computer does).
+    flight time ``t_s`` [s] (scheduled gains interpolated as the flight computer does; a
+    scheduled filter as the sections it flies then,
+    :meth:`~flexlv.model.scheduled_filters.ScheduledFilter.filter_at`).
 
     Parameters
     ----------
@@ -125,6 +128,8 @@ def vehicle_pitch_controller(vf, bending_filter: BendingFilter | str = "elliptic
         Flight time at which scheduled gains are interpolated [s] (default 0).
     """
     bf = filter_by_name(bending_filter) if isinstance(bending_filter, str) else bending_filter
+    if isinstance(bf, ScheduledFilter):
+        bf = bf.filter_at(t_s, 1.0 / vf.control.flight_computer_rate_hz)
     c = vf.control.pitch_yaw
     ts = c.times()
 

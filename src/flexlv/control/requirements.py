@@ -60,6 +60,7 @@ from flexlv.control.stability import classify_roots
 from flexlv.errors import RequirementsFileError
 from flexlv.linear.linearize import pitch_channel, yaw_channel
 from flexlv.model.filters import BendingFilter
+from flexlv.model.scheduled_filters import ScheduledFilter
 from flexlv.model.vehicle import validation_error
 from flexlv.tomlfile import load_toml
 from flexlv.validation import checked_arguments
@@ -219,10 +220,30 @@ def plant_response(model, elements, omega_rad_s: np.ndarray | None = None) -> Pl
     return PlantResponse(float(model.t), w, y[:, 0], y[:, 2], bend)
 
 
-def filter_response(bending_filter: BendingFilter, dt_s: float, omega_rad_s: np.ndarray
-                    ) -> np.ndarray:
-    """The filter as the flight computer runs it (Tustin sections at ``dt_s``) at
-    ``z = exp(j w dt)``.
+def flown_sections(bending_filter: BendingFilter, dt_s: float, t_s: float) -> np.ndarray:
+    """The sections (n_sec, 6) the flight computer flies at ``t_s`` [s]: a fixed filter's
+    Tustin sections, or a scheduled filter's knots interpolated at ``t_s``
+    (:meth:`~flexlv.model.scheduled_filters.ScheduledFilter.sos_at`, the compiled flight computer's
+    coefficients to the bit; docs/decisions.md #90).
+
+    Parameters
+    ----------
+    bending_filter : BendingFilter
+        The filter.
+    dt_s : float
+        Flight-computer period [s].
+    t_s : float
+        Flight time [s].
+    """
+    if isinstance(bending_filter, ScheduledFilter):
+        return bending_filter.sos_at(t_s, dt_s)
+    return np.asarray(bending_filter.discrete_sos(dt_s), float)
+
+
+def filter_response(bending_filter: BendingFilter, dt_s: float, omega_rad_s: np.ndarray,
+                    t_s: float = 0.0) -> np.ndarray:
+    """The filter as the flight computer runs it (Tustin sections at ``dt_s``; a scheduled
+    filter's at ``t_s``, :func:`flown_sections`) at ``z = exp(j w dt)``.
 
     Parameters
     ----------
@@ -232,10 +253,12 @@ def filter_response(bending_filter: BendingFilter, dt_s: float, omega_rad_s: np.
         Flight-computer period [s].
     omega_rad_s : ndarray
         Frequencies [rad/s].
+    t_s : float, optional
+        Flight time [s] (a scheduled filter's; default 0).
     """
     z = np.exp(1j * np.asarray(omega_rad_s) * dt_s)
     out = np.ones(z.shape, complex)
-    for s in bending_filter.discrete_sos(dt_s):
+    for s in flown_sections(bending_filter, dt_s, t_s):
         out *= np.polyval(s[:3], z) / np.polyval(s[3:], z)
     return out
 
@@ -257,7 +280,7 @@ def loop_response(plant: PlantResponse, bending_filter: BendingFilter, k_att: fl
     """
     z = np.exp(1j * plant.omega_rad_s * dt_s)
     k_theta = k_att * (1.0 + 0.5 * k_int * dt_s) + k_att * k_int * dt_s / (z - 1.0)
-    F = filter_response(bending_filter, dt_s, plant.omega_rad_s)
+    F = filter_response(bending_filter, dt_s, plant.omega_rad_s, plant.t_s)
     return F * (k_theta * plant.p_theta + k_rate * plant.p_q)
 
 

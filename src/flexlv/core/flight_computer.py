@@ -118,6 +118,79 @@ def sos_step(sos: np.ndarray, state: np.ndarray, offset: int, x: float) -> float
     return y
 
 
+@njit(cache=True, inline="always")
+def sos_step_scheduled(table: np.ndarray, i0: int, i1: int, w: float, c: int,
+                       state: np.ndarray, offset: int, x: float) -> float:
+    """One sample of channel ``c`` through a scheduled filter's sections (direct form II
+    transposed, as :func:`sos_step`), each coefficient interpolated between knots ``i0``
+    and ``i1`` of ``table`` (m, 3, n_sec, 6) by ``c_i0 + w (c_i1 - c_i0)`` (Eq. SchedSOS,
+    docs/theory.md) as it is used: nothing is allocated.
+    """
+    y = x
+    for k in range(table.shape[2]):
+        b0 = table[i0, c, k, 0] + w * (table[i1, c, k, 0] - table[i0, c, k, 0])
+        b1 = table[i0, c, k, 1] + w * (table[i1, c, k, 1] - table[i0, c, k, 1])
+        b2 = table[i0, c, k, 2] + w * (table[i1, c, k, 2] - table[i0, c, k, 2])
+        a1 = table[i0, c, k, 4] + w * (table[i1, c, k, 4] - table[i0, c, k, 4])
+        a2 = table[i0, c, k, 5] + w * (table[i1, c, k, 5] - table[i0, c, k, 5])
+        i = offset + 2 * k
+        out = b0 * y + state[i]
+        state[i] = b1 * y - a1 * out + state[i + 1]
+        state[i + 1] = b2 * y - a2 * out
+        y = out
+    return y
+
+
+@njit(cache=True)
+def filter_sos_at(t: float, fcp: FlightComputerParams) -> np.ndarray:
+    """The sections (3, n_sec, 6) the flight computer flies at ``t`` [s]: ``filter_sos``,
+    or for a scheduled filter its table interpolated as :func:`sos_step_scheduled` does
+    (the same operations; the analysis' twin is
+    :func:`flexlv.model.scheduled_filters.interpolated_sections`).
+
+    Parameters
+    ----------
+    t : float
+        Time [s].
+    fcp : FlightComputerParams
+        Frozen flight-computer parameters.
+    """
+    if fcp.n_filter_knots == 0:
+        return fcp.filter_sos.copy()
+    table = fcp.filter_sos_table
+    i0, w = grid_index(fcp.filter_times, t)
+    i1 = min(i0 + 1, table.shape[0] - 1)
+    out = np.empty(fcp.filter_sos.shape)
+    for c in range(table.shape[1]):
+        for k in range(table.shape[2]):
+            for j in range(6):
+                out[c, k, j] = table[i0, c, k, j] + w * (table[i1, c, k, j] - table[i0, c, k, j])
+    return out
+
+
+@njit(cache=True, _nrt=False)
+def scheduled_law_into(v: np.ndarray, z_next: np.ndarray, t: float, err: np.ndarray,
+                       omega_meas: np.ndarray, z: np.ndarray, gi: int, gw: float, g1: int,
+                       fcp: FlightComputerParams) -> None:
+    """The control law of :func:`flight_computer_step_into` with a scheduled filter:
+    the same gains, integral and limits, the filter by :func:`sos_step_scheduled` at the
+    knots ``grid_index(fcp.filter_times, t)`` (``v`` and ``z_next`` written in place)."""
+    n_sec = fcp.filter_sos.shape[1]
+    fi, fw = grid_index(fcp.filter_times, t)
+    f1 = min(fi + 1, fcp.n_filter_knots - 1)
+    for c in range(3):
+        k_att = fcp.k_att[gi, c] + gw * (fcp.k_att[g1, c] - fcp.k_att[gi, c])
+        k_int = fcp.k_int[gi, c] + gw * (fcp.k_int[g1, c] - fcp.k_int[gi, c])
+        k_rate = fcp.k_rate[gi, c] + gw * (fcp.k_rate[g1, c] - fcp.k_rate[gi, c])
+        integral = z[c] + 0.5 * fcp.dt * (err[c] + z[3 + c])
+        z_next[c] = integral
+        z_next[3 + c] = err[c]
+        raw = k_att * (err[c] + k_int * integral) - k_rate * omega_meas[c]
+        base = N_FC_FIXED + c * n_sec * 2
+        filtered = sos_step_scheduled(fcp.filter_sos_table, fi, f1, fw, c, z_next, base, raw)
+        v[c] = min(max(filtered, -fcp.virtual_limit), fcp.virtual_limit)
+
+
 @njit(cache=True)
 def flight_computer_step(
     t: float, q_meas: np.ndarray, omega_meas: np.ndarray, z: np.ndarray,
@@ -166,9 +239,12 @@ def flight_computer_step_into(
     ``v = F(z) [ k_att (e + k_int * integral(e)) - k_rate omega_m ]`` (PI on the attitude
     error, P on the rate, bending filter ``F`` in the forward path; the integral is
     trapezoidal, i.e. Tustin); the gains are interpolated in time on ``fcp.gain_times``
-    (gain scheduling; one node: fixed gains). The virtual commands (delta_A, delta_E, delta_R) are
-    allocated to the gimbals by ``delta = G^+ v`` (Eq. G-dagger) and limited; ``G^+`` is
-    that of the engines the computer knows to be gimballed and burning
+    (gain scheduling; one node: fixed gains); a scheduled filter's sections likewise on
+    ``fcp.filter_times`` (:func:`sos_step_scheduled`; ``n_filter_knots = 0``: the fixed
+    ``filter_sos``, the same code as before the schedule existed). The virtual commands
+    (delta_A, delta_E, delta_R) are allocated to the gimbals by ``delta = G^+ v`` (Eq.
+    G-dagger) and limited; ``G^+`` is that of the engines the computer knows to be
+    gimballed and burning
     (:func:`allocation_at`: it switches when an engine is cut off or detected failed).
 
     Parameters
@@ -195,17 +271,20 @@ def flight_computer_step_into(
     n_sec = fcp.filter_sos.shape[1]
     gi, gw = grid_index(fcp.gain_times, t)
     g1 = min(gi + 1, fcp.gain_times.shape[0] - 1)
-    for c in range(3):
-        k_att = fcp.k_att[gi, c] + gw * (fcp.k_att[g1, c] - fcp.k_att[gi, c])
-        k_int = fcp.k_int[gi, c] + gw * (fcp.k_int[g1, c] - fcp.k_int[gi, c])
-        k_rate = fcp.k_rate[gi, c] + gw * (fcp.k_rate[g1, c] - fcp.k_rate[gi, c])
-        integral = z[c] + 0.5 * fcp.dt * (err[c] + z[3 + c])
-        z_next[c] = integral
-        z_next[3 + c] = err[c]
-        raw = k_att * (err[c] + k_int * integral) - k_rate * omega_meas[c]
-        base = N_FC_FIXED + c * n_sec * 2
-        filtered = sos_step(fcp.filter_sos[c], z_next, base, raw)
-        v[c] = min(max(filtered, -fcp.virtual_limit), fcp.virtual_limit)
+    if fcp.n_filter_knots > 0:  # a scheduled filter: the knots' sections blended in time
+        scheduled_law_into(v, z_next, t, err, omega_meas, z, gi, gw, g1, fcp)
+    else:  # (the fixed filter's loop apart: the flight's hot path as it was)
+        for c in range(3):
+            k_att = fcp.k_att[gi, c] + gw * (fcp.k_att[g1, c] - fcp.k_att[gi, c])
+            k_int = fcp.k_int[gi, c] + gw * (fcp.k_int[g1, c] - fcp.k_int[gi, c])
+            k_rate = fcp.k_rate[gi, c] + gw * (fcp.k_rate[g1, c] - fcp.k_rate[gi, c])
+            integral = z[c] + 0.5 * fcp.dt * (err[c] + z[3 + c])
+            z_next[c] = integral
+            z_next[3 + c] = err[c]
+            raw = k_att * (err[c] + k_int * integral) - k_rate * omega_meas[c]
+            base = N_FC_FIXED + c * n_sec * 2
+            filtered = sos_step(fcp.filter_sos[c], z_next, base, raw)
+            v[c] = min(max(filtered, -fcp.virtual_limit), fcp.virtual_limit)
     alloc = fcp.allocation
     if fcp.n_alloc > 0:  # reallocated (an engine cut off or failed): its own loop
         alloc = allocation_at(t, fcp)

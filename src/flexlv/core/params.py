@@ -192,6 +192,13 @@ class FlightComputerParams(NamedTuple):
     # first row until t_vertical, linear in time between rows, held after the last
     n_program: int = 0
     program: np.ndarray = np.zeros((3, 0))
+    # scheduled bending filter (issue 29, decision #90; n_filter_knots = 0: filter_sos
+    # throughout): the sections at knot times filter_times (m,) ascending [s], table
+    # filter_sos_table (m, 3, n_sec, 6) normalised to a0 = 1, coefficients linear in time
+    # between knots and held beyond the ends (filter_sos holds the first knot's)
+    n_filter_knots: int = 0
+    filter_times: np.ndarray = np.zeros(0)
+    filter_sos_table: np.ndarray = np.zeros((0, 3, 0, 6))
 
 
 INTEGRATOR_RK4 = 0  # classical fourth-order Runge-Kutta on the whole state

@@ -251,7 +251,9 @@ def vehicle_effectiveness(vf: VehicleFile) -> np.ndarray:
     return control_effectiveness(lam, radius, vf.geometry.nozzle_station_m, xcg_mid)
 
 
-def flight_computer_params(vf: VehicleFile, filter_sos: np.ndarray) -> FlightComputerParams:
+def flight_computer_params(vf: VehicleFile, filter_sos: np.ndarray,
+                           filter_times: np.ndarray | None = None,
+                           filter_sos_table: np.ndarray | None = None) -> FlightComputerParams:
     """Flight-computer parameters: guidance, gains (deg/rad in the file -> rad/rad),
     allocation ``G^+`` and the discrete bending filters.
 
@@ -263,6 +265,13 @@ def flight_computer_params(vf: VehicleFile, filter_sos: np.ndarray) -> FlightCom
         (3, n_sec, 6) discrete second-order sections per channel (roll, pitch, yaw), from
         :func:`flexlv.model.filters.flight_computer_sos` (the prepared vehicle's
         :meth:`~flexlv.model.prepared.Vehicle.flight_computer` builds both).
+    filter_times : ndarray, optional
+        Knot times [s] of a scheduled filter (m,), strictly increasing; with
+        ``filter_sos_table``. Default: not scheduled (``filter_sos`` throughout).
+    filter_sos_table : ndarray, optional
+        (m, 3, n_sec, 6) the knots' sections
+        (:func:`flexlv.model.filters.flight_computer_sos_table`), interpolated linearly in
+        time by the flight computer (docs/decisions.md #90).
     """
     g = vf.guidance
     c = vf.control
@@ -277,6 +286,17 @@ def flight_computer_params(vf: VehicleFile, filter_sos: np.ndarray) -> FlightCom
     # normalised once (a0 = 1): the flight computer's filter step then divides nothing
     sos = np.asarray(filter_sos, float)
     sos = np.ascontiguousarray(sos / sos[..., 3:4])
+    scheduled: dict = {}
+    if filter_sos_table is not None:
+        table = np.asarray(filter_sos_table, float)
+        knots = np.ascontiguousarray(np.asarray(filter_times, float))
+        if table.ndim != 4 or table.shape[1:] != sos.shape or table.shape[0] != knots.size \
+                or knots.size < 2 or np.any(np.diff(knots) <= 0.0):
+            raise ValueError(f"a scheduled filter needs increasing knot times (at least "
+                             f"two) and a table (m, {', '.join(map(str, sos.shape))}), got "
+                             f"{knots.size} times and a table {table.shape}")
+        scheduled = dict(n_filter_knots=int(knots.size), filter_times=knots,
+                         filter_sos_table=np.ascontiguousarray(table / table[..., 3:4]))
     programme: dict = {}
     if g.program_time_s is not None:
         n = len(g.program_time_s)
@@ -306,4 +326,5 @@ def flight_computer_params(vf: VehicleFile, filter_sos: np.ndarray) -> FlightCom
         gimbal_limit=c.gimbal_command_limit_deg * DEG,
         **allocation_fields(engine_set(vf), G),
         **programme,
+        **scheduled,
     )

@@ -610,15 +610,23 @@ class FilterEntry(_Section):
     ``kind = "notch"``: one notch per centre (depth at the centre, relative width
     ``2 zeta_p``); ``"elliptic"`` / ``"butterworth"``: an analog low-pass by order, ripple,
     attenuation and edge; ``"transfer_function"``: explicit continuous ``num`` / ``den``
-    (descending powers of s, s in rad/s).
+    (descending powers of s, s in rad/s). A notch may be scheduled along the flight
+    (``schedule_time_s``, knot times [s]; ``centers_rad_s`` then one list of centres per
+    knot; depth and width shared): the flight computer blends the knots' discrete
+    sections linearly in time (docs/decisions.md #90).
     """
 
     name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.+-]+$", min_length=1, max_length=64)]
     kind: Annotated[str, Field(pattern="^(notch|elliptic|butterworth|transfer_function)$")]
     description: str = ""
-    centers_rad_s: list[Positive] | None = Field(default=None, min_length=1, max_length=20)
-    depth_db: NonNegative | None = None
-    width: Positive | None = None
+    centers_rad_s: (list[Positive] | list[Annotated[list[Positive], Field(
+        min_length=1, max_length=20)]] | None) = Field(default=None, min_length=1,
+                                                          max_length=64)
+    schedule_time_s: list[NonNegative] | None = Field(default=None, min_length=2,
+                                                      max_length=64)
+    # one value for every notch, or one per centre
+    depth_db: NonNegative | list[NonNegative] | None = None
+    width: Positive | list[Positive] | None = None
     order: Annotated[int, Field(ge=1, le=12)] | None = None
     passband_rad_s: Positive | None = None
     ripple_db: Positive | None = None
@@ -639,6 +647,7 @@ class FilterEntry(_Section):
         for req in _FILTER_REQUIRED[self.kind]:
             if getattr(self, req) is None:
                 raise FieldError(req, f"kind = '{self.kind}' needs {req}")
+        self._check_schedule()
         if self.kind == "transfer_function":
             num = np.trim_zeros(np.asarray(self.num, float), "f")
             den = np.trim_zeros(np.asarray(self.den, float), "f")
@@ -655,6 +664,35 @@ class FilterEntry(_Section):
                 self.stopband_attenuation_db <= self.ripple_db:
             raise FieldError("stopband_attenuation_db", "must exceed ripple_db")
         return self
+
+    def _check_schedule(self) -> None:
+        """A scheduled notch: increasing knot times, one list of centres per knot, each as
+        long as the first; an unscheduled one: one flat list of centres."""
+        c = self.centers_rad_s
+        nested = c is not None and isinstance(c[0], list)
+        per_knot = len(c[0]) if nested else (len(c) if c is not None else 0)
+        for name in ("depth_db", "width"):
+            v = getattr(self, name)
+            if isinstance(v, list) and len(v) != per_knot:
+                raise FieldError(name, f"{name} has {len(v)} values for {per_knot} notch "
+                                 "centres: give one value, or one per centre")
+        if self.schedule_time_s is None:
+            if nested:
+                raise FieldError("centers_rad_s", "a list of lists of centres needs "
+                                 "schedule_time_s (one list per knot time)")
+            return
+        if self.kind != "notch":
+            raise FieldError("schedule_time_s", f"a scheduled filter must be kind = 'notch' "
+                             f"(got '{self.kind}'); schedule a notch or declare one filter")
+        if np.any(np.diff(np.asarray(self.schedule_time_s, float)) <= 0.0):
+            raise FieldError("schedule_time_s", "schedule_time_s must be strictly increasing")
+        n = len(self.schedule_time_s)
+        if not nested or len(c) != n:
+            raise FieldError("centers_rad_s", f"a scheduled notch needs one list of centres "
+                             f"per knot time: {n} lists for the {n} times of schedule_time_s")
+        if len({len(row) for row in c}) != 1:
+            raise FieldError("centers_rad_s", "every knot needs as many centres (one notch "
+                             "structure all flight)")
 
 
 class Reference(_Section):
@@ -761,6 +799,11 @@ class VehicleFile(_Section):
                 if x > L:
                     raise FieldError(f"structure.{name}", f"{x:g} m lies outside the body "
                                      f"(length_m = {L:g})")
+        nyquist = np.pi * self.control.flight_computer_rate_hz
+        for i, f in enumerate(self.filters):
+            if f.schedule_time_s is not None and max(map(max, f.centers_rad_s)) >= nyquist:
+                raise FieldError(f"filters[{i}].centers_rad_s", f"a centre at or above the "
+                                 f"flight computer's Nyquist frequency ({nyquist:g} rad/s)")
         names = [f.name.lower() for f in self.filters]
         for i, n in enumerate(names):
             if n in names[:i]:
