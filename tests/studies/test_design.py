@@ -213,6 +213,9 @@ def test_corner_flights_bracket_the_papers_elliptic_threshold(falcon9) -> None:
     (("--schedule", "60,30"), "--schedule 60,30"),
     (("--schedule", "0,ten"), "--schedule 0,ten"),
     (("--schedule", "0,60", "--no-gains"), "--schedule needs the gains"),
+    (("--scheduled-knots", "0,60"), "--scheduled-knots needs --structure notch"),
+    (("--structure", "notch", "--scheduled-knots", "60,0"), "--scheduled-knots 60,0"),
+    (("--structure", "notch", "--scheduled-knots", "60"), "at least two knot times"),
 ])
 def test_design_options_are_checked(args: tuple, field: str, tmp_path: Path) -> None:
     code, _, err = run_in_process("design", *args, "--out", str(tmp_path / "d"))
@@ -247,3 +250,50 @@ def test_cascades_and_lead_lag_sections() -> None:
         np.polyval(alone.num, s) / np.polyval(alone.den, s)
         * np.polyval(ll.num, s) / np.polyval(ll.den, s), rtol=1e-9)
     assert both.prewarp_each_section
+
+
+FUEL_MODES = Path(__file__).resolve().parents[1] / "data" / "falcon9_fuel_modes.toml"
+
+
+def test_a_scheduled_notch_design_writes_what_it_judged() -> None:
+    """``--scheduled-knots``: a centre ratio per knot and mode, to the mode at that knot's
+    fuel (the bounds follow the mode), widths and depths shared; the ``[[filters]]`` entry
+    it writes, read back, flies the coefficients the design judged, to the bit."""
+    from flexlv.control.requirements import flown_sections
+    from flexlv.core.flight_computer import filter_sos_at
+    from flexlv.model.scheduled_filters import ScheduledFilter
+    from flexlv.studies.design import DesignResult, designed_flight_computer
+
+    v = flexlv.prepare_vehicle(FUEL_MODES)
+    knots = (0.0, 60.0, 120.0, 165.0)
+    prob = design_problem(v, "notch", design_gains=False, filter_knots_s=knots)
+    assert prob.names[:4] == ("mode1_centre_ratio_at_0s", "mode2_centre_ratio_at_0s",
+                              "mode1_centre_ratio_at_60s", "mode2_centre_ratio_at_60s")
+    assert prob.names[8:] == ("mode1_width", "mode2_width", "mode1_depth_db",
+                              "mode2_depth_db")
+    # the modes at each knot's fuel: lift-off 22.6 / 66.6 rad/s, burnout 35.7 / 139.4
+    assert prob.knot_modes_rad_s[0] == pytest.approx((22.589, 66.583), abs=1e-3)
+    assert prob.knot_modes_rad_s[-1] == pytest.approx((35.738, 139.369), abs=1e-3)
+    x = np.array([1.0, 1.0, 0.9, 1.1, 1.1, 0.95, 1.0, 1.0, 1.2, 0.7, 35.0, 25.0])
+    bf = dataclasses.replace(prob.filter_of(x), name="designed_notch")
+    assert isinstance(bf, ScheduledFilter) and bf.times_s == knots
+    assert bf.notch_centers_rad_s[1] == pytest.approx(
+        (0.9 * prob.knot_modes_rad_s[1][0], 1.1 * prob.knot_modes_rad_s[1][1]), rel=1e-15)
+    sched = prob.schedule_of(x)
+    res = DesignResult(vehicle=v.name, structure="notch", objective="slack",
+                       requirements=None, variables=dict(zip(prob.names, x, strict=True)),
+                       bending_filter=bf, gain_schedule=sched, baseline_filter="notch",
+                       before=None, after=None, stable_dispersion_before=0.0,
+                       stable_dispersion_after=0.0, tradeoff=(), along_before={},
+                       along_after={}, shapes=None, evaluations=0, wall_time_s=0.0, seed=0)
+    entry = tomllib.loads(res.filter_entry())["filters"][0]
+    assert entry["schedule_time_s"] == list(knots) and entry["kind"] == "notch"
+    written = flexlv.prepare_vehicle(_write(res.vehicle_file_text(FUEL_MODES.read_text())))
+    flown = written.flight_computer("designed_notch")
+    judged = designed_flight_computer(v, bf, sched)
+    np.testing.assert_array_equal(flown.filter_times, judged.filter_times)
+    np.testing.assert_array_equal(flown.filter_sos_table, judged.filter_sos_table)
+    for t in (0.0, 1.0, 45.0, 69.0, 120.0, 150.0):
+        np.testing.assert_array_equal(filter_sos_at(t, flown)[1],
+                                      flown_sections(bf, flown.dt, t))
+

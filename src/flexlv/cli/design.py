@@ -47,6 +47,11 @@ def design(
         "--schedule", metavar="T1,T2,...", help="Flight times [s] of a schedule of gain "
         "factors, interpolated linearly (held beyond the ends); default: one constant "
         "factor on each of the vehicle's attitude and rate gains.")] = None,
+    scheduled_knots: Annotated[str | None, typer.Option(
+        "--scheduled-knots", metavar="T1,T2,...", help="Schedule the filter (structure "
+        "notch): knot times [s] of a notch whose centres follow the modes (a centre ratio "
+        "per knot and mode, to the mode at that knot's fuel; widths and depths shared); the "
+        "flight computer blends the knots' sections linearly in time.")] = None,
     seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the optimiser.")] = 0,
     maxiter: Annotated[int, typer.Option(
         "--maxiter", min=1, max=1000, help="Generations of the differential evolution.")
@@ -86,6 +91,11 @@ def design(
             fail(f"--schedule {schedule}: the times must be non-negative and increasing")
         if not gains:
             fail("--schedule needs the gains designed (drop --no-gains)")
+    filter_knots = _knot_times("--scheduled-knots", scheduled_knots)
+    if filter_knots and structure.strip() != "notch":
+        fail(f"--scheduled-knots needs --structure notch (got {structure})")
+    if len(filter_knots) == 1:
+        fail(f"--scheduled-knots {scheduled_knots}: give at least two knot times")
     req = DEFAULT_REQUIREMENTS if requirements is None else load_requirements(requirements)
     v = prepare(vehicle)
     if v.modes is None:
@@ -97,7 +107,8 @@ def design(
         fail(f"--write-vehicle {write_vehicle}: exists; add --overwrite to replace it")
     out = out_dir(out, "design", overwrite)
     res = design_filter(v, req, structure, objective=objective, baseline=baseline,
-                        design_gains=gains, knots_s=knots, seed=seed, maxiter=maxiter,
+                        design_gains=gains, knots_s=knots, filter_knots_s=filter_knots,
+                        seed=seed, maxiter=maxiter,
                         fly_design=fly)
     with writing(out):
         (out / "design.json").write_text(json_text(res.to_dict()))
@@ -139,5 +150,22 @@ def design(
         if ver.get("screen"):
             flights += (f"; screen threshold +-"
                         f"{100 * ver['screen']['threshold_fraction']:.1f} %")
+        if ver.get("screen_skipped"):
+            flights += f"; not screened: {ver['screen_skipped']}"
         flag = "  [linear design and flights DISAGREE]" if ver.get("disagreement") else ""
         console.print(f"  flights: {flights}{flag}", highlight=False, markup=False)
+
+
+def _knot_times(option: str, text: str | None) -> tuple[float, ...]:
+    """The times [s] of a comma-separated option (empty when not given); refused unless
+    non-negative and increasing."""
+    if text is None:
+        return ()
+    try:
+        knots = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        fail(f"{option} {text}: give flight times in s, e.g. 0,60,120")
+    if not knots or any(b <= a for a, b in zip(knots, knots[1:], strict=False)) or min(
+            knots) < 0.0:
+        fail(f"{option} {text}: the times must be non-negative and increasing")
+    return knots

@@ -68,6 +68,7 @@ from flexlv.model.filters import (
     flight_computer_sos,
 )
 from flexlv.model.prepared import Vehicle, as_vehicle
+from flexlv.model.scheduled_filters import ScheduledFilter, flight_computer_sos_table
 from flexlv.studies.design_problem import (
     GainSchedule,
     design_problem,
@@ -247,6 +248,8 @@ class DesignResult:
         """The designed filter as a vehicle file's ``[[filters]]`` entry (TOML)."""
         v = self.variables
         lines = ["[[filters]]", f'name = "{self.bending_filter.name}"']
+        if isinstance(self.bending_filter, ScheduledFilter):
+            return "\n".join(lines + scheduled_notch_lines(self.bending_filter)) + "\n"
         if self.structure == "elliptic":
             lines += ['kind = "elliptic"', "order = 3",
                       f"passband_rad_s = {v['passband_rad_s']:.10g}",
@@ -330,6 +333,26 @@ def _toml_list(values) -> str:
     return "[" + ", ".join(f"{float(x):.8g}" for x in values) + "]"
 
 
+def scheduled_notch_lines(bending_filter: ScheduledFilter) -> list[str]:
+    """A designed scheduled notch's ``[[filters]]`` keys (kind, knot times, the centres at
+    each knot, the widths and depths the knots share), every number as Python's shortest
+    exact repr: read back, the file's knots are the designed filter's to the bit.
+
+    Parameters
+    ----------
+    bending_filter : ScheduledFilter
+        The designed filter (built by ``scheduled_notch``).
+    """
+
+    def exact(values) -> str:
+        return "[" + ", ".join(repr(float(x)) for x in values) + "]"
+
+    f = bending_filter
+    return ['kind = "notch"', f"schedule_time_s = {exact(f.times_s)}",
+            "centers_rad_s = [" + ", ".join(exact(c) for c in f.notch_centers_rad_s) + "]",
+            f"depth_db = {exact(f.notch_depths_db)}", f"width = {exact(f.notch_widths)}"]
+
+
 def designed_flight_computer(vehicle: Vehicle, bending_filter: BendingFilter,
                              schedule: GainSchedule):
     """The flight computer flying ``bending_filter`` with the designed pitch/yaw gain
@@ -345,9 +368,12 @@ def designed_flight_computer(vehicle: Vehicle, bending_filter: BendingFilter,
     schedule : GainSchedule
         The pitch/yaw gains.
     """
-    return flight_computer_params(schedule.vehicle_file(vehicle.file),
-                                  flight_computer_sos(bending_filter,
-                                                      vehicle.flight_computer_dt))
+    vf, dt = schedule.vehicle_file(vehicle.file), vehicle.flight_computer_dt
+    if isinstance(bending_filter, ScheduledFilter):
+        return flight_computer_params(vf, flight_computer_sos(bending_filter, dt),
+                                      np.asarray(bending_filter.times_s, float),
+                                      flight_computer_sos_table(bending_filter, dt))
+    return flight_computer_params(vf, flight_computer_sos(bending_filter, dt))
 
 
 def corner_flights(vehicle: Vehicle, fcp, level: float) -> dict:
@@ -449,7 +475,12 @@ def verify(vehicle: Vehicle, bending_filter: BendingFilter, schedule: GainSchedu
         # demanded it): a corner flight that is not ok contradicts it
         linear_stable = modal_dispersion <= 0.0 or linear_passed
         corners_disagree = linear_stable and out["corners"]["ok"] < out["corners"]["flights"]
-    if linearization is not None and vehicle.modes is not None:
+    if isinstance(bending_filter, ScheduledFilter):
+        # the screen subsets its loops in time (flexlv.campaigns.dispersed_loops.sub_stack)
+        # without a scheduled filter's per-time sections: not screened (decision #90)
+        out["screen_skipped"] = ("the screen does not yet carry a scheduled filter's "
+                                 "per-time sections")
+    elif linearization is not None and vehicle.modes is not None:
         designed = dataclasses.replace(vehicle, file=schedule.vehicle_file(vehicle.file))
         sc = screen_threshold(designed, bending_filter, linearization=linearization)
         out["screen"] = {"threshold_fraction": float(sc["threshold_fraction"]),
@@ -508,7 +539,8 @@ def _phase_worst(table: RequirementTable) -> float:
 def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_REQUIREMENTS,
                   structure: str = "elliptic", *, objective: str = "slack",
                   baseline: str = "elliptic", design_gains: bool = True,
-                  knots_s: Sequence[float] | None = (), seed: int = 0, maxiter: int = 40,
+                  knots_s: Sequence[float] | None = (),
+                  filter_knots_s: Sequence[float] | None = (), seed: int = 0, maxiter: int = 40,
                   popsize: int = 12, search_stride: int = 6,
                   linearization: TrajectoryLinearization | None = None, fly_design: bool = True
                   ) -> DesignResult:
@@ -532,6 +564,10 @@ def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_R
         Design the attitude and rate gain factors too (default True).
     knots_s : sequence of float, optional
         Times [s] of a schedule of gain factors (default: one constant pair).
+    filter_knots_s : sequence of float, optional
+        Knot times [s] of a scheduled notch (``structure="notch"``): its centres per knot
+        as ratios to the modes at that knot's fuel, widths and depths shared (default:
+        a filter fixed in time; docs/decisions.md #90).
     seed : int, optional
         Seed of the optimiser (the design is deterministic for it).
     maxiter, popsize : int, optional
@@ -550,7 +586,7 @@ def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_R
     start = time.perf_counter()
     v = as_vehicle(vehicle)
     lin = linearization if linearization is not None else linearize_trajectory(v)
-    prob = design_problem(v, structure, design_gains, knots_s)
+    prob = design_problem(v, structure, design_gains, knots_s or (), filter_knots_s or ())
     full = LoopSet(v, lin, requirements)
     # the search's judged times: every search_stride-th, lift-off and the last always
     n = len(full.times)

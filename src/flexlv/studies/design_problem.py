@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexlv.control.loops import pitch_gain_table
+from flexlv.core.outputs import fuel_fractions
 from flexlv.model.filters import (
     BendingFilter,
     butterworth_lowpass,
@@ -21,6 +22,7 @@ from flexlv.model.filters import (
     multi_notch,
 )
 from flexlv.model.prepared import Vehicle
+from flexlv.model.scheduled_filters import scheduled_notch
 from flexlv.model.schema import ChannelGains, VehicleFile
 from flexlv.units import DEG
 
@@ -115,6 +117,11 @@ class DesignProblem:
         The vehicle's ``(k_att, k_int, k_rate)`` at each node (SI).
     blocks : tuple of (str, int)
         The structure's blocks and how many variables each takes, in order.
+    filter_knots_s : tuple of float
+        Knot times [s] of a scheduled notch (empty: the filter is fixed in time).
+    knot_modes_rad_s : tuple of tuple of float
+        The distinct bending frequencies at each filter knot's fuel [rad/s] (what its
+        centre ratios multiply).
     """
 
     structure: str
@@ -127,6 +134,8 @@ class DesignProblem:
     node_times_s: tuple = (0.0,)
     base_gains: tuple = ((1.0, 0.0, 1.0),)
     blocks: tuple = ()
+    filter_knots_s: tuple = ()
+    knot_modes_rad_s: tuple = ()
 
     @property
     def n_filter(self) -> int:
@@ -141,6 +150,9 @@ class DesignProblem:
         x : ndarray
             Variables in the order of :attr:`names`.
         """
+        if self.filter_knots_s:
+            return scheduled_notch_of(np.asarray(x[:self.n_filter], float),
+                                      self.filter_knots_s, self.knot_modes_rad_s)
         parts, i = [], 0
         for kind, n in self.blocks:
             parts.append(block_filter(kind, np.asarray(x[i:i + n], float), self.modes_rad_s))
@@ -276,8 +288,83 @@ def block_filter(kind: str, x: np.ndarray, modes_rad_s: tuple) -> BendingFilter:
                        [float(b) for b in x[n:2 * n]])
 
 
+def scheduled_notch_of(x: np.ndarray, knots_s: tuple, knot_modes_rad_s: tuple
+                       ) -> BendingFilter:
+    """The scheduled notch of a variable vector: at knot ``i`` a notch on each distinct
+    mode, centred at ``ratio_(i, m) * w_m(t_i)`` (the mode's frequency at that knot's
+    fuel), the widths and depths shared by the knots
+    (:func:`scheduled_notch_variables`' order).
+
+    Parameters
+    ----------
+    x : ndarray
+        The filter variables.
+    knots_s : tuple of float
+        Knot times [s].
+    knot_modes_rad_s : tuple of tuple of float
+        Distinct bending frequencies at each knot [rad/s].
+    """
+    m, n = len(knots_s), len(knot_modes_rad_s[0])
+    centres = [[w * float(r) for w, r in zip(knot_modes_rad_s[i], x[i * n:(i + 1) * n],
+                                            strict=True)] for i in range(m)]
+    widths = [float(b) for b in x[m * n:m * n + n]]
+    depths = [float(d) for d in x[m * n + n:m * n + 2 * n]]
+    return scheduled_notch(knots_s, centres, depths, widths)
+
+
+def scheduled_notch_variables(knots_s: tuple, n_modes: int) -> tuple[list, list, list]:
+    """Names and bounds of a scheduled notch's variables: per knot and distinct mode the
+    centre ratio (0.8-1.2 of the mode at that knot's fuel, so the bounds follow the mode),
+    then per mode the width (0.3-2) and depth (10-45 dB) every knot shares.
+
+    Parameters
+    ----------
+    knots_s : tuple of float
+        Knot times [s].
+    n_modes : int
+        Distinct bending modes.
+    """
+    names = [f"mode{k + 1}_centre_ratio_at_{t:g}s" for t in knots_s for k in range(n_modes)]
+    names += [f"mode{k + 1}_width" for k in range(n_modes)]
+    names += [f"mode{k + 1}_depth_db" for k in range(n_modes)]
+    m = len(knots_s) * n_modes
+    return (names, [0.8] * m + [0.3] * n_modes + [10.0] * n_modes,
+            [1.2] * m + [2.0] * n_modes + [45.0] * n_modes)
+
+
+def knot_modes(vehicle: Vehicle, knots_s: tuple) -> tuple:
+    """The distinct bending frequencies [rad/s] at each knot time's fuel fraction (the
+    fuel schedule on the burn clock, as the flight's dynamics see it), one tuple per knot,
+    as many at every knot.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The prepared vehicle (with modes).
+    knots_s : tuple of float
+        Knot times [s].
+
+    Raises
+    ------
+    ValueError
+        A knot at which two modes merge (a different number of distinct frequencies).
+    """
+    modes = vehicle.modes
+    fuel = fuel_fractions(np.asarray(knots_s, float), vehicle.params)
+    out = []
+    for t, f in zip(knots_s, fuel, strict=True):
+        w = [float(np.interp(f, modes.fuel_nodes, modes.omega[:, k]))
+             for k in range(modes.n_modes)]
+        out.append(tuple(sorted({round(x, 6) for x in w})))
+        if len(out[-1]) != len(out[0]):
+            raise ValueError(f"at {t:g} s the vehicle has {len(out[-1])} distinct bending "
+                             f"frequencies, at {knots_s[0]:g} s {len(out[0])}: a scheduled "
+                             "notch keeps one notch per mode")
+    return tuple(out)
+
+
 def design_problem(vehicle: Vehicle, structure: str, design_gains: bool = True,
-                   knots_s=()) -> DesignProblem:
+                   knots_s=(), filter_knots_s=()) -> DesignProblem:
     """The variables and bounds of a structure on a vehicle, scaled to its first bending
     frequency ``w1`` (reference fuel): a low-pass edge between 0.1 and 0.8 ``w1``; a
     notch per distinct mode, centre 0.8-1.2 times the mode, width 0.3-2.0, depth 10-45 dB;
@@ -294,8 +381,19 @@ def design_problem(vehicle: Vehicle, structure: str, design_gains: bool = True,
     knots_s : sequence of float, optional
         Flight times [s] of the gain factors (a schedule of factors, interpolated
         linearly); empty (default): one constant factor on each gain.
+    filter_knots_s : sequence of float, optional
+        Knot times [s] of a scheduled notch (``structure = "notch"`` only): its centres
+        per knot, as ratios to the modes at that knot's fuel; empty (default): fixed.
     """
     kinds = structure_blocks(structure)
+    fknots = tuple(float(k) for k in filter_knots_s)
+    if fknots and kinds != ("notch",):
+        raise ValueError(f"a scheduled filter is designed for structure 'notch' only, got "
+                         f"{structure!r}")
+    if len(fknots) == 1 or any(b <= a for a, b in zip(fknots, fknots[1:], strict=False)) \
+            or any(k < 0.0 for k in fknots):
+        raise ValueError(f"filter knots must be at least two, non-negative and increasing, "
+                         f"got {fknots}")
     knots = tuple(float(k) for k in knots_s)
     if any(b <= a for a, b in zip(knots, knots[1:], strict=False)) or any(
             k < 0.0 for k in knots):
@@ -307,7 +405,12 @@ def design_problem(vehicle: Vehicle, structure: str, design_gains: bool = True,
         raise ValueError(f"{vehicle.name} is rigid: there is no bending filter to design")
     modes = tuple(sorted({round(float(x), 6) for x in w}))
     names, lo, hi, blocks = [], [], [], []
-    for kind in kinds:
+    at_knots = knot_modes(vehicle, fknots) if fknots else ()
+    if fknots:
+        n, lo, hi = scheduled_notch_variables(fknots, len(at_knots[0]))
+        names = list(n)
+        blocks.append(("notch", len(n)))
+    for kind in kinds if not fknots else ():
         n, a, b = block_variables(kind, modes)
         names += n
         lo += a
@@ -327,4 +430,4 @@ def design_problem(vehicle: Vehicle, structure: str, design_gains: bool = True,
     base = pitch_gain_table(vehicle.file, "none", nodes)
     return DesignProblem(structure, tuple(names), tuple(lo), tuple(hi), modes, design_gains,
                          knots, tuple(nodes.tolist()), tuple(map(tuple, base.tolist())),
-                         tuple(blocks))
+                         tuple(blocks), fknots, at_knots)
