@@ -9,6 +9,7 @@ Vehicle: tests/data/falcon9_fuel_modes.toml, Falcon 9 with its first mode moving
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ from flexlv.core.flight_computer import filter_sos_at, flight_computer_step
 from flexlv.core.interpolation import grid_index
 from flexlv.errors import VehicleFileError
 from flexlv.model.filters import multi_notch
+from flexlv.model.loop_probes import delayed_commands
 from flexlv.model.scheduled_filters import (
     ScheduledFilter,
     flight_computer_grid_index,
@@ -68,6 +70,15 @@ def test_declared_schedule_builds_the_flight_computer_table(vehicle: flexlv.Vehi
     assert vehicle.flight_computer("notch").filter_sos_table.shape[0] == 0
 
 
+def test_plain_data_round_trip(vehicle: flexlv.Vehicle) -> None:
+    """A campaign hands its filter to its workers as plain data: it must come back
+    scheduled, with the same table."""
+    f = vehicle.filter("scheduled_notch")
+    back = flexlv.BendingFilter.from_dict(json.loads(json.dumps(f.to_dict())))
+    assert isinstance(back, ScheduledFilter) and back == f
+    np.testing.assert_array_equal(back.discrete_table(0.01), f.discrete_table(0.01))
+
+
 def test_grid_index_twin_is_the_compiled_one() -> None:
     times = np.array([0.0, 41.25, 82.5, 123.75, 165.0])
     rng = np.random.default_rng(3)
@@ -102,6 +113,28 @@ def test_the_step_flies_filter_sos_at(vehicle: flexlv.Vehicle) -> None:
         q /= np.linalg.norm(q)
         w = rng.normal(size=3)
         fixed = fcp._replace(n_filter_knots=0, filter_sos=filter_sos_at(t, fcp))
+        for a, b in zip(flight_computer_step(t, q, w, z, fcp),
+                        flight_computer_step(t, q, w, z, fixed), strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_appended_sections_fly_after_the_schedule(vehicle: flexlv.Vehicle) -> None:
+    """The loop probes' delay sections appended to ``filter_sos`` (time-domain margins) run
+    after a scheduled filter's sections, fixed: ``filter_sos_at`` carries them, and the
+    step flies what it says."""
+    fcp = delayed_commands(vehicle.flight_computer("scheduled_notch"), 0.035)
+    n = fcp.filter_sos_table.shape[2]
+    assert fcp.filter_sos.shape[1] > n
+    rng = np.random.default_rng(13)
+    for t in (10.0, 90.0):
+        at = filter_sos_at(t, fcp)
+        np.testing.assert_array_equal(at[:, n:], fcp.filter_sos[:, n:])
+        np.testing.assert_array_equal(at[1, :n], vehicle.filter("scheduled_notch").sos_at(
+            t, fcp.dt))
+        z = rng.normal(size=6 + 3 * 2 * fcp.filter_sos.shape[1])
+        q = np.array([1.0, 0.0, 0.0, 0.0])
+        w = rng.normal(size=3)
+        fixed = fcp._replace(n_filter_knots=0, filter_sos=at)
         for a, b in zip(flight_computer_step(t, q, w, z, fcp),
                         flight_computer_step(t, q, w, z, fixed), strict=True):
             np.testing.assert_array_equal(a, b)

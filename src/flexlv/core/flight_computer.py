@@ -160,7 +160,7 @@ def filter_sos_at(t: float, fcp: FlightComputerParams) -> np.ndarray:
     table = fcp.filter_sos_table
     i0, w = grid_index(fcp.filter_times, t)
     i1 = min(i0 + 1, table.shape[0] - 1)
-    out = np.empty(fcp.filter_sos.shape)
+    out = fcp.filter_sos.copy()  # sections beyond the table's (appended) stay fixed
     for c in range(table.shape[1]):
         for k in range(table.shape[2]):
             for j in range(6):
@@ -174,8 +174,12 @@ def scheduled_law_into(v: np.ndarray, z_next: np.ndarray, t: float, err: np.ndar
                        fcp: FlightComputerParams) -> None:
     """The control law of :func:`flight_computer_step_into` with a scheduled filter:
     the same gains, integral and limits, the filter by :func:`sos_step_scheduled` at the
-    knots ``grid_index(fcp.filter_times, t)`` (``v`` and ``z_next`` written in place)."""
+    knots ``grid_index(fcp.filter_times, t)``, then any sections ``filter_sos`` has beyond
+    the table's, fixed (those appended after the filter, e.g. the delay of
+    :func:`flexlv.model.loop_probes.delayed_commands`); ``v`` and ``z_next`` written in
+    place."""
     n_sec = fcp.filter_sos.shape[1]
+    n_tab = fcp.filter_sos_table.shape[2]
     fi, fw = grid_index(fcp.filter_times, t)
     f1 = min(fi + 1, fcp.n_filter_knots - 1)
     for c in range(3):
@@ -187,8 +191,15 @@ def scheduled_law_into(v: np.ndarray, z_next: np.ndarray, t: float, err: np.ndar
         z_next[3 + c] = err[c]
         raw = k_att * (err[c] + k_int * integral) - k_rate * omega_meas[c]
         base = N_FC_FIXED + c * n_sec * 2
-        filtered = sos_step_scheduled(fcp.filter_sos_table, fi, f1, fw, c, z_next, base, raw)
-        v[c] = min(max(filtered, -fcp.virtual_limit), fcp.virtual_limit)
+        y = sos_step_scheduled(fcp.filter_sos_table, fi, f1, fw, c, z_next, base, raw)
+        for k in range(n_tab, n_sec):  # appended fixed sections (sos_step's recursion)
+            sos = fcp.filter_sos
+            i = base + 2 * k
+            out = sos[c, k, 0] * y + z_next[i]
+            z_next[i] = sos[c, k, 1] * y - sos[c, k, 4] * out + z_next[i + 1]
+            z_next[i + 1] = sos[c, k, 2] * y - sos[c, k, 5] * out
+            y = out
+        v[c] = min(max(y, -fcp.virtual_limit), fcp.virtual_limit)
 
 
 @njit(cache=True)

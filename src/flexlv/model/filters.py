@@ -20,7 +20,7 @@ only 26 dB of its 44 dB attenuation there.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -55,6 +55,11 @@ PAPER_NOTCH_WIDTH: float = paper.NOTCH_WIDTH
 
 #: Names accepted by :func:`filter_by_name`.
 FILTER_NAMES: tuple[str, ...] = ("none", "notch", "elliptic", "butterworth")
+
+#: Plain-data forms of filters beyond :class:`BendingFilter` (a key of the dict ->
+#: its builder): :meth:`BendingFilter.from_dict` gives back the class ``to_dict`` wrote (a
+#: scheduled filter registers ``"knots"`` in :mod:`flexlv.model.scheduled_filters`).
+PLAIN_DATA_FORMS: dict[str, Callable[[dict[str, Any]], BendingFilter]] = {}
 
 
 def _signal():
@@ -286,7 +291,18 @@ class BendingFilter:
         ----------
         d : dict
             A filter as written by :meth:`to_dict`.
+
+        Raises
+        ------
+        ValueError
+            A scheduled filter's form without :mod:`flexlv.model.scheduled_filters`.
         """
+        for key, build in PLAIN_DATA_FORMS.items():
+            if key in d:
+                return build(d)
+        if "knots" in d:
+            raise ValueError("a scheduled filter's plain data needs "
+                             "flexlv.model.scheduled_filters imported")
         return cls(
             name=str(d["name"]),
             num=tuple(d["num"]),

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from flexlv.model.filters import BendingFilter, multi_notch
+from flexlv.model.filters import PLAIN_DATA_FORMS, BendingFilter, multi_notch
 from flexlv.validation import checked_arguments
 
 __all__ = [
@@ -230,10 +230,31 @@ class ScheduledFilter(BendingFilter):
         return sampled_filter(self, float(t_s), float(dt_s))
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain data: :meth:`BendingFilter.to_dict` of the first knot, ``times_s`` and
-        ``knots`` (each knot's :meth:`BendingFilter.to_dict`)."""
+        """Plain data: :meth:`BendingFilter.to_dict` of the first knot, ``times_s``,
+        ``knots`` (each knot's :meth:`BendingFilter.to_dict`) and a notch's centres,
+        depths and widths; :meth:`from_dict` (and :meth:`BendingFilter.from_dict`)
+        invert it."""
         return {**super().to_dict(), "times_s": list(self.times_s),
-                "knots": [k.to_dict() for k in self.knots]}
+                "knots": [k.to_dict() for k in self.knots],
+                "notch_centers_rad_s": [list(c) for c in self.notch_centers_rad_s],
+                "notch_depths_db": list(self.notch_depths_db),
+                "notch_widths": list(self.notch_widths)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ScheduledFilter:
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        d : dict
+            A scheduled filter as written by :meth:`to_dict`.
+        """
+        knots = tuple(BendingFilter.from_dict(k) for k in d["knots"])
+        f = scheduled_filter(str(d["name"]), tuple(d["times_s"]), knots)
+        return dataclasses.replace(
+            f, notch_centers_rad_s=tuple(tuple(c) for c in d.get("notch_centers_rad_s", ())),
+            notch_depths_db=tuple(d.get("notch_depths_db", ())),
+            notch_widths=tuple(d.get("notch_widths", ())))
 
 
 @dataclass(frozen=True)
@@ -398,3 +419,6 @@ def flight_computer_sos_table(bending_filter: ScheduledFilter, dt_s: float) -> n
     identity = np.zeros_like(table)
     identity[..., 0] = identity[..., 3] = 1.0
     return np.ascontiguousarray(np.stack([identity, table, table], axis=1))
+
+
+PLAIN_DATA_FORMS["knots"] = ScheduledFilter.from_dict
