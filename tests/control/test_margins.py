@@ -495,3 +495,51 @@ def test_discrete_loop_margins_match_python_control_and_the_unit_circle() -> Non
     w = frequency_grid(L)
     assert w.max() < np.pi / dt
     np.testing.assert_allclose(loop_response(L, [1.0]), L(np.exp(1j * dt)), rtol=1e-12)
+
+
+def _defective_loops() -> list[control.StateSpace]:
+    """Small loops whose modal form the response refuses (eigenvector matrix cond > 1e6):
+    a discrete roll-like loop (a double integrator behind a servo and a hold, a PID law by
+    Tustin whose integral adds a third pole at z = 1; cond 2e18, stable, gain margins
+    -17.7 / +28.8 dB, phase margin 42.6 deg) and a continuous loop with a double
+    integrator and a stiff, lightly damped mode."""
+    dt = 0.01
+    servo = control.ss(control.tf([2500.0], [1.0, 70.0, 2500.0]))
+    plant = control.c2d(control.series(servo, control.ss(control.tf([0.8], [1.0, 0.0, 0.0]))),
+                        dt, "zoh")
+    pid = control.c2d(control.ss(control.tf([1.5 + 2.0 * 0.02, 2.0 + 0.3 * 0.02, 0.3],
+                                            [0.02, 1.0, 0.0])), dt, "tustin")
+    continuous = control.ss(control.tf([3.0, 1.0], [1.0, 0.0, 0.0])
+                            * control.tf([4.0e6], [1.0, 30.0, 4.0e6])
+                            * control.tf([1.0], [0.02, 1.0]))
+    return [control.series(pid, plant), continuous]
+
+
+def test_defective_loops_margins_equal_the_lu_grid_bit_for_bit(monkeypatch) -> None:
+    # The dense grid of a loop with no safe modal form is evaluated from the Schur form
+    # with an error bound, and by the LU solve only where the bound could change a sign,
+    # the stability margin's minimum or the disk's maximum (flexlv.control.margins,
+    # _grid_response). The margins must be the very same numbers as with the LU solve on
+    # every grid point (the evaluation before docs/decisions.md #91): compared with
+    # the Schur path switched off.
+    from flexlv.control import margins as margins_module
+
+    used = []
+    schur = margins_module._schur_response
+
+    def counting(*args):
+        used.append(1)
+        return schur(*args)
+
+    monkeypatch.setattr(margins_module, "_schur_response", counting)
+    fast = []
+    for L in _defective_loops():
+        grid = frequency_grid(L, n=3000)
+        fast.append(margins_module.loop_and_disk_margins(L, grid))
+    assert len(used) == 2  # both loops took the Schur path
+    monkeypatch.setattr(margins_module, "_schur_response", lambda *args: None)
+    for L, (m, dk) in zip(_defective_loops(), fast, strict=True):
+        m_lu, dk_lu = margins_module.loop_and_disk_margins(L, frequency_grid(L, n=3000))
+        assert m == m_lu and dk == dk_lu
+        assert m.phase_margins  # crossings were found and compared
+    assert fast[0][0].gain_margins and fast[0][0].closed_loop_stable

@@ -213,6 +213,24 @@ def analyze(
     broken at each engine's gimbal: margins.json, step / loop-shape comparisons of the
     filters, Nichols chart, margins vs time."""
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
+    from threadpoolctl import threadpool_limits
+
+    # BLAS on one thread for the whole command: the linearisation, the loops and the
+    # requirement table multiply matrices of a few dozen states, for which OpenBLAS's
+    # threads cost more than they gain (docs/decisions.md #91); the same bytes
+    blas = threadpool_limits(limits=1)
+    try:
+        _analyze_command(out, overwrite, vehicle, bending_filter, compare, flights,
+                         requirements, as_json, strict)
+    finally:
+        blas.restore_original_limits()
+
+
+def _analyze_command(out: Path, overwrite: bool, vehicle: str, bending_filter: str,
+                     compare: list[str] | None, flights: bool, requirements: Path | None,
+                     as_json: bool, strict: bool) -> None:
+    """The body of :func:`analyze` (its parameters; BLAS already on one thread)."""
+    # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
     from flexlv.control.loop_analysis import analyze as analyze_loop
     from flexlv.control.requirements import (
         DEFAULT_REQUIREMENTS,
@@ -222,6 +240,7 @@ def analyze(
     from flexlv.flight.simulate import SimulationOptions
     from flexlv.flight.simulate import simulate as run_simulation
     from flexlv.linear.linearize import linearize_trajectory
+    from flexlv.plots.campaign import ForkedFigures
     from flexlv.plots.control import (
         plot_loop_bode_comparison,
         plot_margins_along_trajectory,
@@ -252,6 +271,18 @@ def analyze(
             results[name] = analyze_loop(v, name, linearization=lin,
                                          axes=("pitch", "yaw", "roll") if chosen_one
                                          else ("pitch",), actuator_loops=chosen_one)
+    shown = [results[n] for n in names]
+
+    def draw_loop_figures() -> None:
+        save_figure(plot_step_comparison(shown), str(out / "step_comparison.png"))
+        save_figure(plot_loop_bode_comparison(shown), str(out / "loop_bode_comparison.png"))
+        save_figure(plot_nichols(shown), str(out / "nichols.png"))
+        save_figure(plot_margins_along_trajectory(shown),
+                    str(out / "margins_along_trajectory.png"))
+
+    # the loop figures drawn by a forked process while this one flies the flights and
+    # judges the requirements (docs/decisions.md #91)
+    figures = ForkedFigures(draw_loop_figures)
     flown = {}
     if flights:
         for name in names:
@@ -263,14 +294,9 @@ def analyze(
              else None)
     if table is not None:
         record["requirements"] = table.to_dict() | {"definition": req.model_dump(mode="json")}
-    shown = [results[n] for n in names]
     with writing(out):
         (out / "margins.json").write_text(json_text(record))
-        save_figure(plot_step_comparison(shown), str(out / "step_comparison.png"))
-        save_figure(plot_loop_bode_comparison(shown), str(out / "loop_bode_comparison.png"))
-        save_figure(plot_nichols(shown), str(out / "nichols.png"))
-        save_figure(plot_margins_along_trajectory(shown),
-                    str(out / "margins_along_trajectory.png"))
+        figures.finish()
         if flown:
             save_figure(plot_nominal_flights({n: r.to_pandas() for n, r in flown.items()}),
                         str(out / "nominal_flights.png"))

@@ -2,6 +2,13 @@
 margins at the design point and at every linearisation time, the loop broken at each
 engine's gimbal) and its immutable :class:`LoopAnalysis`; the loops themselves are
 assembled in :mod:`flexlv.control.loops`.
+
+The analyses run with BLAS on one thread (``threadpoolctl``): their matrices have at most
+a few dozen states and their batched frequency responses a few thousand frequencies, too
+small for OpenBLAS's threads to gain anything; handing each product to a second thread
+cost more than it saved, most of all on a shared machine (Falcon 9's ``analyze``, 2-core
+machine at load 2.2: 23.4 s with OpenBLAS's two threads, 15.9 s with one; the same bytes,
+docs/decisions.md #91).
 """
 
 from __future__ import annotations
@@ -12,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import control
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from flexlv.control.loops import (
     AXES,
@@ -300,6 +308,14 @@ def analyze_loops(lin: TrajectoryLinearization, ctrl: ChannelController,
     LoopAnalysis
         ``paper`` is None (see :func:`analyze` for both conventions).
     """
+    with threadpool_limits(limits=1):
+        return _analyze_loops(lin, ctrl, elements, step_t_final_s, schedule, axis, along)
+
+
+def _analyze_loops(lin: TrajectoryLinearization, ctrl: ChannelController,
+                   elements: LoopElements, step_t_final_s: float,
+                   schedule: Callable[[float], ChannelController] | None, axis: str,
+                   along: bool) -> LoopAnalysis:
     models = _channel_models(lin, axis)
     d = lin.design_index
     flex_model = models[d]
@@ -382,10 +398,17 @@ def analyze(vehicle: Vehicle | VehicleFile | str | Path,
         same analysis in the paper's convention (gimbal following the command,
         continuous), which reproduces the paper's margins.
     """
+    del with_actuator  # deprecated: both conventions are analysed
+    with threadpool_limits(limits=1):
+        return _analyze(vehicle, bending_filter, linearization, actuator_loops, axes)
+
+
+def _analyze(vehicle: Vehicle | VehicleFile | str | Path, bending_filter: BendingFilter | str,
+             linearization: TrajectoryLinearization | None, actuator_loops: bool,
+             axes: tuple[str, ...]) -> LoopAnalysis:
     v = as_vehicle(vehicle)
     vf = v.file
     lin = linearization if linearization is not None else linearize_trajectory(v)
-    del with_actuator  # deprecated: both conventions are analysed
     bf = v.filter(bending_filter)
     out = {}
     for axis in AXES:
@@ -400,13 +423,12 @@ def analyze(vehicle: Vehicle | VehicleFile | str | Path,
         sched = schedule if ch.schedule_time_s is not None else None
         # the paper's convention (the comparison with the paper) along the flight for
         # pitch; yaw and roll at the design point (the flight loop judges every time)
-        paper = analyze_loops(lin, ctrl, LoopElements(), schedule=sched, axis=axis,
-                              along=axis == "pitch")
-        flight = analyze_loops(lin, ctrl, flight_loop_elements(vf), schedule=sched, axis=axis)
+        paper = _analyze_loops(lin, ctrl, LoopElements(), 10.0, sched, axis, axis == "pitch")
+        flight = _analyze_loops(lin, ctrl, flight_loop_elements(vf), 10.0, sched, axis, True)
         out[axis] = replace(flight, paper=paper)
     loops: tuple = ()
     if actuator_loops and lin.engine_model is not None:
-        loops = actuator_loop_margins(v, lin, bf, flight_loop_elements(vf))
+        loops = _actuator_loop_margins(v, lin, bf, flight_loop_elements(vf))
     return replace(out["pitch"], axes={a: out[a] for a in ("yaw", "roll") if a in out},
                    actuator_loops=loops)
 
@@ -518,6 +540,13 @@ def actuator_loop_margins(vehicle, lin: TrajectoryLinearization,
     tuple of ActuatorLoop
         One per gimbal angle, in the model's input order.
     """
+    with threadpool_limits(limits=1):
+        return _actuator_loop_margins(vehicle, lin, bending_filter, elements)
+
+
+def _actuator_loop_margins(vehicle, lin: TrajectoryLinearization,
+                           bending_filter: BendingFilter | str,
+                           elements: LoopElements | None) -> tuple[ActuatorLoop, ...]:
     v = as_vehicle(vehicle)
     vf = v.file
     el = flight_loop_elements(vf) if elements is None else elements

@@ -69,6 +69,7 @@ from typing import Any
 
 import control
 import numpy as np
+from scipy.linalg import matrix_balance, schur
 from scipy.optimize import brentq, minimize_scalar
 
 from flexlv.control.stability import (
@@ -488,24 +489,43 @@ def _response(L: control.LTI) -> Callable[[Any], Any]:
     function still takes the Laplace variable ``s`` (so ``ev(1j * omega)`` is the
     frequency response on the unit circle).
     """
+    return _responses(L)[0]
+
+
+#: A response with a bound on its error: ``s -> (L(s), bound)``, ``bound`` a first-order
+#: bound on the relative error of ``L(s)`` (:func:`_schur_response`).
+BoundedResponse = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+def _responses(L: control.LTI) -> tuple[Callable[[Any], Any], BoundedResponse | None]:
+    """:func:`_response`'s evaluation and, for a state space whose modal form is refused,
+    a cheaper evaluation with an error bound for the dense grid (:func:`_grid_response`);
+    None for the others (their grid evaluation is already cheap)."""
     dt = _sample_time(L)
+    ev_z, bounded_z = _response_z(L)
     if dt > 0.0:
-        ev_z = _response_z(L)
 
         def ev_discrete(s: Any) -> Any:
             return ev_z(np.exp(np.asarray(s, dtype=complex) * dt))
 
-        return ev_discrete
-    return _response_z(L)
+        if bounded_z is None:
+            return ev_discrete, None
+
+        def bounded_discrete(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return bounded_z(np.exp(np.asarray(s, dtype=complex) * dt))
+
+        return ev_discrete, bounded_discrete
+    return ev_z, bounded_z
 
 
-def _response_z(L: control.LTI) -> Callable[[Any], Any]:
-    """``x -> C (x I - A)^-1 B + D`` (``x`` is ``s`` or ``z``), batched."""
+def _response_z(L: control.LTI) -> tuple[Callable[[Any], Any], BoundedResponse | None]:
+    """``x -> C (x I - A)^-1 B + D`` (``x`` is ``s`` or ``z``), batched, and for the
+    direct solve its bounded Schur evaluation (see :func:`_responses`)."""
     if not isinstance(L, control.StateSpace) or L.nstates == 0:
         def ev_generic(s: Any) -> Any:
             return L(s, warn_infinite=False)
 
-        return ev_generic
+        return ev_generic, None
     A = np.asarray(L.A, dtype=float)
     B = np.asarray(L.B, dtype=float)[:, 0]
     C = np.asarray(L.C, dtype=float)[0]
@@ -514,7 +534,7 @@ def _response_z(L: control.LTI) -> Callable[[Any], Any]:
     eye = np.eye(n)
     modal = _modal_response(A, B, C, D)
     if modal is not None:
-        return modal
+        return modal, None
 
     Bc = B.astype(complex)
 
@@ -539,7 +559,60 @@ def _response_z(L: control.LTI) -> Callable[[Any], Any]:
                     flat_out[k : k + 2048] = [L(v, warn_infinite=False) for v in sk]
         return out if np.ndim(s) else out[0]
 
-    return ev
+    return ev, _schur_response(A, B, C, D)
+
+
+def _schur_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: complex
+                    ) -> BoundedResponse | None:
+    """``x -> (C (x I - A)^-1 B + D, bound)`` from the complex Schur form of the balanced
+    ``A`` (computed once), or None when it cannot be computed.
+
+    ``A`` is balanced by a diagonal similarity of powers of 2 (exact: LAPACK's
+    ``gebal``), ``A_b = Z T Z^H``, so that ``L(x) = c (x I - T)^-1 b + D`` with
+    ``b = Z^H D^-1 B``, ``c = C D Z``: a back substitution a frequency, O(n^2) and
+    vectorised over the frequencies, instead of an LU solve (whose call, not its
+    arithmetic, cost 15-70 ms a loop on the dense grids of the small defective loops).
+    The orthogonal reduction does not keep the structure that makes the LU solve of
+    ``x I - A`` accurate near a (nearly) defective pole, so each value comes with a
+    first-order bound on its relative error: ``L`` of ``A_b + E`` moves by
+    ``c (x I - T)^-1 E (x I - T)^-1 b``, at most ``||E|| ||u|| ||y|| / |L|`` with
+    ``u = c (x I - T)^-1`` (a forward substitution), ``y = (x I - T)^-1 b`` and
+    ``||E|| <= 100 n eps ||A_b||_F``, a hundredfold margin over the backward error of
+    the Schur reduction and the triangular solves (Golub and Van Loan, 4th ed., 7.5.6 and
+    3.1). Near the roll loop's double pole at ``z = 1`` the bound grows as the error does
+    (like ``eps / |z - 1|^2``); :func:`_grid_response` evaluates by the LU solve every
+    point at which the bound could change what the margins read from the grid.
+    """
+    n = A.shape[0]
+    if n == 0 or not np.all(np.isfinite(A)):
+        return None
+    try:
+        Ab, (scale, _) = matrix_balance(A, permute=False, separate=True)
+        T, Z = schur(Ab, output="complex")
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    b = Z.conj().T @ (B / scale).astype(complex)
+    c = (C * scale).astype(complex) @ Z
+    diag = np.diagonal(T).copy()
+    upper = [T[i, i + 1:].copy() for i in range(n)]  # row i right of the diagonal
+    left = [T[:j, j].copy() for j in range(n)]  # column j above the diagonal
+    e_norm = 100.0 * n * np.finfo(float).eps * float(np.linalg.norm(Ab))
+
+    def bounded(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x = np.asarray(x, dtype=complex).reshape(-1)
+        y = np.zeros((n, x.size), dtype=complex)
+        u = np.zeros((n, x.size), dtype=complex)
+        with np.errstate(all="ignore"):
+            for i in range(n - 1, -1, -1):  # (x I - T) y = b
+                y[i] = (b[i] + upper[i] @ y[i + 1:]) / (x - diag[i])
+            for j in range(n):  # u (x I - T) = c
+                u[j] = (c[j] + left[j] @ u[:j]) / (x - diag[j])
+            val = c @ y + D
+            bound = (e_norm * np.sqrt(np.sum(np.abs(u) ** 2, axis=0))
+                     * np.sqrt(np.sum(np.abs(y) ** 2, axis=0)) / np.abs(val))
+        return val, bound
+
+    return bounded
 
 
 def _modal_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: complex
@@ -565,9 +638,14 @@ def _modal_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: complex
     lo, hi = max(float(mags.min()), 1e-3), max(float(mags.max()), 1.0)
     probe = np.geomspace(0.37 * lo, 3.1 * hi, 9) * np.exp(0.3j)
     probe = np.concatenate([probe, 1j * probe.real])
+    Bc = B.astype(complex)
     with np.errstate(all="ignore"):
-        direct = np.array([C @ np.linalg.solve(x * np.eye(n) - A, B.astype(complex)) + D
-                           for x in probe])
+        try:  # the 18 probe solves stacked (each LAPACK's zgesv of one right-hand side)
+            xs = np.linalg.solve(probe[:, None, None] * np.eye(n)[None] - A[None],
+                                 np.broadcast_to(Bc, (probe.size, n))[..., None])[..., 0]
+        except np.linalg.LinAlgError:  # a probe on a pole: no safe modal form
+            return None
+        direct = np.array([C @ x + D for x in xs])
         fast = (r[None, :] / (probe[:, None] - lam[None, :])).sum(axis=1) + D
     scale = np.maximum(np.abs(direct), 1e-300)
     if not np.all(np.abs(fast - direct) <= 1e-10 * scale + 1e-14 * float(np.abs(r).sum())):
@@ -608,12 +686,13 @@ def _s_plane_roots(sys: control.LTI) -> np.ndarray:
     return roots
 
 
-def _resonances_of(systems: Sequence[control.LTI], zeta_max: float) -> list[tuple[float, float]]:
-    """(natural frequency [rad/s], damping ratio) of every lightly damped complex pole and
-    zero of the systems (one per conjugate pair; discrete roots mapped to the s plane)."""
+def _resonances_of(roots_of: Sequence[np.ndarray], zeta_max: float
+                   ) -> list[tuple[float, float]]:
+    """(natural frequency [rad/s], damping ratio) of every lightly damped complex root of
+    each system (one per conjugate pair), from each system's s-plane poles and zeros
+    (:func:`_s_plane_roots`)."""
     out: list[tuple[float, float]] = []
-    for sys in systems:
-        roots = _s_plane_roots(sys)
+    for roots in roots_of:
         for r in roots:
             wn = abs(r)
             if wn == 0.0 or not np.isfinite(wn) or r.imag <= 0.0:
@@ -624,10 +703,10 @@ def _resonances_of(systems: Sequence[control.LTI], zeta_max: float) -> list[tupl
     return out
 
 
-def _root_magnitudes(systems: Sequence[control.LTI]) -> np.ndarray:
+def _root_magnitudes(roots_of: Sequence[np.ndarray]) -> np.ndarray:
     mags = []
-    for sys in systems:
-        m = np.abs(_s_plane_roots(sys))
+    for roots in roots_of:
+        m = np.abs(roots)
         mags.append(m[np.isfinite(m) & (m > 0.0)])
     return np.concatenate(mags) if mags else np.array([])
 
@@ -727,7 +806,10 @@ def frequency_grid(
         sys_list = [systems]
     else:
         sys_list = list(systems)
-    mags = _root_magnitudes(sys_list)
+    # each system's poles and zeros once (its zeros are a generalised eigenvalue problem,
+    # the costliest step of the grid): for the range and for the refined bands
+    roots_of = [_s_plane_roots(s) for s in sys_list]
+    mags = _root_magnitudes(roots_of)
     nyquist = min([_nyquist_rad_s(s) for s in sys_list], default=math.inf)
     if wmin is None:
         wmin = DEFAULT_WMIN if mags.size == 0 else min(DEFAULT_WMIN, 1e-2 * float(mags.min()))
@@ -741,7 +823,7 @@ def frequency_grid(
         raise ValueError(f"n must be >= 2, got {n}")
     parts = [np.geomspace(wmin, wmax, n)]
     n_res = max(2, n_resonance + (n_resonance % 2))
-    for wn, zeta in [*_resonances_of(sys_list, zeta_max), *resonances]:
+    for wn, zeta in [*_resonances_of(roots_of, zeta_max), *resonances]:
         hw = half_width * max(abs(zeta), 1e-4) * wn
         lo, hi = max(wn - hw, wmin), min(wn + hw, wmax)
         if lo < hi:
@@ -793,16 +875,52 @@ def loop_margins(
     return _loop_margins(L, omega, include_dc, neutral_rate_per_s)[0]
 
 
+def _grid_response(ev: Callable[[Any], Any], bounded: BoundedResponse, s: np.ndarray
+                   ) -> np.ndarray:
+    """The response on the grid as the margins read it, the bounded evaluation where its
+    bound cannot change what they read and ``ev``'s LU solve elsewhere.
+
+    The margins read four things off the grid: the signs of ``sin(arg L)`` and of
+    ``log |L|`` (which intervals hold a crossing), the grid minimum of ``|1 + L|`` and
+    the maximum of ``|1 / (1 + L) - 1/2|`` (the balanced disk; where the polish starts,
+    and its value when the polish finds none smaller). A point is evaluated by the LU
+    solve when its bound exceeds 1e-6, or when that error could reach zero for the first
+    two (``|sin(arg L)|`` or ``|log |L||`` within four times the bound; each moves by at
+    most about the relative error), or could make it the extremum of the others (the
+    first-order errors ``|L| b`` and ``|L| b / |1 + L|^2``). Every value the margins use
+    is then the LU solve's, computed as the full grid's would compute it (the same stacked
+    LAPACK solve a point; tests/control/test_margins.py compares the margins with the LU
+    grid's), so the margins are the same bits as with the LU solve on the whole grid.
+    """
+    resp, rel = bounded(s)
+    with np.errstate(all="ignore"):
+        mag = np.abs(resp)
+        sin_phase = np.where(mag > 0.0, resp.imag / mag, 0.0)
+        err = mag * rel
+        d = np.abs(1.0 + resp)
+        disk = np.abs(1.0 / (1.0 + resp) - 0.5)
+        disk_err = err / d**2
+        exact = (~np.isfinite(resp) | ~(rel <= 1e-6) | (np.abs(sin_phase) <= 4.0 * rel)
+                 | (np.abs(np.log(mag)) <= 4.0 * rel)
+                 | (d - err <= np.nanmin(d + err))
+                 | (disk + disk_err >= np.nanmax(disk - disk_err)))
+    exact |= ~np.isfinite(sin_phase) | ~np.isfinite(d) | ~np.isfinite(disk)
+    if np.any(exact):
+        resp = resp.copy()
+        resp[exact] = ev(s[exact])
+    return resp
+
+
 def _loop_margins(L: control.LTI, omega: np.ndarray | None, include_dc: bool,
                   neutral_rate_per_s: float
                   ) -> tuple[LoopMargins, Any, np.ndarray, np.ndarray]:
     _check_siso(L)
-    ev = _response(L)
+    ev, bounded = _responses(L)
     w = frequency_grid(L) if omega is None else np.unique(np.asarray(omega, dtype=float))
     w = w[(w > 0.0) & (w < _nyquist_rad_s(L))]
     if w.size < 2:
         raise ValueError("omega needs at least two positive frequencies (below Nyquist)")
-    resp = ev(1j * w)
+    resp = ev(1j * w) if bounded is None else _grid_response(ev, bounded, 1j * w)
     mag = np.abs(resp)
 
     # Phase crossovers: sin(arg L) = 0 with Re L < 0.

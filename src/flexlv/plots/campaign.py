@@ -1,10 +1,15 @@
 """Figures of a Monte-Carlo campaign: outcome over pairs of dispersed factors, histograms
-of the metrics, the attitude-error envelope of the stable runs, and the robustness levels."""
+of the metrics, the attitude-error envelope of the stable runs, and the robustness levels;
+and :class:`ForkedFigures`, figures drawn by a forked process while the command goes on
+(the campaign's and ``analyze``'s)."""
 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Sequence
+import multiprocessing
+import os
+import sys
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -280,3 +285,51 @@ def plot_worst_case_search(values: Sequence[float], generation: Sequence[int],
     ax.set_title(title or "Worst-case search (CMA-ES)")
     tight_layout(fig)
     return fig
+
+
+class ForkedFigures:
+    """Figures drawn by a forked process while this one goes on (the simulate command's
+    way, docs/decisions.md #89 and #91): ``draw`` runs in a child forked at construction,
+    which inherits this process's memory (nothing is pickled) and exits without the
+    interpreter's teardown; :meth:`finish` waits for it. Without fork or a second core, or
+    when the child fails, :meth:`finish` draws here: the same figures either way (the
+    same PNG bytes).
+
+    Parameters
+    ----------
+    draw : callable
+        Draws and saves the figures (no return value; nothing else that this process
+        needs).
+    """
+
+    def __init__(self, draw: Callable[[], None]) -> None:
+        self.draw = draw
+        self.proc = None
+        if sys.platform == "win32" or (os.cpu_count() or 1) < 2:
+            return
+        try:
+            self.proc = multiprocessing.get_context("fork").Process(
+                target=_draw_and_exit, args=(draw,), daemon=True)
+            self.proc.start()
+        except (OSError, ValueError):
+            self.proc = None
+
+    def finish(self) -> None:
+        """Wait for the figures; draw them here if the child did not."""
+        ok = False
+        if self.proc is not None:
+            self.proc.join()
+            ok = self.proc.exitcode == 0
+            self.proc = None
+        if not ok:
+            self.draw()
+
+
+def _draw_and_exit(draw: Callable[[], None]) -> None:
+    code = 1
+    try:
+        draw()
+        code = 0
+    except BaseException:  # noqa: BLE001 - the parent draws again and reports the error
+        code = 1
+    os._exit(code)  # no interpreter teardown in a forked child
