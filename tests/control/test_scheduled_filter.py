@@ -21,7 +21,12 @@ from flexlv.control.batched_loops import (
     sections_state_space,
     stack_loops,
 )
-from flexlv.control.loops import digital_filter, flight_loop_elements, pitch_gain_table
+from flexlv.control.loops import (
+    digital_filter,
+    flight_loop_elements,
+    open_loop,
+    pitch_gain_table,
+)
 from flexlv.control.requirements import LoopSet, filter_response, flown_sections
 from flexlv.core.flight_computer import filter_sos_at, flight_computer_step
 from flexlv.core.interpolation import grid_index
@@ -175,6 +180,32 @@ def test_table_judges_each_time_with_its_sections(vehicle: flexlv.Vehicle, lin) 
     notch = vehicle.filter("notch")
     same = scheduled_filter("same", (0.0, 165.0), (notch, notch))
     assert loops.table(same).to_dict() == loops.table(notch).to_dict()
+
+
+def test_loops_at_each_time_fly_that_times_sections(vehicle: flexlv.Vehicle, lin) -> None:
+    """``analyze``'s loops: a controller built at the design time closes each model with
+    the sections flown at the model's time (the same loop as with those sections fixed,
+    matrix for matrix), with or without a gain schedule; the paper's continuous
+    convention with their inverse-Tustin image."""
+    import dataclasses
+
+    from flexlv.control.loops import LoopElements, closed_loop, vehicle_channel_controller
+
+    f = vehicle.filter("scheduled_notch")
+    el = flight_loop_elements(vehicle.file)
+    dt = el.sample_time_s
+    ctrl = vehicle_channel_controller(vehicle.file, "pitch", f, lin.design_time)
+    for m in lin.pitch:
+        fixed = dataclasses.replace(ctrl, bending_filter=_fixed_sections(
+            f.sos_at(float(m.t), dt)))
+        for build in (open_loop, closed_loop):
+            a, b = build(m, ctrl, el), build(m, fixed, el)
+            for x, y in zip((a.A, a.B, a.C, a.D), (b.A, b.B, b.C, b.D), strict=True):
+                np.testing.assert_array_equal(x, y)
+        image = f.filter_at(float(m.t), dt)
+        a = open_loop(m, ctrl, LoopElements())
+        b = open_loop(m, dataclasses.replace(ctrl, bending_filter=image), LoopElements())
+        np.testing.assert_array_equal(a.A, b.A)
 
 
 def _fixed_sections(sos: np.ndarray) -> flexlv.BendingFilter:

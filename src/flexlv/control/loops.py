@@ -39,7 +39,7 @@ import numpy as np
 
 from flexlv.linear.linearize import LinearModel
 from flexlv.model.filters import BendingFilter, filter_by_name, no_filter
-from flexlv.model.scheduled_filters import ScheduledFilter
+from flexlv.model.scheduled_filters import SampledFilter, ScheduledFilter
 from flexlv.units import DEG
 
 #: Loop conventions: the loop as it flies and the paper's.
@@ -493,6 +493,27 @@ def _measured(model: LinearModel) -> control.StateSpace:
     return control.ss(model.A, model.B, model.C[rows], model.D[rows])
 
 
+def filter_at_model(bending_filter: BendingFilter, t_s: float) -> BendingFilter:
+    """The filter a loop at time ``t_s`` [s] flies: a scheduled filter taken at one time
+    (:class:`~flexlv.model.scheduled_filters.SampledFilter`, as a controller built at
+    another time carries it) is taken again at ``t_s``, the time of the model it closes
+    around, as the flight computer flies it; any other filter as it is. So
+    :func:`open_loop` and :func:`closed_loop` (``analyze``) judge each analysed time with
+    that time's sections, whether or not the gains are scheduled (docs/decisions.md #90).
+
+    Parameters
+    ----------
+    bending_filter : BendingFilter
+        The controller's filter.
+    t_s : float
+        The model's time [s].
+    """
+    f = bending_filter
+    if isinstance(f, SampledFilter) and f.schedule is not None and float(t_s) != f.t_s:
+        return f.schedule.filter_at(float(t_s), f.dt_s)
+    return f
+
+
 def open_loop(model: LinearModel, ctrl: ChannelController,
               elements: LoopElements = LoopElements()) -> control.StateSpace:
     """Loop transfer broken at the actuator input, negative-feedback convention.
@@ -510,17 +531,19 @@ def open_loop(model: LinearModel, ctrl: ChannelController,
     model : LinearModel
         Linear model of the plant.
     ctrl : ChannelController
-        Channel controller (gains and bending filter).
+        Channel controller (gains and bending filter; a scheduled filter at the model's
+        time, :func:`filter_at_model`).
     elements : LoopElements, optional
         Actuator, delay and sampling elements of the loop (default: none).
     """
+    bf = filter_at_model(ctrl.bending_filter, model.t)
     if elements.discrete:
         dt = float(elements.sample_time_s)
         P = _discrete_plant(model, elements)
         P = control.ss(P.A, P.B, P.C[[0, 2]], P.D[[0, 2]], dt)
-        return control.series(digital_filter(ctrl.bending_filter, dt), P,
+        return control.series(digital_filter(bf, dt), P,
                               digital_feedback_gains(ctrl, dt))
-    F = control.ss(ctrl.bending_filter.to_control())
+    F = control.ss(bf.to_control())
     return control.series(F, elements.system(), _measured(model), feedback_gains(ctrl))
 
 
@@ -539,21 +562,23 @@ def closed_loop(model: LinearModel, ctrl: ChannelController,
     model : LinearModel
         Linear model of the plant.
     ctrl : ChannelController
-        Channel controller (gains and bending filter).
+        Channel controller (gains and bending filter; a scheduled filter at the model's
+        time, :func:`filter_at_model`).
     elements : LoopElements, optional
         Actuator, delay and sampling elements of the loop (default: none).
     """
+    bf = filter_at_model(ctrl.bending_filter, model.t)
     if elements.discrete:
         dt = float(elements.sample_time_s)
         k = ctrl.k_att * (1.0 + 0.5 * ctrl.k_int * dt)
         law = control.ss([[1.0]], [[dt, -dt, 0.0]], [[ctrl.k_att * ctrl.k_int]],
                          [[k, -k, -ctrl.k_rate]], dt)
-        c = control.series(law, digital_filter(ctrl.bending_filter, dt))
+        c = control.series(law, digital_filter(bf, dt))
         P = _discrete_plant(model, elements)
     else:
         law = control.ss([[0.0]], [[1.0, -1.0, 0.0]], [[ctrl.k_att * ctrl.k_int]],
                          [[ctrl.k_att, -ctrl.k_att, -ctrl.k_rate]])
-        F = control.ss(ctrl.bending_filter.to_control())
+        F = control.ss(bf.to_control())
         c = control.series(law, F, elements.system())
         P = control.ss(model.A, model.B, model.C, model.D)
     controller = control.ss(c.A, c.B, c.C, c.D, c.dt, inputs=["r", "th_m", "q_m"],
