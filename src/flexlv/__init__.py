@@ -103,6 +103,7 @@ PUBLIC_API: dict[str, str] = {
     "CouplingStudy": "flexlv.studies.couplings",
     "engine_out_table": "flexlv.studies.engine_out",
     "design_filter": "flexlv.studies.design",
+    "design_builtin_filters": "flexlv.studies.builtin_filters",
     "DesignResult": "flexlv.studies.design",
     "time_domain_margins": "flexlv.studies.time_margins",
     "TimeDomainMargins": "flexlv.studies.time_margins",
@@ -135,6 +136,7 @@ __all__ = [  # the names of PUBLIC_API, written out for tools that read __all__ 
     "RobustnessResult", "linear_robustness_threshold", "LinearRobustnessResult", "run_screen",
     "screen_threshold", "ScreenResult", "CampaignStore", "reproduce_study", "StudySettings",
     "StudyResult", "coupling_study", "CouplingStudy", "engine_out_table", "design_filter",
+    "design_builtin_filters",
     "DesignResult", "time_domain_margins", "TimeDomainMargins", "compare_with_telemetry",
     "TelemetryComparison", "worst_case_search",
     "WorstCaseResult", "write_study", "write_linear_models_mat", "flight_dataset",
@@ -206,6 +208,7 @@ if TYPE_CHECKING:  # for type checkers and the documentation, which read imports
     from flexlv.model.prepared import Vehicle, prepare_vehicle
     from flexlv.model.vehicle import load_vehicle
     from flexlv.report.study import write_study
+    from flexlv.studies.builtin_filters import design_builtin_filters
     from flexlv.studies.couplings import CouplingStudy, coupling_study
     from flexlv.studies.design import DesignResult, design_filter
     from flexlv.studies.engine_out import engine_out_table

@@ -40,6 +40,7 @@ UNCHECKED_ARGUMENTS = {
     ("loop_margins", "omega"), ("disk_margin", "L"), ("disk_margin", "omega"),
     ("coupling_study", "damping_times"), ("run_campaign", "scheduler"),
     ("robustness_threshold", "scheduler"), ("worst_case_search", "scheduler"),
+    ("prepare_vehicle", "designer"),  # a callable: called only when a design is missing
 }
 
 

@@ -18,6 +18,7 @@ from cli_helpers import run_in_process
 from flexlv.campaigns.factors import Factor, apply_factors, mode_numbers
 from flexlv.errors import VehicleFileError
 from flexlv.flight.simulate import SimulationOptions, simulate
+from flexlv.model.designed_filters import bundled_design_file
 from flexlv.model.filters import elliptic_lowpass, notch_from_modes, paper_double_notch
 from flexlv.model.prepared import as_vehicle, prepare_vehicle
 from flexlv.model.vehicle import resolve_vehicle_path
@@ -47,16 +48,21 @@ def test_falcon9_declares_the_papers_filters_exactly() -> None:
 
 
 def test_titan2_builtin_filters_are_designed_on_its_own_modes() -> None:
+    """titan2 declares no filters: its built-ins are designed on its own modes (decision
+    #92): each notch's zero pair has |z| = its centre, the designed ratio times titan2's
+    own mode (28.27 / 76.66 rad/s; Falcon 9's notch at 26.97 / 72.63 rad/s would be 5.3 %
+    off), and the elliptic's edge is the designed one, not the paper's ratio rule."""
     v = prepare_vehicle("titan2")
     w = np.unique(np.round(v.bending_frequencies_rad_s(), 9))
+    designed = json.loads(bundled_design_file("titan2").read_text())["designs"]
     zeros = np.sort(np.abs(np.roots(v.filter("notch").num)))
-    # each notch's zero pair has |z| = its centre: within 1 % of titan2's own modes
-    # (Falcon 9's notch at 26.97 / 72.63 rad/s is 5.3 % off titan2's 28.27 / 76.66)
-    for wk in w:
-        assert np.min(np.abs(zeros - wk) / wk) < 0.01
-    # the elliptic keeps the paper's edge-to-first-mode ratio 10 / 26.97
+    for k, wk in enumerate(w):
+        centre = designed["notch"]["variables"][f"mode{k + 1}_centre_ratio"] * wk
+        assert np.min(np.abs(zeros - centre) / centre) < 1e-6  # root-finding accuracy
     assert v.filter("elliptic").prewarp_rad_s == pytest.approx(
-        ELLIPTIC_EDGE_TO_FIRST_MODE * w[0], rel=1e-9)
+        designed["elliptic"]["variables"]["passband_rad_s"], rel=1e-12)
+    assert v.filter("elliptic").prewarp_rad_s != pytest.approx(
+        ELLIPTIC_EDGE_TO_FIRST_MODE * w[0], rel=1e-3)
 
 
 def test_analyze_cli_writes_titan2s_own_notch(tmp_path: Path) -> None:
@@ -64,9 +70,7 @@ def test_analyze_cli_writes_titan2s_own_notch(tmp_path: Path) -> None:
                                   "--no-flights", "--out", str(tmp_path))
     assert code == 0, err
     rec = json.loads((tmp_path / "margins.json").read_text())
-    zeros = np.abs(np.roots(rec["filter"]["num"]))
-    for wk in (28.274, 76.657):  # titan2's bending modes [rad/s] (flexlv modes)
-        assert np.min(np.abs(zeros - wk) / wk) < 0.01
+    assert rec["filter"]["num"] == list(prepare_vehicle("titan2").filter("notch").num)
 
 
 def test_unknown_filter_is_one_message_naming_the_choices(tmp_path: Path) -> None:

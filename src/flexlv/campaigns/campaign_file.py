@@ -181,5 +181,5 @@ def read_campaign_file(path: str | Path):
     except FlexlvInputError:
         raise CampaignFileError(where, "campaign.filter", (
             f"{c.filter!r} is not a filter of {vehicle.name} (it has "
-            f"{', '.join(vehicle.filters)})")) from None
+            f"{', '.join(vehicle.filter_names)})")) from None
     return spec

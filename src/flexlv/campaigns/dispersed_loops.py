@@ -93,8 +93,10 @@ def sub_stack(st, idx: np.ndarray):  # noqa: ANN001, ANN201
     idx : ndarray of int
         Indices of the times kept.
     """
+    # a scheduled filter's matrices are per time (3-D): kept at the same times
+    filt = tuple(x[idx] for x in st.filt) if st.filt[0].ndim == 3 else st.filt
     return dataclasses.replace(st, A=st.A[idx], B=st.B[idx], C=st.C[idx], k_att=st.k_att[idx],
-                               k_int=st.k_int[idx], k_rate=st.k_rate[idx])
+                               k_int=st.k_int[idx], k_rate=st.k_rate[idx], filt=filt)
 
 
 def closed_loop_cases(st, sc: dict, rows: np.ndarray, wn: float, zeta_a: float, servo: bool,

@@ -84,11 +84,35 @@ def writing(out: Path) -> Iterator[None]:
 
 
 def prepare(vehicle: str):
-    """The prepared vehicle of ``--vehicle`` (bad input: one message, exit 2)."""
+    """The prepared vehicle of ``--vehicle`` (bad input: one message, exit 2); a built-in
+    filter of a vehicle without declared filters is designed when a command first asks
+    for it (:func:`design_and_say`)."""
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
     from flexlv.model.prepared import prepare_vehicle
 
-    return prepare_vehicle(vehicle)
+    return prepare_vehicle(vehicle, designer=design_and_say)
+
+
+def design_and_say(v, kind: str):
+    """Design a built-in filter of ``v`` against the default requirements (kept, so once
+    per vehicle), saying so on stderr: the designer of the command line's vehicles
+    (:data:`flexlv.model.prepared.Designer`)."""
+    # start-up: imported when a built-in is first designed (the design machinery is large)
+    from flexlv.model.designed_filters import cache_folder, stored_designs
+    from flexlv.studies.builtin_filters import design_builtin
+
+    kept = stored_designs(v.design_key, v.name).get(kind)
+    if kept is not None:
+        return kept
+    alert_console.print(f"{escape(v.name)}: designing its built-in {kind} filter against "
+                        "the default requirements (once: kept in "
+                        f"{escape(str(cache_folder()))})", highlight=False)
+    d = design_builtin(v, kind)
+    verdict = (f"designed, smallest requirement slack {d.min_slack:+.0%}" if d.passed
+               else f"refused: the best found misses {d.worst}")
+    alert_console.print(f"  built-in {kind}: {escape(verdict)} ({d.evaluations} "
+                        f"evaluations, {d.wall_time_s:.0f} s)", highlight=False)
+    return d
 
 
 def resolve_filter(v, name: str, option: str = "--filter"):
@@ -97,10 +121,12 @@ def resolve_filter(v, name: str, option: str = "--filter"):
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
     from flexlv.errors import VehicleFileError
 
+    if str(name).strip().lower() not in {n.lower() for n in v.filter_names}:
+        fail(f"{option} {name}: {v.name} has the filters {', '.join(v.filter_names)}")
     try:
         return v.filter(name)
-    except VehicleFileError:
-        fail(f"{option} {name}: {v.name} has the filters {', '.join(v.filters)}")
+    except VehicleFileError as exc:
+        fail(f"{option} {name}: {exc}")
 
 
 FILTER_HELP = ("Bending filter of the pitch and yaw channels: one the vehicle file declares "

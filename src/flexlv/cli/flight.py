@@ -20,6 +20,7 @@ from flexlv.cli.common import (
     StrictOpt,
     VehicleOpt,
     console,
+    design_and_say,
     err_console,
     fail,
     out_dir,
@@ -306,6 +307,11 @@ def check(vehicle: VehicleOpt = "falcon9") -> None:
             " (interpolated between the mode tables' fuel nodes "
             + ", ".join(f"{x:g}" for x in nodes) + ")"))
     verdicts: dict[str, str] = {}
+    if v.pending_filters:
+        # start-up: imported when a built-in is first designed (the design machinery)
+        from flexlv.studies.builtin_filters import with_designed_builtins
+
+        v = with_designed_builtins(v, {k: design_and_say(v, k) for k in v.pending_filters})
     if v.modes is not None:
         # start-up: imported when the check runs (flexlv starts in 0.44 s, not about 5 s)
         from flexlv.control.requirements import LoopSet
@@ -315,7 +321,7 @@ def check(vehicle: VehicleOpt = "falcon9") -> None:
         for name in v.filters:
             warn_rigid_loop(v, name, lin)
         # each filter with the vehicle's gains against the default requirements (a
-        # built-in is a rule on the modes, not a design: flexlv design makes one)
+        # built-in beside declared filters is a rule on the modes, not a design)
         loops = LoopSet(v, lin)
         for name in v.filters:
             if name != "none":
@@ -381,8 +387,9 @@ def requirement_verdict(table) -> str:
 
 def _print_filters(v, verdicts: dict | None = None) -> None:
     for f in v.describe_filters():
-        verdict = (verdicts or {}).get(f["name"])
-        console.print(f"  filter {f['name']} ({f['origin']}, order {f['order']})"
+        verdict = (verdicts or {}).get(f["name"]) or f.get("refused")
+        order = f", order {f['order']}" if f["order"] is not None else ""
+        console.print(f"  filter {f['name']} ({f['origin']}{order})"
                       + (f": {verdict}" if verdict else ""), highlight=False, markup=False)
 
 

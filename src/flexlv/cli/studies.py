@@ -44,7 +44,8 @@ def couplings(
             v.file.propulsion.engine_inertia_kgm2 <= 0.0:
         fail(f"--vehicle {vehicle}: {v.name} declares no [[slosh.tanks]] and no engine "
               "inertia")
-    names = tuple(n for n in ("elliptic", "notch") if n in v.filters)
+    names = tuple(n for n in ("elliptic", "notch")
+                  if n in v.filters or n in v.pending_filters)
     res = coupling_study(v, names)
     out = out_dir(out, "couplings", overwrite)
     with writing(out):

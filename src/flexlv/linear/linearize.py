@@ -675,7 +675,9 @@ def linearize_trajectory(vehicle: Vehicle | VehicleFile | str | Path,
     import control
 
     v = as_vehicle(vehicle)
-    nominal = simulate(v, SimulationOptions(rigid=True))
+    # the nominal trajectory: a rigid flight with the elliptic filter (the paper's), or
+    # unfiltered where the built-ins are designed on these very models (decision #92)
+    nominal = simulate(v, SimulationOptions(rigid=True, bending_filter=v.trim_filter))
     p = v.params
     planes = v.modes.planes if v.modes is not None else ()
     fcp = v.flight_computer("none")

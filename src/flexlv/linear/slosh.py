@@ -184,7 +184,7 @@ def slosh_analysis(vehicle: Vehicle | VehicleFile | str | Path, t_s: float | Non
     vf = v.file
     if vf.slosh is None or not vf.slosh.tanks:
         raise ValueError(f"{v.name} declares no [[slosh.tanks]]")
-    nominal = simulate(v, SimulationOptions(rigid=True))
+    nominal = simulate(v, SimulationOptions(rigid=True, bending_filter=v.trim_filter))
     p = v.plant(rigid=True)
     if t_s is None:
         t_s = float(nominal.times[int(np.argmax(nominal.channel("qbar_pa")))])

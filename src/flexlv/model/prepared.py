@@ -13,7 +13,8 @@ twice. Building it builds everything a flight needs, so ``flexlv check`` is exac
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -29,6 +30,12 @@ from flexlv.model.build import (
     vehicle_params,
     with_couplings,
 )
+from flexlv.model.designed_filters import (
+    DESIGNED_KINDS,
+    BuiltinDesign,
+    design_digest,
+    stored_designs,
+)
 from flexlv.model.filters import (
     BendingFilter,
     butterworth_lowpass,
@@ -37,6 +44,11 @@ from flexlv.model.filters import (
     multi_notch,
     no_filter,
     notch_from_modes,
+)
+from flexlv.model.scheduled_filters import (
+    ScheduledFilter,
+    flight_computer_sos_table,
+    scheduled_notch,
 )
 from flexlv.model.schema import FilterEntry, VehicleFile
 from flexlv.model.structure import ModeSet
@@ -48,6 +60,9 @@ from flexlv.validation import checked_arguments
 MAX_FLIGHT_SAMPLES = 2_000_000
 #: Built-in filter names every vehicle has (designed on its own modes).
 BUILTIN_FILTERS: tuple[str, ...] = ("none", "notch", "elliptic", "butterworth")
+#: ``designer(vehicle, kind) -> BuiltinDesign``: designs (and keeps) a built-in filter of
+#: a vehicle without declared filters (:func:`flexlv.studies.builtin_filters.design_builtin`).
+Designer = Callable[["Vehicle", str], BuiltinDesign]
 
 
 @dataclass(frozen=True)
@@ -67,12 +82,24 @@ class Vehicle:
     params : VehicleParams
         Plant record with the modes (rigid if the vehicle has none) and the file's wind.
     filters : Mapping[str, BendingFilter]
-        Every filter ``--filter NAME`` can pick: the built-ins (``none``; ``notch`` at the
-        vehicle's bending frequencies; ``elliptic`` and ``butterworth`` with their edge below
-        its first mode by the paper's ratio) and the file's ``[[filters]]`` (which override a
-        built-in of the same name).
+        The filters ready to fly: ``none``, the file's ``[[filters]]``, and the built-ins
+        (a vehicle without declared filters: ``notch``, ``elliptic``, ``butterworth``
+        designed for it against the default requirements, where a design is kept,
+        docs/decisions.md #92; a vehicle with declared filters, or a rigid one: the
+        rules, a notch at each bending frequency and low-pass edges below the first
+        mode by the paper's ratio). :meth:`filter` also gives the pending ones.
     declared_filters : tuple of str
         Names of the filters the file declares, in file order.
+    pending_filters : tuple of str
+        Built-ins of a vehicle without declared filters whose design is not kept yet:
+        :meth:`filter` designs one with :attr:`designer` (or says how).
+    refused_filters : Mapping[str, str]
+        Built-ins no design of which meets the default requirements, and why.
+    designer : callable or None
+        What designs a pending built-in (:data:`Designer`); None: a pending one is
+        refused with a message saying how to design it.
+    design_key : str
+        The digest the designs are kept under ("" for a vehicle with declared filters).
     """
 
     file: VehicleFile = field(repr=False)
@@ -82,13 +109,35 @@ class Vehicle:
     params: VehicleParams = field(repr=False)
     filters: Mapping[str, BendingFilter] = field(repr=False)
     declared_filters: tuple[str, ...] = ()
+    pending_filters: tuple[str, ...] = ()
+    refused_filters: Mapping[str, str] = field(default_factory=lambda: MappingProxyType({}),
+                                               repr=False)
+    designer: Designer | None = field(default=None, repr=False, compare=False)
+    design_key: str = ""
 
     def __reduce__(self):
         # the filters' read-only view cannot be pickled: a campaign hands its prepared
         # vehicle to its worker processes (docs/decisions.md #67), so send a dict
         return (_vehicle_from_fields, (self.file, self.source, self.key, self.modes,
                                        self.params, dict(self.filters),
-                                       self.declared_filters))
+                                       self.declared_filters, self.pending_filters,
+                                       dict(self.refused_filters), self.designer,
+                                       self.design_key))
+
+    @property
+    def trim_filter(self) -> str:
+        """The filter the nominal (rigid) trajectory of the linear models is flown with:
+        ``"elliptic"`` (the paper's choice for Falcon 9), or ``"none"`` where the built-in
+        filters are designed on those very models (a vehicle without declared filters:
+        the design must not depend on its own result; on a rigid flight a low-pass
+        filter above the guidance's frequencies changes the trajectory by little)."""
+        return "none" if self.design_key else "elliptic"
+
+    @property
+    def filter_names(self) -> tuple[str, ...]:
+        """Every name :meth:`filter` knows: ready, pending and refused."""
+        return (tuple(self.filters) + tuple(self.pending_filters)
+                + tuple(self.refused_filters))
 
     @property
     def name(self) -> str:
@@ -130,7 +179,9 @@ class Vehicle:
         Raises
         ------
         VehicleFileError
-            For a name the vehicle does not have (the message lists its filters).
+            For a name the vehicle does not have (the message lists its filters), a
+            built-in refused (no design meets the default requirements: the message says
+            which and points to ``flexlv design``), or one pending without a designer.
         """
         if isinstance(bending_filter, BendingFilter):
             return bending_filter
@@ -138,8 +189,21 @@ class Vehicle:
         for name, f in self.filters.items():
             if name.lower() == key:
                 return f
+        if key in self.refused_filters:
+            raise VehicleFileError(self.where, "filters", self.refused_filters[key])
+        if key in self.pending_filters:
+            if self.designer is None:
+                raise VehicleFileError(self.where, "filters", (
+                    f"the built-in {key} of {self.name} is designed for its modes against "
+                    "the default requirements once, and is not yet: `flexlv check --vehicle "
+                    f"{self.where}` designs and keeps it (or flexlv.design_builtin_filters)"))
+            design = self.designer(self, key)
+            if design.bending_filter is None:
+                raise VehicleFileError(self.where, "filters",
+                                       refusal_message(self, design))
+            return design.bending_filter
         raise VehicleFileError(self.where, "filters", f"no bending filter {bending_filter!r}; "
-                               f"this vehicle has: {', '.join(self.filters)}")
+                               f"this vehicle has: {', '.join(self.filter_names)}")
 
     def plant(self, *, rigid: bool = False, wind_knots: float | None = None) -> VehicleParams:
         """The plant record, rigid or flexible, with the file's wind or a constant one
@@ -166,7 +230,12 @@ class Vehicle:
             A filter, or the name of one of the vehicle's filters.
         """
         f = self.filter(bending_filter)
-        return flight_computer_params(self.file, flight_computer_sos(f, self.flight_computer_dt))
+        dt = self.flight_computer_dt
+        if isinstance(f, ScheduledFilter):  # its knots' sections, blended in flight
+            return flight_computer_params(self.file, flight_computer_sos(f, dt),
+                                          np.asarray(f.times_s, float),
+                                          flight_computer_sos_table(f, dt))
+        return flight_computer_params(self.file, flight_computer_sos(f, dt))
 
     def with_couplings(self, *, slosh: bool | None = None, tail_wags_dog: bool | None = None,
                        rotational_equation: str | None = None) -> Vehicle:
@@ -186,8 +255,6 @@ class Vehicle:
         rotational_equation : str, optional
             ``"paper"`` or ``"variable_mass"`` (default None: as the file says).
         """
-        import dataclasses
-
         vf = self.file
         update: dict = {}
         if slosh is not None:
@@ -212,10 +279,35 @@ class Vehicle:
         """Name, origin and coefficients of each filter (``flexlv vehicles`` / ``check``)."""
         out = []
         for name, f in self.filters.items():
-            origin = "declared" if name in self.declared_filters else "built-in"
+            origin = ("declared" if name in self.declared_filters else
+                      "built-in, designed" if name != "none" and self.design_key else
+                      "built-in")
             out.append({"name": name, "origin": origin, "order": f.order,
                         "num": list(f.num), "den": list(f.den)})
+        for name in self.pending_filters:
+            out.append({"name": name, "origin": "built-in, designed on first use",
+                        "order": None, "num": None, "den": None})
+        for name, why in self.refused_filters.items():
+            out.append({"name": name, "origin": "built-in, refused", "order": None,
+                        "num": None, "den": None, "refused": why})
         return out
+
+
+def refusal_message(vehicle: Vehicle, design: BuiltinDesign) -> str:
+    """Why a built-in filter is refused, and what to do instead.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle.
+    design : BuiltinDesign
+        The refused design (its best candidate's worst requirement).
+    """
+    return (f"no built-in {design.kind} meets the default requirements and +-25 % modal "
+            f"stability on {vehicle.name} with its own gains (the best found misses "
+            f"{design.worst}): design a filter "
+            f"and gains with `flexlv design --vehicle {vehicle.where} --structure "
+            f"{design.kind}` and declare it in [[filters]] (docs/own-vehicle.md)")
 
 
 def reference_bending_frequencies(vf: VehicleFile, modes: ModeSet | None) -> np.ndarray:
@@ -262,6 +354,9 @@ def canonical_modes(modes: ModeSet) -> ModeSet:
 
 
 def _declared_filter(entry: FilterEntry) -> BendingFilter:
+    if entry.schedule_time_s is not None:  # kind "notch" (the schema refuses the others)
+        return scheduled_notch(entry.schedule_time_s, entry.centers_rad_s, entry.depth_db,
+                               entry.width, name=entry.name)
     if entry.kind == "notch":
         f = multi_notch(entry.centers_rad_s, entry.depth_db, entry.width)
     elif entry.kind == "elliptic":
@@ -277,10 +372,16 @@ def _declared_filter(entry: FilterEntry) -> BendingFilter:
 
 def _vehicle_from_fields(file: VehicleFile, source: str, key: str, modes: ModeSet | None,
                          params: VehicleParams, filters: dict[str, BendingFilter],
-                         declared_filters: tuple[str, ...]) -> Vehicle:
+                         declared_filters: tuple[str, ...],
+                         pending_filters: tuple[str, ...] = (),
+                         refused_filters: dict[str, str] | None = None,
+                         designer: Designer | None = None, design_key: str = "") -> Vehicle:
     """A :class:`Vehicle` from its fields (unpickling)."""
     return Vehicle(file=file, source=source, key=key, modes=modes, params=params,
-                   filters=MappingProxyType(dict(filters)), declared_filters=declared_filters)
+                   filters=MappingProxyType(dict(filters)), declared_filters=declared_filters,
+                   pending_filters=tuple(pending_filters),
+                   refused_filters=MappingProxyType(dict(refused_filters or {})),
+                   designer=designer, design_key=design_key)
 
 
 def builtin_filters(bending_rad_s: np.ndarray) -> dict[str, BendingFilter]:
@@ -316,7 +417,8 @@ def _key(name_or_path: str | Path, source: str) -> str:
 
 
 @checked_arguments
-def prepare_vehicle(vehicle: VehicleFile | str | Path, *, source: str = "") -> Vehicle:
+def prepare_vehicle(vehicle: VehicleFile | str | Path, *, source: str = "",
+                    designer: Designer | None = None) -> Vehicle:
     """Read, validate and build a vehicle once: modes, plant record, filters, flight
     computer and allocation.
 
@@ -327,6 +429,11 @@ def prepare_vehicle(vehicle: VehicleFile | str | Path, *, source: str = "") -> V
     source : str
         Path of an in-memory :class:`VehicleFile` (relative modes files resolve against
         its folder); ignored for a name or path.
+    designer : callable, optional
+        What designs a built-in filter whose design is not kept yet, when a job asks for
+        it (:data:`Designer`; the command line passes
+        :func:`flexlv.studies.builtin_filters.design_builtin`). Default None: such a
+        filter is refused with a message saying how to design it.
 
     Returns
     -------
@@ -362,7 +469,25 @@ def prepare_vehicle(vehicle: VehicleFile | str | Path, *, source: str = "") -> V
     modes = canonical_modes(modes) if modes is not None else None
     p = vehicle_params(vf, modes=modes)
     filters: dict[str, BendingFilter] = {}
-    filters.update(builtin_filters(reference_bending_frequencies(vf, modes)))
+    pending: list[str] = []
+    refused: dict[str, str] = {}
+    digest = ""
+    if modes is not None and not vf.filters:
+        # built-ins designed for this vehicle against the default requirements, where a
+        # design is kept (bundled or cached; docs/decisions.md #92); else designed on use
+        digest = design_digest(vf, path)
+        kept = stored_designs(digest, vf.vehicle.name)
+        filters["none"] = no_filter()
+        for kind in DESIGNED_KINDS:
+            design = kept.get(kind)
+            if design is None:
+                pending.append(kind)
+            elif design.bending_filter is None:
+                refused[kind] = ""  # the message needs the Vehicle: filled in below
+            else:
+                filters[kind] = design.bending_filter
+    else:
+        filters.update(builtin_filters(reference_bending_frequencies(vf, modes)))
     declared = []
     for i, entry in enumerate(vf.filters):
         for same in [k for k in filters if k.lower() == entry.name.lower()]:
@@ -382,7 +507,13 @@ def prepare_vehicle(vehicle: VehicleFile | str | Path, *, source: str = "") -> V
             raise VehicleFileError(where, field_name, f"filter {name!r} cannot run at "
                                    f"{1.0 / dt:g} Hz: {exc}") from None
     vehicle_out = Vehicle(file=vf, source=source, key=key, modes=modes, params=p,
-                          filters=MappingProxyType(filters), declared_filters=tuple(declared))
+                          filters=MappingProxyType(filters), declared_filters=tuple(declared),
+                          pending_filters=tuple(pending), designer=designer,
+                          design_key=digest)
+    if refused:
+        why = {k: refusal_message(vehicle_out, kept[k]) for k in refused}
+        vehicle_out = dataclasses.replace(vehicle_out,
+                                          refused_filters=MappingProxyType(why))
     vehicle_out.flight_computer("none")  # allocation and gains build (refuses bad ones here)
     return vehicle_out
 

@@ -141,7 +141,7 @@ def minimum_slosh_damping(vehicle, bending_filter, times: np.ndarray, *,
     """
     v = vehicle
     bf = v.filter(bending_filter)
-    nominal = simulate(v, SimulationOptions(rigid=True))
+    nominal = simulate(v, SimulationOptions(rigid=True, bending_filter=v.trim_filter))
     dt = float(nominal.times[1] - nominal.times[0])
     out = []
     for t in np.asarray(times, float):
