@@ -1,22 +1,34 @@
 """Benchmark: a 1000-run Monte-Carlo campaign of the 165-s flexible Falcon 9 flight.
 
 The paper's campaign (modal frequencies and shapes uniform within +-34 %, elliptic filter)
-through :func:`flexlv.campaigns.campaign.run_campaign` with a campaign store on disk and all
-local cores, end to end as a user runs it (worker start-up and the store included; the
-numba cache warm, i.e. compilation excluded). Target: at most 25 s on a 2-core machine
-(issue 20).
-Median of ``--repeats`` campaigns. In the same run, the peer: JSBSim's J246 rocket flown
-1000 times for 165 s, one process per core (its wall time as a campaign of the same size).
+two ways, the numba cache warm (compilation excluded):
 
-Run: ``make bench`` or ``python benchmarks/bench_montecarlo.py [--runs N] [--repeats R]``.
+* **the command** as a user types it, ``flexlv montecarlo --filter elliptic --runs N
+  --spread 0.34 --workers W --out D``, from process start to exit (start-up, worker pool,
+  the runs and their store, the step check, runs.csv / runs.parquet / summary.json with
+  its statistics and bootstrap, the figures and the error envelope). Target (issue 32,
+  item 2): at most 10 s on a 2-core machine. ``--command-only`` skips the rest;
+* **the function** :func:`flexlv.campaigns.campaign.run_campaign` with a campaign store on
+  disk and all local cores (worker start-up and the store included). Target: at most
+  25 s on a 2-core machine (issue 20).
+
+Medians of ``--repeats``, the load average before each (the machine is shared). In the
+same run, the peer: JSBSim's J246 rocket flown 1000 times for 165 s, one process per
+core (its wall time as a campaign of the same size).
+
+Run: ``make bench`` or ``python benchmarks/bench_montecarlo.py [--runs N] [--repeats R]
+[--command-only] [--no-peer]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
+import resource
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -46,15 +58,53 @@ def _jsbsim_batch(n: int) -> None:
     time_jsbsim_j246(165.0, n)
 
 
+def _flexlv() -> list[str]:
+    exe = Path(sys.executable).with_name("flexlv")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "flexlv.cli.main"]
+
+
+def command_run(runs: int, workers: int, out: Path) -> dict:
+    """One ``flexlv montecarlo`` of the paper's campaign into ``out``, process start to
+    exit: wall [s], CPU of the command and its workers [s], load average before."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    load = os.getloadavg()[0]
+    start = time.perf_counter()
+    subprocess.run([*_flexlv(), "-q", "montecarlo", "--filter", "elliptic", "--runs",
+                    str(runs), "--spread", "0.34", "--workers", str(workers), "--out",
+                    str(out), "--overwrite"], check=True, stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - start
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {"wall_s": wall, "cpu_s": cpu, "load_1min_before": load}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--workers", type=int, default=default_workers())
     parser.add_argument("--no-peer", action="store_true", help="skip the JSBSim peer")
+    parser.add_argument("--command-only", action="store_true",
+                        help="time the command only (not the function, no peer)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = parser.parse_args()
     warm_up()  # compile once (or load the cache) before timing
+    with tempfile.TemporaryDirectory() as tmp:
+        command = [command_run(args.runs, args.workers, Path(tmp) / f"mc{i}")
+                   for i in range(args.repeats)]
+    command_wall = statistics.median(r["wall_s"] for r in command)
+    walls = ", ".join(f"{r['wall_s']:.1f}" for r in command)
+    loads = ", ".join(f"{r['load_1min_before']:.1f}" for r in command)
+    cpu = statistics.median(r["cpu_s"] for r in command)
+    print(f"flexlv montecarlo --runs {args.runs} --spread 0.34 --workers {args.workers} "
+          f"(the command, process start to exit): {command_wall:6.1f} s (median of "
+          f"{args.repeats}: {walls} s; CPU {cpu:.1f} s; load {loads}; target <= 10 s)")
+    if args.command_only:
+        if args.json:
+            args.json.write_text(json.dumps({"runs": args.runs, "workers": args.workers,
+                                             "command_wall_s_median": command_wall,
+                                             "command_runs": command}, indent=2) + "\n")
+        return
     spec = flexlv.CampaignSpec(bending_filter="elliptic", runs=args.runs, seed=1,
                                dispersions=flexlv.paper_dispersions(0.34))
     walls, stable = [], 0
@@ -68,7 +118,8 @@ def main() -> None:
     report = {"machine": f"{platform.machine()} python {platform.python_version()}",
               "runs": args.runs, "workers": args.workers, "repeats": args.repeats,
               "campaign_wall_s_median": wall, "campaign_walls_s": walls,
-              "per_run_ms": 1e3 * wall * args.workers / args.runs, "stable": stable}
+              "per_run_ms": 1e3 * wall * args.workers / args.runs, "stable": stable,
+              "command_wall_s_median": command_wall, "command_runs": command}
     print(f"flexlv campaign, {args.runs} x 165-s flexible flights, {args.workers} workers: "
           f"{wall:6.1f} s (median of {args.repeats}; {stable} stable; target <= 25 s)")
     if not args.no_peer:

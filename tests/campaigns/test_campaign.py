@@ -25,7 +25,7 @@ import pytest
 from flexlv.campaigns.campaign import run_campaign
 from flexlv.campaigns.campaign_file import read_campaign_file
 from flexlv.campaigns.factors import apply_factors, dispersion_factors, draw_factors, mode_numbers
-from flexlv.campaigns.runs import campaign_setup_of, fly_dispersed, run_member
+from flexlv.campaigns.runs import campaign_setup_of, error_history, fly_dispersed, run_member
 from flexlv.campaigns.spec import DISPERSIONS, CampaignSpec, Dispersion, paper_dispersions
 from flexlv.core.params import IX_GIMBAL
 from flexlv.errors import CampaignFileError
@@ -190,15 +190,24 @@ def test_runs_csv_is_identical_for_one_two_workers_and_dask(tmp_path: Path,
     from flexlv.campaigns.store import CampaignStore
 
     spec = small_spec(runs=10, t_final=20.0)
-    texts = []
-    for name, kw in (("w1", {"workers": 1}), ("w2", {"workers": 2}),
-                     ("dask", {"scheduler": dask_address})):
+    texts, kept = [], []
+    # two of the three keep the first runs' error histories (the command's error envelope,
+    # docs/decisions.md #91): the records, the store and runs.csv must not notice
+    for name, kw in (("w1", {"workers": 1}), ("w2", {"workers": 2, "envelope_runs": 3}),
+                     ("dask", {"scheduler": dask_address, "envelope_runs": 3})):
         store = tmp_path / f"{name}.sqlite"
-        run_campaign(spec, store, **kw)
+        kept.append(run_campaign(spec, store, **kw).error_histories)
         with CampaignStore.open(store, spec.to_dict()) as st:
             texts.append(st.export_csv(tmp_path / f"{name}.csv").read_text())
     assert texts[0] == texts[1] == texts[2]
     assert texts[0].count("\n") == 11  # header + 10 rows
+    # the histories sent back are the ones a re-flight gives, to the bit
+    assert kept[0] == {} and set(kept[1]) == set(kept[2]) == {0, 1, 2}
+    for i in range(3):
+        times, errors = error_history(spec, i)
+        for k in (1, 2):
+            assert np.array_equal(kept[k][i][0], times)
+            assert np.array_equal(kept[k][i][1], errors)
 
 
 def test_worst_case_and_subset_are_the_same_on_one_two_workers_and_dask(dask_address

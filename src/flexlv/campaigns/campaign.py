@@ -35,6 +35,8 @@ if TYPE_CHECKING:
 from flexlv.campaigns.execution import WorkerPool, execute
 from flexlv.campaigns.factors import corner_factors
 from flexlv.campaigns.runs import (
+    ENVELOPE_RUNS,
+    ERROR_HISTORY,
     KEEP_HISTORIES,
     campaign_flight_computer,
     campaign_setup_of,
@@ -55,7 +57,10 @@ from flexlv.display import summary_html
 def stable_error_histories(result: CampaignResult, max_runs: int
                            ) -> tuple[np.ndarray, np.ndarray] | None:
     """Time [s] and measured attitude errors [deg] (runs, n, 3) of the first ``max_runs``
-    stable runs of a campaign, re-flown (for the error envelope); None without any.
+    stable runs of a campaign (for the error envelope); None without any. A run's history
+    kept by the campaign (``run_campaign(..., envelope_runs=N)``) is used as it is, the
+    others are re-flown: the same arrays either way (a run is a pure function of its spec
+    and index).
 
     Parameters
     ----------
@@ -67,7 +72,8 @@ def stable_error_histories(result: CampaignResult, max_runs: int
     stable = [r["index"] for r in result.records if r["status"] == "ok"][:max_runs]
     if not stable:
         return None
-    hist = [error_history(result.spec, int(i)) for i in stable]
+    kept = result.error_histories
+    hist = [kept[i] if i in kept else error_history(result.spec, int(i)) for i in stable]
     n = min(h[0].shape[0] for h in hist)
     return hist[0][0][:n], np.stack([h[1][:n] for h in hist])
 
@@ -91,12 +97,17 @@ class CampaignResult:
     step_check : dict or None
         The sample re-flown at half the step (:func:`step_check`): ``runs``,
         ``verdict_flips`` (indices), ``max_metric_change``; None if not checked.
+    error_histories : dict
+        ``index -> (times [s], measured attitude errors [deg])`` of the runs flown with an
+        index below ``run_campaign``'s ``envelope_runs`` that ended ok (for
+        :func:`stable_error_histories`); empty by default.
     """
 
     spec: CampaignSpec
     records: tuple = field(repr=False)
     wall_time_s: float = 0.0
     step_check: dict | None = None
+    error_histories: dict = field(default_factory=dict, repr=False, compare=False)
 
     def to_pandas(self):
         """One row per run: index, seed, factors, status, cause, t_end_s, metrics."""
@@ -147,13 +158,14 @@ _NON_FACTORS = {"index", "seed", "status", "cause", "t_end_s", "substeps", *METR
                 *Outcome._fields}
 
 
-@checked_arguments(minimum={"workers": 1})
+@checked_arguments(minimum={"workers": 1, "envelope_runs": 0})
 def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
                  workers: int = 1, scheduler=None, resume: bool = False,
                  on_record: Callable[[dict], None] | None = None,
                  check_step: bool = True,
                  input_files: dict[str, str | Path] | None = None,
-                 keep_histories: str | Path | None = None) -> CampaignResult:
+                 keep_histories: str | Path | None = None,
+                 envelope_runs: int = 0) -> CampaignResult:
     """Run (or resume) a campaign; every finished run is committed to the store at once.
 
     Parameters
@@ -181,6 +193,11 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
     keep_histories : str or Path, optional
         Folder where every run flown writes its time histories
         (:func:`flexlv.campaigns.histories.read_histories` reads them back); default none.
+    envelope_runs : int, optional
+        The runs flown here with an index below this that end ok send their error
+        histories back with their records (``CampaignResult.error_histories``), so that
+        :func:`stable_error_histories` need not fly them again (default 0: none; the
+        records, the store and runs.csv are the same either way).
 
     Raises
     ------
@@ -199,6 +216,9 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
     spec_dict = spec.to_dict()
     run_dict = (spec_dict if keep_histories is None
                 else spec_dict | {KEEP_HISTORIES: str(Path(keep_histories).resolve())})
+    if envelope_runs > 0:
+        run_dict = run_dict | {ENVELOPE_RUNS: int(envelope_runs)}
+    histories: dict[int, tuple] = {}
     start = time.perf_counter()
     if workers > 1 and scheduler is None:
         # compile here once and fill numba's cache, so that the workers load it instead of
@@ -220,6 +240,7 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
             records: dict[int, dict] = {}
 
             def keep(rec: dict) -> None:
+                _take_history(rec, histories)
                 records[rec["index"]] = rec
                 if on_record:
                     on_record(rec)
@@ -230,7 +251,8 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
             check = (step_check(spec, ordered, workers=workers, scheduler=scheduler,
                                 pool=pool) if check_step else None)
             return CampaignResult(spec=spec, records=ordered,
-                                  wall_time_s=time.perf_counter() - start, step_check=check)
+                                  wall_time_s=time.perf_counter() - start, step_check=check,
+                                  error_histories=histories)
         path = Path(store_path)
         inputs = campaign_inputs(spec, input_files)
         with store_lock(path):
@@ -238,7 +260,14 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
                 raise StoreInUseError(f"{path} exists: resume it with resume=True (--resume) "
                                       "or choose another output folder")
             return _run_stored(spec, spec_dict, path, start, workers, scheduler, on_record,
-                               check_step, inputs, run_dict, pool)
+                               check_step, inputs, run_dict, pool, histories)
+
+
+def _take_history(rec: dict, histories: dict[int, tuple]) -> None:
+    """Move a record's error history (:data:`ERROR_HISTORY`) into ``histories``."""
+    hist = rec.pop(ERROR_HISTORY, None)
+    if hist is not None:
+        histories[int(rec["index"])] = hist
 
 
 def campaign_inputs(spec: CampaignSpec, extra: dict[str, str | Path] | None = None) -> dict:
@@ -286,7 +315,9 @@ def store_lock(path: Path):
 
 def _run_stored(spec: CampaignSpec, spec_dict: dict, path: Path, start: float, workers: int,
                 scheduler, on_record, check_step: bool, inputs: dict,
-                run_dict: dict | None = None, pool=None) -> CampaignResult:
+                run_dict: dict | None = None, pool=None,
+                histories: dict[int, tuple] | None = None) -> CampaignResult:
+    histories = {} if histories is None else histories
     with CampaignStore.open(path, spec_dict, inputs) as store:
         done = store.finished()
         # runs that raised (status "error": a worker died, an exception) are flown again
@@ -295,6 +326,7 @@ def _run_stored(spec: CampaignSpec, spec_dict: dict, path: Path, start: float, w
         todo = sorted(i for i in range(spec.runs) if i not in done or i in failed)
 
         def save(rec: dict) -> None:
+            _take_history(rec, histories)
             if rec["index"] in failed:
                 store.replace_error(rec)
             else:
@@ -310,7 +342,7 @@ def _run_stored(spec: CampaignSpec, spec_dict: dict, path: Path, start: float, w
     check = (step_check(spec, ordered, workers=workers, scheduler=scheduler, pool=pool)
              if check_step else None)
     return CampaignResult(spec=spec, records=ordered, wall_time_s=time.perf_counter() - start,
-                          step_check=check)
+                          step_check=check, error_histories=histories)
 
 
 def step_check_indices(spec: CampaignSpec, fraction: float = 0.03) -> list[int]:

@@ -233,6 +233,13 @@ def campaign_setup_of(spec: dict | CampaignSpec) -> CampaignSetup:
 #: Key of a run function's spec dict naming the folder where each run writes its history
 #: (:mod:`flexlv.campaigns.histories`); not part of the campaign's spec.
 KEEP_HISTORIES = "keep_histories_dir"
+#: Key of a run spec (beside the campaign's own keys): the runs with an index below it
+#: that end ok return their error history with their record (:data:`ERROR_HISTORY`), for
+#: the campaign's error envelope (:func:`flexlv.campaigns.campaign.stable_error_histories`).
+ENVELOPE_RUNS = "envelope_runs"
+#: Key of a record carrying its run's ``(times [s], measured attitude errors [deg])``, as
+#: :func:`error_history` would re-fly them; taken off the record before it is stored.
+ERROR_HISTORY = "error_history"
 
 
 def run_member(spec: dict, index: int) -> dict:
@@ -242,7 +249,8 @@ def run_member(spec: dict, index: int) -> dict:
     ----------
     spec : dict
         :meth:`CampaignSpec.to_dict` output (with :data:`KEEP_HISTORIES`: the run also
-        writes its time histories into that folder).
+        writes its time histories into that folder; with :data:`ENVELOPE_RUNS`: a run of a
+        lower index that ends ok also returns its error history, :data:`ERROR_HISTORY`).
     index : int
         Run number, 0 .. runs - 1.
 
@@ -256,8 +264,9 @@ def run_member(spec: dict, index: int) -> dict:
         :data:`flexlv.core.outputs.METRIC_NAMES`.
     """
     keep = spec.get(KEEP_HISTORIES) if isinstance(spec, dict) else None
-    if keep is not None:
-        spec = {k: v for k, v in spec.items() if k != KEEP_HISTORIES}
+    envelope = int(spec.get(ENVELOPE_RUNS, 0)) if isinstance(spec, dict) else 0
+    if keep is not None or envelope:
+        spec = {k: v for k, v in spec.items() if k not in (KEEP_HISTORIES, ENVELOPE_RUNS)}
     setup = campaign_setup_of(spec)
     run_seed, factors = draw_factors(setup.spec, index, setup.n_modes_per_plane,
                                      setup.n_engines)
@@ -274,6 +283,8 @@ def run_member(spec: dict, index: int) -> dict:
     record["t_end_s"] = float(fl.times[-1])
     record["substeps"] = int(fl.substeps)
     record.update({name: float(v) for name, v in zip(METRIC_NAMES, metrics, strict=True)})
+    if index < envelope and record["status"] == "ok":  # error_history's arrays, not re-flown
+        record[ERROR_HISTORY] = (fl.times, fl.errors / DEG)
     return record
 
 

@@ -119,6 +119,7 @@ def montecarlo(
     from flexlv.campaigns.campaign import run_campaign, stable_error_histories
     from flexlv.campaigns.store import CampaignMismatchError
     from flexlv.plots.campaign import (
+        ForkedFigures,
         plot_error_envelope,
         plot_metric_histograms,
         plot_outcome_scatter,
@@ -180,10 +181,12 @@ def montecarlo(
             progress.update(task, advance=1, stable=stable[0])
 
         try:
+            # the first --envelope-runs runs that end ok send their error histories back
+            # with their records: the envelope is drawn from them, not re-flown
             result = run_campaign(spec, store, workers=n_workers, scheduler=cluster,
                                   resume=resume, on_record=tick, input_files=extra_inputs,
                                   keep_histories=(out / "histories" if keep_histories
-                                                  else None))
+                                                  else None), envelope_runs=envelope_runs)
         except KeyboardInterrupt:
             alert_console.print(f"interrupted: the finished runs are in {escape(str(store))}; "
                               "continue with --resume", highlight=False)
@@ -192,6 +195,17 @@ def montecarlo(
             fail(str(exc))
     try:
         df = result.to_pandas()
+        envelope = stable_error_histories(result, envelope_runs)
+
+        def draw_figures() -> None:
+            save_figure(plot_outcome_scatter(df), str(out / "outcome_scatter.png"))
+            save_figure(plot_metric_histograms(df), str(out / "metric_histograms.png"))
+            if envelope is not None:
+                save_figure(plot_error_envelope(*envelope), str(out / "error_envelope.png"))
+
+        # the figures drawn by a forked process while this one writes the tables and the
+        # statistics (docs/decisions.md #91)
+        figures = ForkedFigures(draw_figures)
         # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
         from flexlv.campaigns.statistics import DEFAULT_PERCENTILES
 
@@ -205,11 +219,7 @@ def montecarlo(
                 st.export_csv(out / "runs.csv")
                 st.export_parquet(out / "runs.parquet")
             (out / "summary.json").write_text(json_text(summary))
-            save_figure(plot_outcome_scatter(df), str(out / "outcome_scatter.png"))
-            save_figure(plot_metric_histograms(df), str(out / "metric_histograms.png"))
-            envelope = stable_error_histories(result, envelope_runs)
-            if envelope is not None:
-                save_figure(plot_error_envelope(*envelope), str(out / "error_envelope.png"))
+            figures.finish()
     except (KeyboardInterrupt, SystemError) as exc:
         # Ctrl-C inside compiled code (re-flying the envelope runs) surfaces as a
         # SystemError whose context is the KeyboardInterrupt
