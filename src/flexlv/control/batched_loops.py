@@ -105,7 +105,8 @@ def _modal_positions(model: LinearModel) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 def disperse_matrices(A: np.ndarray, B: np.ndarray, C: np.ndarray, positions, f: np.ndarray,
-                      s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                      s: np.ndarray, zeta: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batched dispersion of channel matrices ``(..., n, n)`` etc.; ``f``, ``s`` of shape
     ``(..., n_modes_vehicle)`` broadcast against the leading axes.
 
@@ -117,6 +118,10 @@ def disperse_matrices(A: np.ndarray, B: np.ndarray, C: np.ndarray, positions, f:
         The modal positions (mode number index, xi row, xi-rate row) of the channel.
     f, s : ndarray
         Frequency and shape scales [-] of each mode number.
+    zeta : ndarray, optional
+        Scale [-] on every mode's damping ratio, shaped as ``f[..., 0]`` (default none):
+        ``-2 zeta omega`` becomes ``-2 (z zeta) (f omega)``, as
+        :func:`flexlv.campaigns.factors.apply_factors` disperses ``mode_zeta``.
     """
     ks, ix, ir = positions
     A, B, C = A.copy(), B.copy(), C.copy()
@@ -130,7 +135,7 @@ def disperse_matrices(A: np.ndarray, B: np.ndarray, C: np.ndarray, positions, f:
         A[..., r, :] *= sk[..., None]
         A[..., i, r] = 1.0  # xi' = xi_rate (scaled twice above: restore)
         A[..., r, i] = w2 * fk**2
-        A[..., r, r] = c * fk
+        A[..., r, r] = c * fk if zeta is None else c * fk * zeta
         B[..., r, :] *= sk[..., None]
         C[..., :, i] *= sk[..., None]
         C[..., :, r] *= sk[..., None]
@@ -138,7 +143,8 @@ def disperse_matrices(A: np.ndarray, B: np.ndarray, C: np.ndarray, positions, f:
 
 
 def disperse_channel(model: LinearModel, omega_scale: Sequence[float],
-                     shape_scale: Sequence[float]) -> LinearModel:
+                     shape_scale: Sequence[float], zeta_scale: float | None = None
+                     ) -> LinearModel:
     """A channel model with its modal frequencies and mode shapes dispersed.
 
     Parameters
@@ -149,6 +155,8 @@ def disperse_channel(model: LinearModel, omega_scale: Sequence[float],
     omega_scale, shape_scale : sequence of float
         Factor of each mode index of the vehicle on its natural frequency and on its mode
         shape (``phi`` and ``sigma`` at the nozzle and the sensor) [-].
+    zeta_scale : float, optional
+        Factor on every mode's damping ratio [-] (default none).
 
     Returns
     -------
@@ -157,7 +165,8 @@ def disperse_channel(model: LinearModel, omega_scale: Sequence[float],
     """
     A, B, C = disperse_matrices(np.asarray(model.A, float), np.asarray(model.B, float),
                         np.asarray(model.C, float), _modal_positions(model),
-                        np.asarray(omega_scale, float), np.asarray(shape_scale, float))
+                        np.asarray(omega_scale, float), np.asarray(shape_scale, float),
+                        None if zeta_scale is None else np.float64(zeta_scale))
     return LinearModel(t=model.t, A=A, B=B, C=C, D=model.D, states=model.states,
                        inputs=model.inputs, outputs=model.outputs)
 
@@ -370,7 +379,8 @@ def closed_loop_eigenvalues(models: Sequence[LinearModel], bending_filter: Bendi
 
 
 def eigenvalues_of_stack(st: LoopStack, f: np.ndarray | None = None,
-                         s: np.ndarray | None = None) -> np.ndarray:
+                         s: np.ndarray | None = None, zeta: np.ndarray | None = None
+                         ) -> np.ndarray:
     """Closed-loop eigenvalues (corners, T, N) of a stack, with the modal scales ``f``
     (frequencies) and ``s`` (shapes) of each corner (default: the nominal models).
 
@@ -380,6 +390,8 @@ def eigenvalues_of_stack(st: LoopStack, f: np.ndarray | None = None,
         The stacked loops (:func:`stack_loops`).
     f, s : ndarray (corners, n_modes), optional
         Frequency and shape scales [-].
+    zeta : ndarray (corners,), optional
+        Scale on every mode's damping ratio [-] (default none).
     """
     nk = int(max(st.positions[0].max(initial=-1) + 1, 1))
     if f is None:
@@ -390,7 +402,8 @@ def eigenvalues_of_stack(st: LoopStack, f: np.ndarray | None = None,
     s = np.asarray(s, float)[:, None, :]
     A, B, C = disperse_matrices(np.broadcast_to(st.A, (f.shape[0], *st.A.shape)),
                         np.broadcast_to(st.B, (f.shape[0], *st.B.shape)),
-                        np.broadcast_to(st.C, (f.shape[0], *st.C.shape)), st.positions, f, s)
+                        np.broadcast_to(st.C, (f.shape[0], *st.C.shape)), st.positions, f, s,
+                        None if zeta is None else np.asarray(zeta, float)[:, None])
     return np.linalg.eigvals(closed_loop_matrices(st, A, B, C))
 
 

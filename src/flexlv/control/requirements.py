@@ -10,7 +10,11 @@ phase margin at the mode's own crossover. The judged times are the lift-off and 
 linearisation time where the dynamic pressure is at least ``qbar_fraction`` of its
 maximum; with ``modal_dispersion`` the requirements (or, with ``dispersed_loops =
 "stability"``, the closed loop's stability only) must hold at every corner of the modal
-frequency and shape box as well (the corners of the robustness search).
+frequency and shape box as well (the corners of the robustness search), jointly with the
+corners of the modal damping and the servo's frequency and damping (the same frozen-time
+models, scaled) and of the plant dispersions (normal force, centre of pressure, CG,
+inertia, thrust: each corner's vehicle flown and linearised again at the judged times;
+:mod:`flexlv.control.requirement_dispersions`, decision #93).
 :meth:`LoopSet.stable_dispersion` finds the largest such box a filter keeps stable.
 
 :func:`requirement_table` evaluates them fast, on the loop's frequency response
@@ -35,12 +39,18 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, NamedTuple
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_serializer,
+)
 
 from flexlv.control.batched_loops import (
     corner_scales,
@@ -50,17 +60,33 @@ from flexlv.control.batched_loops import (
     mode_numbers_from_planes,
     stack_loops,
 )
-from flexlv.control.loops import (
-    actuated_plant,
-    flight_loop_elements,
-    pitch_gain_table,
-    zoh_discretize,
+
+# bending_frequencies, filter_response, flown_sections, frequency_grid_for: imported from
+# here before they moved to loop_response (decision #93), and still importable here
+from flexlv.control.loop_response import (  # noqa: F401
+    LoopFigures,
+    PlantResponse,
+    bending_frequencies,
+    filter_response,
+    flown_sections,
+    frequency_grid_for,
+    loop_figures,
+    loop_response,
+    plant_response,
+)
+from flexlv.control.loops import flight_loop_elements, pitch_gain_table
+from flexlv.control.requirement_dispersions import (
+    PlantDispersion,
+    corner_elements,
+    count_parameters,
+    frozen_corners,
+    frozen_corners_of,
+    plant_corners,
 )
 from flexlv.control.stability import classify_roots
 from flexlv.errors import RequirementsFileError
-from flexlv.linear.linearize import pitch_channel, yaw_channel
+from flexlv.linear.linearize import linearize_trajectory, pitch_channel, yaw_channel
 from flexlv.model.filters import BendingFilter
-from flexlv.model.scheduled_filters import ScheduledFilter
 from flexlv.model.vehicle import validation_error
 from flexlv.tomlfile import load_toml
 from flexlv.validation import checked_arguments
@@ -79,7 +105,12 @@ class Requirements(BaseModel):
     reviews commonly ask (issue 29's reviewer: "6 dB / 30 deg"); 6 dB of attenuation on
     each gain-stabilised bending mode likewise. 10 % of max q bounds the judged flight the
     way the linear analysis of the paper does around its design point; lift-off is
-    judged because the loop must close there too.
+    judged because the loop must close there too. Nothing is dispersed by default;
+    ``modal_dispersion``, ``mode_damping_dispersion``, ``actuator_frequency_dispersion``,
+    ``actuator_damping_dispersion`` (fractions) and ``plant_dispersion`` (half widths,
+    :class:`~flexlv.control.requirement_dispersions.PlantDispersion`) are judged at every
+    corner of their joint box (``2^m`` corners for ``m`` dispersed parameters, the modal
+    box two per mode number, at most ``2^8``).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -96,6 +127,34 @@ class Requirements(BaseModel):
     modal_dispersion: float = Field(0.0, ge=0.0, lt=0.9)
     dispersed_loops: Literal["requirements", "stability"] = "requirements"
     channels: tuple[Literal["pitch", "yaw"], ...] = ("pitch", "yaw")
+    mode_damping_dispersion: float = Field(0.0, ge=0.0, lt=1.0)
+    actuator_frequency_dispersion: float = Field(0.0, ge=0.0, lt=0.9)
+    actuator_damping_dispersion: float = Field(0.0, ge=0.0, lt=0.9)
+    plant_dispersion: PlantDispersion = PlantDispersion()
+
+    @model_serializer(mode="wrap")
+    def _dump(self, handler) -> dict:  # noqa: ANN001
+        # the dispersions beyond the modal box are written only when set: the records of
+        # requirements without them (built-in designs' settings, margins.json) unchanged
+        out = handler(self)
+        for name in _BEYOND_MODAL:
+            if getattr(self, name) == type(self).model_fields[name].default:
+                out.pop(name, None)
+        return out
+
+    def dispersions(self) -> tuple[tuple[str, float], ...]:
+        """The dispersions beyond the modal box as ``(field, half width)``, named as in
+        the file (``plant_dispersion.cg_m``), in the order their corners nest."""
+        return ((("mode_damping_dispersion", self.mode_damping_dispersion),
+                 ("actuator_frequency_dispersion", self.actuator_frequency_dispersion),
+                 ("actuator_damping_dispersion", self.actuator_damping_dispersion))
+                + tuple((f"plant_dispersion.{k}", v)
+                        for k, v in self.plant_dispersion.dispersed()))
+
+
+#: Fields dumped only when set (:meth:`Requirements._dump`).
+_BEYOND_MODAL = ("mode_damping_dispersion", "actuator_frequency_dispersion",
+                 "actuator_damping_dispersion", "plant_dispersion")
 
 
 #: The documented default requirements (conventions: :class:`Requirements`).
@@ -128,244 +187,6 @@ def load_requirements(path: str | Path) -> Requirements:
     except ValidationError as exc:
         err = validation_error(exc, str(p), "docs/design.md")
         raise RequirementsFileError(str(p), err.field, err.reason) from None
-
-
-# ------------------------------------------------------------------------------------------
-# The loop's frequency response, fast
-# ------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class PlantResponse:
-    """The servo-actuated plant under the hold at one time, as a frequency response.
-
-    Attributes
-    ----------
-    t_s : float
-        Linearisation time [s].
-    omega_rad_s : ndarray (n_w,)
-        Frequencies [rad/s], below the Nyquist frequency.
-    p_theta, p_q : ndarray (n_w,) complex
-        Measured attitude and rate per rad of gimbal command at ``z = exp(j w dt)``.
-    bending_rad_s : ndarray
-        The channel's bending natural frequencies at that time [rad/s].
-    """
-
-    t_s: float
-    omega_rad_s: np.ndarray = field(repr=False)
-    p_theta: np.ndarray = field(repr=False)
-    p_q: np.ndarray = field(repr=False)
-    bending_rad_s: np.ndarray = field(repr=False)
-
-
-def bending_frequencies(model) -> np.ndarray:
-    """Natural frequencies [rad/s] of a channel model's bending modes (``xi_rate' = -w^2 xi
-    + ...`` rows).
-
-    Parameters
-    ----------
-    model : LinearModel
-        A channel model.
-    """
-    return np.array(sorted(float(np.sqrt(max(-model.A[i + 1, i], 0.0)))
-                           for i, name in enumerate(model.states)
-                           if name.startswith("xi") and "_" not in name))
-
-
-def frequency_grid_for(bending_rad_s: np.ndarray, dt_s: float, n: int = 1500) -> np.ndarray:
-    """A log grid from 0.02 rad/s to just below Nyquist, densified (+-25 %, 400 points)
-    around every bending frequency, where the lightly damped peaks are.
-
-    Parameters
-    ----------
-    bending_rad_s : ndarray
-        Bending frequencies [rad/s].
-    dt_s : float
-        Sample time [s].
-    n : int, optional
-        Points of the base grid.
-    """
-    nyq = math.pi / dt_s
-    parts = [np.geomspace(0.02, 0.999 * nyq, n)]
-    for w in bending_rad_s:
-        if 0.0 < w < nyq:
-            parts.append(np.linspace(0.75 * w, min(1.25 * w, 0.999 * nyq), 400))
-    return np.unique(np.concatenate(parts))
-
-
-def plant_response(model, elements, omega_rad_s: np.ndarray | None = None) -> PlantResponse:
-    """Frequency response of the servo-actuated plant under the zero-order hold.
-
-    Parameters
-    ----------
-    model : LinearModel
-        Channel model (pitch or yaw; outputs: measured attitude, true attitude, rate).
-    elements : LoopElements
-        The discrete flight loop's elements.
-    omega_rad_s : ndarray, optional
-        Frequencies [rad/s]; default :func:`frequency_grid_for` the model's modes.
-    """
-    dt = float(elements.sample_time_s)
-    A, B, C = actuated_plant(model, elements)
-    Phi, G0, _ = zoh_discretize(A, B, dt, float(elements.computation_delay_s))
-    bend = bending_frequencies(model)
-    w = frequency_grid_for(bend, dt) if omega_rad_s is None else np.asarray(omega_rad_s)
-    z = np.exp(1j * w * dt)
-    # x = (zI - Phi)^-1 G0 for every z at once: eigen-decomposition of Phi (diagonalisable
-    # for the distinct modes of a flight model), exact to rounding
-    lam, V = np.linalg.eig(Phi)
-    g = np.linalg.solve(V, G0[:, 0])
-    x = (V[None, :, :] * (g[None, :] / (z[:, None] - lam[None, :]))[:, None, :]).sum(-1)
-    y = x @ C.T  # (n_w, outputs)
-    return PlantResponse(float(model.t), w, y[:, 0], y[:, 2], bend)
-
-
-def flown_sections(bending_filter: BendingFilter, dt_s: float, t_s: float) -> np.ndarray:
-    """The sections (n_sec, 6) the flight computer flies at ``t_s`` [s]: a fixed filter's
-    Tustin sections, or a scheduled filter's knots interpolated at ``t_s``
-    (:meth:`~flexlv.model.scheduled_filters.ScheduledFilter.sos_at`, the compiled flight computer's
-    coefficients to the bit; docs/decisions.md #90).
-
-    Parameters
-    ----------
-    bending_filter : BendingFilter
-        The filter.
-    dt_s : float
-        Flight-computer period [s].
-    t_s : float
-        Flight time [s].
-    """
-    if isinstance(bending_filter, ScheduledFilter):
-        return bending_filter.sos_at(t_s, dt_s)
-    return np.asarray(bending_filter.discrete_sos(dt_s), float)
-
-
-def filter_response(bending_filter: BendingFilter, dt_s: float, omega_rad_s: np.ndarray,
-                    t_s: float = 0.0) -> np.ndarray:
-    """The filter as the flight computer runs it (Tustin sections at ``dt_s``; a scheduled
-    filter's at ``t_s``, :func:`flown_sections`) at ``z = exp(j w dt)``.
-
-    Parameters
-    ----------
-    bending_filter : BendingFilter
-        The filter.
-    dt_s : float
-        Flight-computer period [s].
-    omega_rad_s : ndarray
-        Frequencies [rad/s].
-    t_s : float, optional
-        Flight time [s] (a scheduled filter's; default 0).
-    """
-    z = np.exp(1j * np.asarray(omega_rad_s) * dt_s)
-    out = np.ones(z.shape, complex)
-    for s in flown_sections(bending_filter, dt_s, t_s):
-        out *= np.polyval(s[:3], z) / np.polyval(s[3:], z)
-    return out
-
-
-def loop_response(plant: PlantResponse, bending_filter: BendingFilter, k_att: float,
-                  k_int: float, k_rate: float, dt_s: float) -> np.ndarray:
-    """``L(e^{j w dt})`` of the flight loop broken at the gimbal command (negative feedback).
-
-    Parameters
-    ----------
-    plant : PlantResponse
-        The plant at one time.
-    bending_filter : BendingFilter
-        The filter.
-    k_att, k_int, k_rate : float
-        The law's gains [rad/rad], [1/s], [rad/(rad/s)].
-    dt_s : float
-        Flight-computer period [s].
-    """
-    z = np.exp(1j * plant.omega_rad_s * dt_s)
-    k_theta = k_att * (1.0 + 0.5 * k_int * dt_s) + k_att * k_int * dt_s / (z - 1.0)
-    F = filter_response(bending_filter, dt_s, plant.omega_rad_s, plant.t_s)
-    return F * (k_theta * plant.p_theta + k_rate * plant.p_q)
-
-
-class LoopFigures(NamedTuple):
-    """Margins of one loop response (fields documented in :func:`loop_figures`)."""
-
-    gain_increase_db: float
-    gain_reduction_db: float
-    phase_margin_deg: float
-    disk_alpha: float
-    mode_peaks_db: tuple
-    mode_phase_margins_deg: tuple
-
-
-def _crossings(x: np.ndarray) -> np.ndarray:
-    """Indices i with a sign change between x[i] and x[i + 1]."""
-    s = np.signbit(x)
-    return np.nonzero(s[:-1] != s[1:])[0]
-
-
-def _in_bending_band(w: float, bending_rad_s: np.ndarray) -> bool:
-    return bool(np.any((w >= 0.8 * bending_rad_s) & (w <= 1.25 * bending_rad_s)))
-
-
-def loop_figures(w: np.ndarray, L: np.ndarray, bending_rad_s: np.ndarray) -> LoopFigures:
-    """Rigid-body margins, disk margin and each bending mode's peak and crossing phase
-    margin of a loop response.
-
-    A crossing within a bending band (0.8 to 1.25 times a mode's frequency) belongs to
-    that mode and is judged by its requirement (peak or phase margin); every other
-    crossing is the rigid body's.
-
-    Parameters
-    ----------
-    w : ndarray
-        Frequencies [rad/s].
-    L : ndarray complex
-        Loop response on ``w``.
-    bending_rad_s : ndarray
-        Bending frequencies [rad/s] (one per mode of the channel).
-
-    Returns
-    -------
-    LoopFigures
-        ``gain_increase_db`` (smallest allowed increase, inf if none), ``gain_reduction_db``
-        (smallest allowed reduction, inf if none), ``phase_margin_deg`` (smallest at a
-        rigid gain crossover, inf if none), ``disk_alpha``, ``mode_peaks_db`` (max
-        ``20 log10 |L|`` within +-20 % of each mode), ``mode_phase_margins_deg`` (smallest
-        phase margin at a gain crossover in each mode's band, inf if none).
-    """
-    inc = red = pm = math.inf
-    im = L.imag
-    for i in _crossings(im):
-        f = im[i] / (im[i] - im[i + 1])
-        re = L.real[i] + f * (L.real[i + 1] - L.real[i])
-        wc = w[i] + f * (w[i + 1] - w[i])
-        if re >= 0.0 or _in_bending_band(wc, bending_rad_s):
-            continue
-        gm = -20.0 * math.log10(abs(re))
-        if gm > 0.0:
-            inc = min(inc, gm)
-        else:
-            red = min(red, -gm)
-    mag = np.log(np.abs(L))
-    phase_at = []
-    for i in _crossings(mag):
-        f = mag[i] / (mag[i] - mag[i + 1])
-        Lc = L[i] + f * (L[i + 1] - L[i])
-        wc = w[i] + f * (w[i + 1] - w[i])
-        margin = 180.0 - abs(math.degrees(math.atan2(Lc.imag, Lc.real)))
-        phase_at.append((wc, margin))
-        if not _in_bending_band(wc, bending_rad_s):
-            pm = min(pm, margin)
-    S = 1.0 / (1.0 + L)
-    disk = 1.0 / float(np.max(np.abs(S - 0.5)))
-    peaks, mode_pm = [], []
-    for wb in bending_rad_s:
-        band = (w >= 0.8 * wb) & (w <= 1.2 * wb)
-        peaks.append(float(20.0 * np.max(mag[band]) / math.log(10)) if band.any()
-                     else -math.inf)
-        near = [m for wc, m in phase_at if 0.8 * wb <= wc <= 1.25 * wb]
-        mode_pm.append(min(near) if near else math.inf)
-    return LoopFigures(gain_increase_db=inc, gain_reduction_db=red, phase_margin_deg=pm,
-                       disk_alpha=disk, mode_peaks_db=tuple(peaks),
-                       mode_phase_margins_deg=tuple(mode_pm))
 
 
 # ------------------------------------------------------------------------------------------
@@ -412,6 +233,9 @@ class RequirementRow:
         Its channel.
     corner : int
         Its dispersion corner (-1: the nominal models).
+    corner_label : str
+        That corner in words (``"nominal"``, ``"thrust -5 %, CG +0.3 m"``); "" when the
+        requirements disperse nothing.
     """
 
     name: str
@@ -421,6 +245,7 @@ class RequirementRow:
     t_s: float
     channel: str
     corner: int
+    corner_label: str = ""
 
     @property
     def passed(self) -> bool:
@@ -443,7 +268,8 @@ class RequirementRow:
             return float(x) if math.isfinite(x) else None
         return {"requirement": self.name, "required": self.required, "sense": self.sense,
                 "worst": num(self.worst), "passed": self.passed, "t_s": num(self.t_s),
-                "channel": self.channel, "corner": self.corner}
+                "channel": self.channel, "corner": self.corner} | (
+                    {"corner_label": self.corner_label} if self.corner_label else {})
 
 
 @dataclass(frozen=True)
@@ -511,17 +337,21 @@ class LoopSet:
         # the schedule does not depend on the filter: read once, scaled per candidate
         self.base_gains = pitch_gain_table(vehicle.file, "none", self.times)
         numbers = mode_numbers_from_planes(lin.planes)
-        if req.modal_dispersion > 0.0 and numbers:
-            f, s = corner_scales(corner_signs(max(numbers)), req.modal_dispersion, numbers)
-            self.omega_scale = np.vstack([np.ones((1, f.shape[1])), f])
-            self.shape_scale = np.vstack([np.ones((1, s.shape[1])), s])
-        else:
-            self.omega_scale = self.shape_scale = None
         self.mode_numbers = numbers
+        count_parameters(max(numbers, default=0), req.modal_dispersion, req.dispersions())
+        #: the corners the frozen-time models carry (modal box, damping, servo), nominal
+        #: first; None when nothing is dispersed
+        self.corners = frozen_corners(numbers, req.modal_dispersion,
+                                      req.mode_damping_dispersion,
+                                      req.actuator_frequency_dispersion,
+                                      req.actuator_damping_dispersion)
+        c = self.corners
+        self.omega_scale = None if c is None else c.omega_scale
+        self.shape_scale = None if c is None else c.shape_scale
         # corner plants only where the corners are judged by the requirements: with
         # "stability" the eigenvalues need the models, not their responses
-        n_corners = (1 if self.omega_scale is None or req.dispersed_loops == "stability"
-                     else self.omega_scale.shape[0])
+        n_corners = (1 if c is None or req.dispersed_loops == "stability"
+                     else len(c.labels))
         #: (channel, time index, corner, PlantResponse); corner 0 the nominal models
         self.plants: list[tuple[str, int, int, PlantResponse]] = []
         self.models: dict[str, list] = {}
@@ -529,10 +359,21 @@ class LoopSet:
             models = [getattr(lin, ch)[k] for k in self.indices]
             self.models[ch] = models
             for j, m in enumerate(models):
-                for c in range(n_corners):
-                    mc = m if c == 0 else disperse_channel(m, self.omega_scale[c],
-                                                           self.shape_scale[c])
-                    self.plants.append((ch, j, c, plant_response(mc, self.elements)))
+                for k in range(n_corners):
+                    mc = m if k == 0 else disperse_channel(
+                        m, c.omega_scale[k], c.shape_scale[k],
+                        None if c.zeta is None else c.zeta[k])
+                    el = self.elements if k == 0 else corner_elements(self.elements,
+                                                                      c.actuator[k])
+                    self.plants.append((ch, j, k, plant_response(mc, el)))
+        #: the plant-dispersion corners (label, LoopSet of the corner vehicle re-linearised
+        #: at these judged times, the frozen corners with it): built once, here
+        self.plant_sets: list[tuple[str, LoopSet]] = []
+        if req.plant_dispersion.dispersed():
+            sub = req.model_copy(update={"plant_dispersion": PlantDispersion(),
+                                         "qbar_fraction": 0.0, "include_liftoff": True})
+            self.plant_sets = [(label, LoopSet(cv, linearize_trajectory(cv, self.times), sub))
+                               for label, cv in plant_corners(vehicle, req.plant_dispersion)]
 
     def gains(self, gain_scale: tuple[float, float] = (1.0, 1.0)) -> np.ndarray:
         """``(k_att, k_int, k_rate)`` at each judged time: the vehicle's schedule (read
@@ -576,6 +417,7 @@ class LoopSet:
         out.base_gains = self.base_gains[keep]
         out.models = {ch: [m[j] for j in keep] for ch, m in self.models.items()}
         out.plants = [(ch, where[j], c, pr) for ch, j, c, pr in self.plants if j in where]
+        out.plant_sets = [(label, ls.subset(keep)) for label, ls in self.plant_sets]
         return out
 
     def _gains(self, gain_scale, gains) -> np.ndarray:
@@ -584,8 +426,9 @@ class LoopSet:
     def unstable_times(self, bending_filter: BendingFilter,
                        gain_scale: tuple[float, float] = (1.0, 1.0), *, gains=None,
                        omega_scale=None, shape_scale=None) -> set[float]:
-        """The judged times at which a closed loop (any channel, any corner) is unstable
-        (:func:`flexlv.control.stability.classify_roots`; a neutral root is not).
+        """The judged times at which a closed loop (any channel, any corner, any plant
+        corner) is unstable (:func:`flexlv.control.stability.classify_roots`; a neutral
+        root is not).
 
         Parameters
         ----------
@@ -596,27 +439,50 @@ class LoopSet:
         gains : ndarray (n_times, 3), optional
             The gains at each judged time instead (:meth:`scheduled_gains`).
         omega_scale, shape_scale : ndarray (n_corners, n_modes), optional
-            Corners to judge (default: the requirements' own, nominal first).
+            Modal corners to judge instead, on the nominal servo and damping (default:
+            the requirements' own corners, nominal first).
         """
-        if omega_scale is None:
-            omega_scale, shape_scale = self.omega_scale, self.shape_scale
-        return self._unstable_in(self._stacks(bending_filter, self._gains(gain_scale, gains)),
-                                 omega_scale, shape_scale)
-
-    def _stacks(self, bending_filter: BendingFilter, gains: np.ndarray) -> list:
-        """The stacked closed loops of every channel (they do not depend on the corner)."""
-        return [stack_loops(models, self.elements, gains, bending_filter)
-                for models in self.models.values()]
-
-    def _unstable_in(self, stacks: list, omega_scale, shape_scale) -> set[float]:
-        """The judged times at which a corner of ``stacks`` is unstable."""
+        g = self._gains(gain_scale, gains)
+        if omega_scale is not None:
+            return self._unstable_in(self._stacks(bending_filter, g),
+                                     frozen_corners_of(omega_scale, shape_scale))
         bad: set[float] = set()
-        for st in stacks:
-            z = eigenvalues_of_stack(st, omega_scale, shape_scale)
-            for c in range(z.shape[0]):
-                for j in range(z.shape[1]):
-                    if not classify_roots(z[c, j], self.dt).stable:
-                        bad.add(float(self.times[j]))
+        for ls in self._all_sets():
+            c = ls.corners or frozen_corners_of(None, None, len(ls.mode_numbers))
+            bad |= ls._unstable_in(ls._stacks(bending_filter, g), c)
+        return bad
+
+    def _all_sets(self) -> list[LoopSet]:
+        """This set and its plant corners' sets."""
+        return [self] + [ls for _, ls in self.plant_sets]
+
+    def _stacks(self, bending_filter: BendingFilter, gains: np.ndarray) -> dict:
+        """The stacked closed loops of every channel for each servo corner (they do not
+        depend on the modal corner): ``{(frequency, damping factor): [LoopStack]}``."""
+        pairs = [(1.0, 1.0)] if self.corners is None else self.corners.actuator_pairs
+        return {pair: [stack_loops(models, corner_elements(self.elements, pair), gains,
+                                   bending_filter) for models in self.models.values()]
+                for pair in pairs}
+
+    def _unstable_in(self, stacks: dict, corners) -> set[float]:
+        """The judged times at which a corner of ``corners`` (:class:`FrozenCorners`) is
+        unstable in ``stacks``."""
+        bad: set[float] = set()
+        for pair, sts in stacks.items():
+            rows = corners.rows_of(pair)
+            if rows.size == 0:
+                continue
+            full = rows.size == corners.actuator.shape[0]  # the same arrays, bit for bit
+            f = corners.omega_scale if full else corners.omega_scale[rows]
+            s = corners.shape_scale if full else corners.shape_scale[rows]
+            zeta = (None if corners.zeta is None else
+                    corners.zeta if full else corners.zeta[rows])
+            for st in sts:
+                z = eigenvalues_of_stack(st, f, s, zeta)
+                for c in range(z.shape[0]):
+                    for j in range(z.shape[1]):
+                        if not classify_roots(z[c, j], self.dt).stable:
+                            bad.add(float(self.times[j]))
         return bad
 
     def stable_dispersion(self, bending_filter: BendingFilter,
@@ -624,12 +490,15 @@ class LoopSet:
                           upper: float = 0.8, resolution: float = 0.01) -> float:
         """The largest modal dispersion ``X`` (a fraction) for which the closed loop is
         stable at every judged time, channel and corner of the frequency and shape box
-        ``1 +- X`` (the robustness search's corners), by bisection on ``[0, upper]``.
+        ``1 +- X`` (the robustness search's corners), by bisection on ``[0, upper]``;
+        with the requirements' other dispersions (damping, servo, plant), at every corner
+        of the box jointly with theirs.
 
         Stability need not be monotone in ``X`` (a mode can pass over a notch and out of
         it); the bisection returns a level at which every corner is stable and one within
         ``resolution`` above it at which one is not (or ``upper``), the linear analogue of
-        the robustness threshold's bisection. Returns -1 when the nominal loop is unstable.
+        the robustness threshold's bisection. Returns -1 when the loop is unstable at
+        ``X = 0`` (the nominal loop, or a corner of the other dispersions).
 
         Parameters
         ----------
@@ -646,17 +515,26 @@ class LoopSet:
         """
         if not self.mode_numbers:
             return upper
+        g = self._gains(gain_scale, gains)
         # the stacked loops are the same at every level: built once, dispersed per level
-        stacks = self._stacks(bending_filter, self._gains(gain_scale, gains))
-        one = np.ones((1, len(self.mode_numbers)))
-        if self._unstable_in(stacks, one, one):
-            return -1.0
-        signs = corner_signs(max(self.mode_numbers))
+        sets = [(ls, ls._stacks(bending_filter, g)) for ls in self._all_sets()]
+        req, numbers = self.req, self.mode_numbers
+        others = (req.mode_damping_dispersion, req.actuator_frequency_dispersion,
+                  req.actuator_damping_dispersion)
 
         def stable(level: float) -> bool:
-            f, s = corner_scales(signs, level, self.mode_numbers)
-            return not self._unstable_in(stacks, f, s)
+            if level == 0.0:
+                c = (frozen_corners(numbers, 0.0, *others, nominal=False)
+                     or frozen_corners_of(None, None, len(numbers)))
+            elif not any(others):  # the robustness search's corners, as they always were
+                c = frozen_corners_of(*corner_scales(corner_signs(max(numbers)), level,
+                                                     numbers))
+            else:
+                c = frozen_corners(numbers, level, *others, nominal=False)
+            return not any(ls._unstable_in(st, c) for ls, st in sets)
 
+        if not stable(0.0):
+            return -1.0
         if stable(upper):
             return upper
         lo, hi = 0.0, upper
@@ -721,6 +599,28 @@ class LoopSet:
         return (pr.omega_rad_s, loop_response(pr, bending_filter, k_att, k_int, k_rate,
                                               self.dt), pr.bending_rad_s)
 
+    def _judged_figures(self, bending_filter: BendingFilter, gains: np.ndarray) -> list:
+        """``(t_s, channel, corner, label, LoopFigures)`` of every loop the requirements
+        judge: this set's, and (requirements judged at the corners) every plant corner's,
+        numbered jointly (plant corner ``p``, frozen corner ``k``: ``p n_frozen + k - 1``;
+        -1 the nominal)."""
+        n = 1 if self.corners is None else len(self.corners.labels)
+        dispersed = self.corners is not None or bool(self.plant_sets)
+
+        def named(ls: LoopSet, p: int, plant_label: str) -> list:
+            out = []
+            for t, ch, k, fig in ls.loop_figures(bending_filter, gains=gains):
+                frozen = "" if k < 0 else ls.corners.labels[k + 1]
+                label = ", ".join(x for x in (plant_label, frozen) if x)
+                out.append((t, ch, p * n + k, label or ("nominal" if dispersed else ""), fig))
+            return out
+
+        out = named(self, 0, "")
+        if self.req.dispersed_loops == "requirements":
+            for p, (label, ls) in enumerate(self.plant_sets, start=1):
+                out += named(ls, p, label)
+        return out
+
     def table(self, bending_filter: BendingFilter,
               gain_scale: tuple[float, float] = (1.0, 1.0), *, gains=None
               ) -> RequirementTable:
@@ -738,7 +638,7 @@ class LoopSet:
         req = self.req
         g = self._gains(gain_scale, gains)
         # stability: the batched closed-loop eigenvalues, every channel, time and corner
-        unstable = self.unstable_times(bending_filter, gains=g)
+        unstable = self.unstable_times(bending_filter, gains=g)  # plant corners too
         worst: dict[str, tuple] = {}
 
         def keep(name: str, required: float, value: float, sense: str, where: tuple) -> None:
@@ -746,8 +646,8 @@ class LoopSet:
             if name not in worst or bad(value) < bad(worst[name][2]):
                 worst[name] = (required, sense, value, where)
 
-        for t, ch, corner, fig in self.loop_figures(bending_filter, gains=g):
-            where = (t, ch, corner)
+        for t, ch, corner, label, fig in self._judged_figures(bending_filter, g):
+            where = (t, ch, corner, label)
             keep("rigid gain increase margin [dB]", req.gain_increase_db,
                  fig.gain_increase_db, ">=", where)
             keep("rigid gain reduction margin [dB]", req.gain_reduction_db,
