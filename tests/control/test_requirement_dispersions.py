@@ -205,3 +205,27 @@ def test_bad_dispersion_fields_are_refused_by_name(tmp_path: Path, falcon9) -> N
     with pytest.raises(ArgumentError, match=r"2\^9 corners.*plant_dispersion\.thrust"):
         LoopSet(v, lin, many)
     assert len(plant_corners(v, PlantDispersion(thrust=0.05))) == 2
+
+
+def test_design_builds_the_corner_loops_once(falcon9, monkeypatch) -> None:
+    """``flexlv design`` with a plant dispersion: each corner's vehicle is linearised once,
+    before the search (not per candidate), and the tables it reports name the corners."""
+    import flexlv.control.requirements as requirements_module
+    from flexlv.studies.design import design_filter
+
+    v, lin = falcon9
+    calls: list[float] = []
+    real = requirements_module.linearize_trajectory
+
+    def counting(vehicle, times):  # noqa: ANN001, ANN202
+        calls.append(float(times[0]))
+        return real(vehicle, times)
+
+    monkeypatch.setattr(requirements_module, "linearize_trajectory", counting)
+    req = Requirements(**EVERY_TIME, channels=("pitch",),
+                       plant_dispersion=PlantDispersion(thrust=0.05))
+    res = design_filter(v, req, "elliptic", design_gains=False, maxiter=2, popsize=3,
+                        search_stride=1, linearization=lin, fly_design=False)
+    assert res.evaluations > 2 and len(calls) == 2  # the two corners, once
+    labels = {r.corner_label for r in res.after.rows} | {r.corner_label for r in res.before.rows}
+    assert labels <= {"nominal", "thrust +5 %", "thrust -5 %"} and labels != {"nominal"}

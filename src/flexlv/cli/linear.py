@@ -323,6 +323,7 @@ def _print_requirements(name: str, table) -> None:
     for row in table.rows:
         console.print(f"  {row.name}: worst {row.worst:.2f} ({row.sense} {row.required:g}) "
                       f"{'ok' if row.passed else 'FAILS'} at {row.t_s:g} s {row.channel}"
+                      + (f" ({row.corner_label})" if row.corner_label else "")
                       if abs(row.worst) != float("inf") else
                       f"  {row.name}: no such crossing at any judged time (ok)",
                       highlight=False, markup=False)

@@ -53,8 +53,9 @@ def _table_rows(table) -> list[list]:
     rows = []
     for r in table.rows:
         worst = r.worst if math.isfinite(r.worst) else "no crossing"
-        where = (f"{r.t_s:g} s {r.channel}" + (f", corner {r.corner}" if r.corner >= 0 else "")
-                 if math.isfinite(r.t_s) else "")
+        corner = (f", {r.corner_label}" if r.corner_label and r.corner >= 0 else
+                  f", corner {r.corner}" if r.corner >= 0 else "")
+        where = f"{r.t_s:g} s {r.channel}{corner}" if math.isfinite(r.t_s) else ""
         rows.append([r.name, f"{r.sense} {r.required:g}", worst, where,
                      "pass" if r.passed else "FAIL"])
     return rows

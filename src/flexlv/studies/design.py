@@ -587,6 +587,9 @@ def design_filter(vehicle: Vehicle | str, requirements: Requirements = DEFAULT_R
     v = as_vehicle(vehicle)
     lin = linearization if linearization is not None else linearize_trajectory(v)
     prob = design_problem(v, structure, design_gains, knots_s or (), filter_knots_s or ())
+    # every corner's plants built here, once: the plant-dispersion corners' vehicles are
+    # flown and linearised again in the constructor (docs/decisions.md #93), and the
+    # search's subset below and every candidate share them
     full = LoopSet(v, lin, requirements)
     # the search's judged times: every search_stride-th, lift-off and the last always
     n = len(full.times)
