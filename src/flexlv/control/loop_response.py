@@ -125,7 +125,7 @@ def flown_sections(bending_filter: BendingFilter, dt_s: float, t_s: float) -> np
 
 
 def filter_response(bending_filter: BendingFilter, dt_s: float, omega_rad_s: np.ndarray,
-                    t_s: float = 0.0) -> np.ndarray:
+                    t_s: float = 0.0, *, sections: np.ndarray | None = None) -> np.ndarray:
     """The filter as the flight computer runs it (Tustin sections at ``dt_s``; a scheduled
     filter's at ``t_s``, :func:`flown_sections`) at ``z = exp(j w dt)``.
 
@@ -139,16 +139,22 @@ def filter_response(bending_filter: BendingFilter, dt_s: float, omega_rad_s: np.
         Frequencies [rad/s].
     t_s : float, optional
         Flight time [s] (a scheduled filter's; default 0).
+    sections : ndarray (n_sec, 6), optional
+        :func:`flown_sections` of the filter at ``t_s`` when already computed (the same
+        response, without designing the sections again).
     """
     z = np.exp(1j * np.asarray(omega_rad_s) * dt_s)
     out = np.ones(z.shape, complex)
-    for s in flown_sections(bending_filter, dt_s, t_s):
+    if sections is None:
+        sections = flown_sections(bending_filter, dt_s, t_s)
+    for s in sections:
         out *= np.polyval(s[:3], z) / np.polyval(s[3:], z)
     return out
 
 
 def loop_response(plant: PlantResponse, bending_filter: BendingFilter, k_att: float,
-                  k_int: float, k_rate: float, dt_s: float) -> np.ndarray:
+                  k_int: float, k_rate: float, dt_s: float, *,
+                  sections: np.ndarray | None = None) -> np.ndarray:
     """``L(e^{j w dt})`` of the flight loop broken at the gimbal command (negative feedback).
 
     Parameters
@@ -161,10 +167,14 @@ def loop_response(plant: PlantResponse, bending_filter: BendingFilter, k_att: fl
         The law's gains [rad/rad], [1/s], [rad/(rad/s)].
     dt_s : float
         Flight-computer period [s].
+    sections : ndarray (n_sec, 6), optional
+        The filter's sections flown at the plant's time, when already computed
+        (:func:`filter_response`).
     """
     z = np.exp(1j * plant.omega_rad_s * dt_s)
     k_theta = k_att * (1.0 + 0.5 * k_int * dt_s) + k_att * k_int * dt_s / (z - 1.0)
-    F = filter_response(bending_filter, dt_s, plant.omega_rad_s, plant.t_s)
+    F = filter_response(bending_filter, dt_s, plant.omega_rad_s, plant.t_s,
+                        sections=sections)
     return F * (k_theta * plant.p_theta + k_rate * plant.p_q)
 
 

@@ -87,6 +87,7 @@ from flexlv.control.stability import classify_roots
 from flexlv.errors import RequirementsFileError
 from flexlv.linear.linearize import linearize_trajectory, pitch_channel, yaw_channel
 from flexlv.model.filters import BendingFilter
+from flexlv.model.scheduled_filters import ScheduledFilter
 from flexlv.model.vehicle import validation_error
 from flexlv.tomlfile import load_toml
 from flexlv.validation import checked_arguments
@@ -560,10 +561,16 @@ class LoopSet:
             The gains at each judged time instead (:meth:`scheduled_gains`).
         """
         g = self._gains(gain_scale, gains)
-        out = []
+        out, sections = [], {}
         for ch, j, c, pr in self.plants:
             k_att, k_int, k_rate = g[j]
-            L = loop_response(pr, bending_filter, k_att, k_int, k_rate, self.dt)
+            # the sections flown, designed once (a scheduled filter's once per time), not
+            # once per plant
+            key = pr.t_s if isinstance(bending_filter, ScheduledFilter) else None
+            if key not in sections:
+                sections[key] = flown_sections(bending_filter, self.dt, pr.t_s)
+            L = loop_response(pr, bending_filter, k_att, k_int, k_rate, self.dt,
+                              sections=sections[key])
             out.append((float(self.times[j]), ch, c - 1,
                         loop_figures(pr.omega_rad_s, L, pr.bending_rad_s)))
         return out
