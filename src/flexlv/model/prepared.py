@@ -282,6 +282,8 @@ class Vehicle:
             origin = ("declared" if name in self.declared_filters else
                       "built-in, designed" if name != "none" and self.design_key else
                       "built-in")
+            if isinstance(f, ScheduledFilter):  # num/den: its first knot's
+                origin += f", scheduled at {len(f.times_s)} times"
             out.append({"name": name, "origin": origin, "order": f.order,
                         "num": list(f.num), "den": list(f.den)})
         for name in self.pending_filters:
