@@ -31,6 +31,7 @@ Two loop conventions (docs/decisions.md, "The loop judged as it flies"):
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -446,6 +447,14 @@ def digital_filter(bending_filter: BendingFilter, dt_s: float) -> control.StateS
     dt_s : float
         Flight-computer sample period [s].
     """
+    return _digital_filter(bending_filter, float(dt_s))
+
+
+@functools.lru_cache(maxsize=32)
+def _digital_filter(bending_filter: BendingFilter, dt_s: float) -> control.StateSpace:
+    # analyze closes the same filter at every time (hundreds of models): built once per
+    # filter and period; the system is never modified in place (python-control's
+    # interconnections return new systems)
     sys = control.ss([], [], [], [[1.0]], dt_s)
     for sec in np.asarray(bending_filter.discrete_sos(dt_s), float):
         b, a = sec[:3] / sec[3], sec[3:] / sec[3]
