@@ -22,6 +22,7 @@ from flexlv.control.margins import loop_margins
 from flexlv.control.requirement_dispersions import (
     DispersedVehicle,
     corner_elements,
+    corner_linearization,
     dispersed_plant,
     plant_corners,
 )
@@ -204,13 +205,17 @@ def test_bad_dispersion_fields_are_refused_by_name(tmp_path: Path, falcon9) -> N
                         plant_dispersion=PlantDispersion(normal_force=0.1, thrust=0.05))
     with pytest.raises(ArgumentError, match=r"2\^9 corners.*plant_dispersion\.thrust"):
         LoopSet(v, lin, many)
-    assert len(plant_corners(v, PlantDispersion(thrust=0.05))) == 2
+    corners = plant_corners(v, PlantDispersion(thrust=0.05))
+    assert [label for label, _ in corners] == ["thrust +5 %", "thrust -5 %"]
+    # a corner whose flight cannot be linearised at the judged times is named
+    with pytest.raises(ArgumentError, match=r"corner 'thrust \+5 %'"):
+        corner_linearization(*corners[0], np.array([1.0, 1.0e4]))
 
 
 def test_design_builds_the_corner_loops_once(falcon9, monkeypatch) -> None:
     """``flexlv design`` with a plant dispersion: each corner's vehicle is linearised once,
     before the search (not per candidate), and the tables it reports name the corners."""
-    import flexlv.control.requirements as requirements_module
+    import flexlv.control.requirement_dispersions as requirements_module
     from flexlv.studies.design import design_filter
 
     v, lin = falcon9

@@ -28,6 +28,7 @@ from flexlv.control.batched_loops import corner_scales, corner_signs
 from flexlv.control.loops import LoopElements
 from flexlv.core.params import VehicleParams
 from flexlv.errors import ArgumentError
+from flexlv.linear.linearize import TrajectoryLinearization, linearize_trajectory
 from flexlv.model.prepared import Vehicle
 
 #: The most dispersed parameters (``2^8 = 256`` corners) a requirement set may judge:
@@ -282,6 +283,29 @@ class DispersedVehicle(Vehicle):
             return self.params
         return dispersed_plant(super().plant(rigid=rigid, wind_knots=wind_knots),
                                dict(self.plant_factors))
+
+
+def corner_linearization(label: str, vehicle: DispersedVehicle, times: np.ndarray
+                         ) -> TrajectoryLinearization:
+    """A plant corner's models at the nominal judged times: its rigid trajectory flown on
+    the dispersed record and linearised again; a corner whose flight ends before the
+    last judged time (a diverging rigid flight) is refused naming the corner.
+
+    Parameters
+    ----------
+    label : str
+        The corner in words (:func:`plant_corners`).
+    vehicle : DispersedVehicle
+        The corner's vehicle.
+    times : ndarray
+        The nominal judged times [s].
+    """
+    try:
+        return linearize_trajectory(vehicle, np.asarray(times, float))
+    except ValueError as exc:
+        raise ArgumentError(f"requirements: plant_dispersion corner '{label}': its rigid "
+                            f"flight cannot be linearised at the judged times ({exc})"
+                            ) from None
 
 
 def plant_corners(vehicle: Vehicle, dispersion: PlantDispersion

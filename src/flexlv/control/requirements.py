@@ -78,6 +78,7 @@ from flexlv.control.loops import flight_loop_elements, pitch_gain_table
 from flexlv.control.requirement_dispersions import (
     PlantDispersion,
     corner_elements,
+    corner_linearization,
     count_parameters,
     frozen_corners,
     frozen_corners_of,
@@ -85,7 +86,7 @@ from flexlv.control.requirement_dispersions import (
 )
 from flexlv.control.stability import classify_roots
 from flexlv.errors import RequirementsFileError
-from flexlv.linear.linearize import linearize_trajectory, pitch_channel, yaw_channel
+from flexlv.linear.linearize import pitch_channel, yaw_channel
 from flexlv.model.filters import BendingFilter
 from flexlv.model.scheduled_filters import ScheduledFilter
 from flexlv.model.vehicle import validation_error
@@ -373,7 +374,8 @@ class LoopSet:
         if req.plant_dispersion.dispersed():
             sub = req.model_copy(update={"plant_dispersion": PlantDispersion(),
                                          "qbar_fraction": 0.0, "include_liftoff": True})
-            self.plant_sets = [(label, LoopSet(cv, linearize_trajectory(cv, self.times), sub))
+            self.plant_sets = [(label, LoopSet(cv, corner_linearization(label, cv, self.times),
+                                               sub))
                                for label, cv in plant_corners(vehicle, req.plant_dispersion)]
 
     def gains(self, gain_scale: tuple[float, float] = (1.0, 1.0)) -> np.ndarray:
