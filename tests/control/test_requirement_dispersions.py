@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import flexlv
+from cli_helpers import run_in_process
 from flexlv.campaigns.factors import Factor, apply_factors
 from flexlv.control.batched_loops import eigenvalues_of_stack, stack_loops
 from flexlv.control.loops import flight_loop_elements, open_loop, vehicle_pitch_controller
@@ -197,6 +198,10 @@ def test_bad_dispersion_fields_are_refused_by_name(tmp_path: Path, falcon9) -> N
         with pytest.raises(RequirementsFileError, match=field.replace(".", r"\.")) as exc:
             load_requirements(bad)
         assert str(bad) in str(exc.value)
+    # on the command line: one message naming the file and the field, exit status 2
+    code, _, err = run_in_process("analyze", "--vehicle", "falcon9", "--requirements",
+                                  str(bad), "--out", str(tmp_path / "a"))
+    assert code == 2 and "mode_damping_dispersion" in err and str(bad) in err
     # more than 2^8 corners: the modal box of two mode numbers is 4 parameters, with 5
     # more the 9th is named
     v, lin = falcon9
