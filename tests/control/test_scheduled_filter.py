@@ -16,8 +16,10 @@ import numpy as np
 import pytest
 
 import flexlv
+from flexlv.campaigns.dispersed_loops import sub_stack
 from flexlv.control.batched_loops import (
     closed_loop_eigenvalues,
+    closed_loop_matrices,
     sections_state_space,
     stack_loops,
 )
@@ -247,6 +249,12 @@ def test_batched_loops_close_each_time_with_its_sections(vehicle: flexlv.Vehicle
                                    rtol=1e-12)
     st = stack_loops(models, el, gains, f)
     assert st.filt[0].shape == (len(models), 4, 4)
+    # the screen's subset of times keeps each time's sections with its plant: the subset's
+    # closed loops are the whole stack's at those times, to the bit
+    idx = np.array([0, 2, 4])
+    part = sub_stack(st, idx)
+    np.testing.assert_array_equal(closed_loop_matrices(part, part.A, part.B, part.C),
+                                  closed_loop_matrices(st, st.A, st.B, st.C)[idx])
 
 
 def test_interpolated_stable_sections_stay_stable() -> None:

@@ -150,8 +150,6 @@ def design(
         if ver.get("screen"):
             flights += (f"; screen threshold +-"
                         f"{100 * ver['screen']['threshold_fraction']:.1f} %")
-        if ver.get("screen_skipped"):
-            flights += f"; not screened: {ver['screen_skipped']}"
         flag = "  [linear design and flights DISAGREE]" if ver.get("disagreement") else ""
         console.print(f"  flights: {flights}{flag}", highlight=False, markup=False)
 

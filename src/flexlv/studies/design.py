@@ -475,12 +475,7 @@ def verify(vehicle: Vehicle, bending_filter: BendingFilter, schedule: GainSchedu
         # demanded it): a corner flight that is not ok contradicts it
         linear_stable = modal_dispersion <= 0.0 or linear_passed
         corners_disagree = linear_stable and out["corners"]["ok"] < out["corners"]["flights"]
-    if isinstance(bending_filter, ScheduledFilter):
-        # the screen subsets its loops in time (flexlv.campaigns.dispersed_loops.sub_stack)
-        # without a scheduled filter's per-time sections: not screened (decision #90)
-        out["screen_skipped"] = ("the screen does not yet carry a scheduled filter's "
-                                 "per-time sections")
-    elif linearization is not None and vehicle.modes is not None:
+    if linearization is not None and vehicle.modes is not None:
         designed = dataclasses.replace(vehicle, file=schedule.vehicle_file(vehicle.file))
         sc = screen_threshold(designed, bending_filter, linearization=linearization)
         out["screen"] = {"threshold_fraction": float(sc["threshold_fraction"]),
