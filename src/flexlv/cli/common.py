@@ -107,7 +107,7 @@ def design_and_say(v, kind: str):
     alert_console.print(f"{escape(v.name)}: designing its built-in {kind} filter against "
                         "the default requirements (once: kept in "
                         f"{escape(str(cache_folder()))})", highlight=False)
-    d = design_builtin(v, kind)
+    d = design_builtin(v, kind, reuse=False)  # not kept: looked up just above
     verdict = (f"designed, smallest requirement slack {d.min_slack:+.0%}" if d.passed
                else f"refused: the best found misses {d.worst}")
     alert_console.print(f"  built-in {kind}: {escape(verdict)} ({d.evaluations} "

@@ -308,10 +308,7 @@ def check(vehicle: VehicleOpt = "falcon9") -> None:
             + ", ".join(f"{x:g}" for x in nodes) + ")"))
     verdicts: dict[str, str] = {}
     if v.pending_filters:
-        # start-up: imported when a built-in is first designed (the design machinery)
-        from flexlv.studies.builtin_filters import with_designed_builtins
-
-        v = with_designed_builtins(v, {k: design_and_say(v, k) for k in v.pending_filters})
+        v = v.with_designs({k: design_and_say(v, k) for k in v.pending_filters})
     if v.modes is not None:
         # start-up: imported when the check runs (flexlv starts in 0.44 s, not about 5 s)
         from flexlv.control.requirements import LoopSet

@@ -14,7 +14,7 @@ twice. Building it builds everything a flight needs, so ``flexlv check`` is exac
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -124,6 +124,22 @@ class Vehicle:
                                        dict(self.refused_filters), self.designer,
                                        self.design_key))
 
+    def with_designs(self, designs: Mapping[str, BuiltinDesign]) -> Vehicle:
+        """The same vehicle with designs in place of its pending built-ins
+        (:func:`place_designs`).
+
+        Parameters
+        ----------
+        designs : Mapping[str, BuiltinDesign]
+            Designs by kind.
+        """
+        filters, pending, refused = place_designs(self.filters, self.pending_filters,
+                                                  self.refused_filters, designs, self.name,
+                                                  self.where)
+        return dataclasses.replace(self, filters=MappingProxyType(filters),
+                                   pending_filters=pending,
+                                   refused_filters=MappingProxyType(refused))
+
     @property
     def trim_filter(self) -> str:
         """The filter the nominal (rigid) trajectory of the linear models is flown with:
@@ -200,7 +216,7 @@ class Vehicle:
             design = self.designer(self, key)
             if design.bending_filter is None:
                 raise VehicleFileError(self.where, "filters",
-                                       refusal_message(self, design))
+                                       refusal_message(self.name, self.where, design))
             return design.bending_filter
         raise VehicleFileError(self.where, "filters", f"no bending filter {bending_filter!r}; "
                                f"this vehicle has: {', '.join(self.filter_names)}")
@@ -295,21 +311,60 @@ class Vehicle:
         return out
 
 
-def refusal_message(vehicle: Vehicle, design: BuiltinDesign) -> str:
+def refusal_message(name: str, where: str, design: BuiltinDesign) -> str:
     """Why a built-in filter is refused, and what to do instead.
 
     Parameters
     ----------
-    vehicle : Vehicle
-        The vehicle.
+    name : str
+        The vehicle's name.
+    where : str
+        Its file (or its name), as ``--vehicle`` takes it.
     design : BuiltinDesign
         The refused design (its best candidate's worst requirement).
     """
     return (f"no built-in {design.kind} meets the default requirements and +-25 % modal "
-            f"stability on {vehicle.name} with its own gains (the best found misses "
+            f"stability on {name} with its own gains (the best found misses "
             f"{design.worst}): design a filter "
-            f"and gains with `flexlv design --vehicle {vehicle.where} --structure "
+            f"and gains with `flexlv design --vehicle {where} --structure "
             f"{design.kind}` and declare it in [[filters]] (docs/own-vehicle.md)")
+
+
+def place_designs(filters: Mapping[str, BendingFilter], pending: Sequence[str],
+                  refused: Mapping[str, str], designs: Mapping[str, BuiltinDesign],
+                  name: str, where: str
+                  ) -> tuple[dict[str, BendingFilter], tuple[str, ...], dict[str, str]]:
+    """Pending built-ins given their designs: a designed one joins the filters, a refused
+    one the refusals (with its message); the others stay pending, in order.
+
+    Parameters
+    ----------
+    filters : Mapping[str, BendingFilter]
+        The filters ready to fly.
+    pending : sequence of str
+        The built-ins waiting for a design.
+    refused : Mapping[str, str]
+        The refused ones and why.
+    designs : Mapping[str, BuiltinDesign]
+        Designs by kind (kept or new).
+    name, where : str
+        The vehicle's name and file (for a refusal's message).
+
+    Returns
+    -------
+    filters, pending, refused
+        The three, updated.
+    """
+    filters, refused = dict(filters), dict(refused)
+    for kind in pending:
+        design = designs.get(kind)
+        if design is None:
+            continue
+        if design.bending_filter is None:
+            refused[kind] = refusal_message(name, where, design)
+        else:
+            filters[kind] = design.bending_filter
+    return filters, tuple(k for k in pending if k not in designs), refused
 
 
 def reference_bending_frequencies(vf: VehicleFile, modes: ModeSet | None) -> np.ndarray:
@@ -471,23 +526,16 @@ def prepare_vehicle(vehicle: VehicleFile | str | Path, *, source: str = "",
     modes = canonical_modes(modes) if modes is not None else None
     p = vehicle_params(vf, modes=modes)
     filters: dict[str, BendingFilter] = {}
-    pending: list[str] = []
+    pending: tuple[str, ...] = ()
     refused: dict[str, str] = {}
     digest = ""
     if modes is not None and not vf.filters:
         # built-ins designed for this vehicle against the default requirements, where a
         # design is kept (bundled or cached; docs/decisions.md #92); else designed on use
         digest = design_digest(vf, path)
-        kept = stored_designs(digest, vf.vehicle.name)
-        filters["none"] = no_filter()
-        for kind in DESIGNED_KINDS:
-            design = kept.get(kind)
-            if design is None:
-                pending.append(kind)
-            elif design.bending_filter is None:
-                refused[kind] = ""  # the message needs the Vehicle: filled in below
-            else:
-                filters[kind] = design.bending_filter
+        filters, pending, refused = place_designs(
+            {"none": no_filter()}, DESIGNED_KINDS, {},
+            stored_designs(digest, vf.vehicle.name), vf.vehicle.name, where)
     else:
         filters.update(builtin_filters(reference_bending_frequencies(vf, modes)))
     declared = []
@@ -510,12 +558,8 @@ def prepare_vehicle(vehicle: VehicleFile | str | Path, *, source: str = "",
                                    f"{1.0 / dt:g} Hz: {exc}") from None
     vehicle_out = Vehicle(file=vf, source=source, key=key, modes=modes, params=p,
                           filters=MappingProxyType(filters), declared_filters=tuple(declared),
-                          pending_filters=tuple(pending), designer=designer,
-                          design_key=digest)
-    if refused:
-        why = {k: refusal_message(vehicle_out, kept[k]) for k in refused}
-        vehicle_out = dataclasses.replace(vehicle_out,
-                                          refused_filters=MappingProxyType(why))
+                          pending_filters=pending, refused_filters=MappingProxyType(refused),
+                          designer=designer, design_key=digest)
     vehicle_out.flight_computer("none")  # allocation and gains build (refuses bad ones here)
     return vehicle_out
 

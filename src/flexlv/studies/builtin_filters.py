@@ -25,7 +25,6 @@ import argparse
 import dataclasses
 import math
 import time
-from types import MappingProxyType
 from typing import TYPE_CHECKING
 
 from flexlv.control.requirements import DEFAULT_REQUIREMENTS
@@ -41,7 +40,7 @@ from flexlv.model.designed_filters import (
     stored_designs,
     write_designs,
 )
-from flexlv.model.prepared import Vehicle, as_vehicle, prepare_vehicle, refusal_message
+from flexlv.model.prepared import Vehicle, as_vehicle, prepare_vehicle
 from flexlv.studies.design import design_filter
 from flexlv.validation import checked_arguments
 
@@ -147,29 +146,6 @@ def design_builtin(vehicle: Vehicle, kind: str, *,
     return design
 
 
-def with_designed_builtins(vehicle: Vehicle, designs: dict[str, BuiltinDesign]) -> Vehicle:
-    """The vehicle with designs in place of its pending built-ins.
-
-    Parameters
-    ----------
-    vehicle : Vehicle
-        A prepared vehicle.
-    designs : dict of str to BuiltinDesign
-        Designs by kind.
-    """
-    filters = dict(vehicle.filters)
-    refused = dict(vehicle.refused_filters)
-    for kind, d in designs.items():
-        if d.bending_filter is None:
-            refused[kind] = refusal_message(vehicle, d)
-        else:
-            filters[kind] = d.bending_filter
-    pending = tuple(k for k in vehicle.pending_filters if k not in designs)
-    return dataclasses.replace(vehicle, filters=MappingProxyType(filters),
-                               pending_filters=pending,
-                               refused_filters=MappingProxyType(refused))
-
-
 @checked_arguments
 def design_builtin_filters(vehicle: Vehicle | str, kinds: Sequence[str] | None = None
                            ) -> Vehicle:
@@ -189,8 +165,7 @@ def design_builtin_filters(vehicle: Vehicle | str, kinds: Sequence[str] | None =
     if not todo:
         return v
     lin = linearize_trajectory(v)
-    return with_designed_builtins(v, {k: design_builtin(v, k, linearization=lin)
-                                      for k in todo})
+    return v.with_designs({k: design_builtin(v, k, linearization=lin) for k in todo})
 
 
 def bundle(names: Sequence[str]) -> None:
