@@ -276,49 +276,25 @@ def closed_loop_matrices(st: LoopStack, A: np.ndarray, B: np.ndarray, C: np.ndar
     """
     dt = st.dt
     Phi, G0, G1 = zoh_discretize(A, B, dt, st.delay, expm=expm)
-    Af, Bf, Cf, Df = st.filt
-    na, nfl = A.shape[-1], Af.shape[-1]
+    Af = st.filt[0]
     lead = A.shape[:-2]
     ka, ki, kr = st.k_att, st.k_int, st.k_rate  # (T,) broadcast on the time axis
     c_th, c_q = C[..., 0, :], C[..., 2, :]
     Gx = -(ka * (1.0 + 0.5 * ki * dt))[..., None] * c_th - kr[..., None] * c_q  # (..., na)
     Gv = np.broadcast_to(ka * ki, lead)  # (...,)
-    if Af.ndim == 3:  # a scheduled filter: its sections at each time (T, ...)
-        if Af.shape[0] != lead[-1]:
-            raise ValueError(f"the scheduled filter's sections are given at {Af.shape[0]} "
-                             f"times, the plants at {lead[-1]}: subset the filter with them")
-        return _closed_loop_scheduled(Phi, G0, G1, Gx, Gv, c_th, st, lead)
-    d = float(Df[0, 0])
-    has_prev = st.delay > 0.0
-    N = na + 1 + nfl + (1 if has_prev else 0)
-    M = np.zeros((*lead, N, N))
-    iv, f0 = na, na + 1
-    # command rows: u = d Gx x + d Gv v + Cf xf
-    u_x, u_v, u_f = d * Gx, d * Gv, np.broadcast_to(Cf[0], (*lead, nfl))
-    Gu = G0[..., :, 0]
-    M[..., :na, :na] = Phi + Gu[..., :, None] * u_x[..., None, :]
-    M[..., :na, iv] = Gu * u_v[..., None]
-    M[..., :na, f0:f0 + nfl] = Gu[..., :, None] * u_f[..., None, :]
-    M[..., iv, :na] = -dt * c_th
-    M[..., iv, iv] = 1.0
-    M[..., f0:f0 + nfl, :na] = Bf[:, 0][:, None] * Gx[..., None, :]
-    M[..., f0:f0 + nfl, iv] = Bf[:, 0] * Gv[..., None]
-    M[..., f0:f0 + nfl, f0:f0 + nfl] = Af
-    if has_prev:
-        ip = N - 1
-        M[..., :na, ip] = G1[..., :, 0]
-        M[..., ip, :na] = u_x
-        M[..., ip, iv] = u_v
-        M[..., ip, f0:f0 + nfl] = u_f
-    return M
+    if Af.ndim == 3 and Af.shape[0] != lead[-1]:  # a scheduled filter: per time (T, ...)
+        raise ValueError(f"the scheduled filter's sections are given at {Af.shape[0]} "
+                         f"times, the plants at {lead[-1]}: subset the filter with them")
+    return _closed_loop_rows(Phi, G0, G1, Gx, Gv, c_th, st, lead)
 
 
-def _closed_loop_scheduled(Phi: np.ndarray, G0: np.ndarray, G1: np.ndarray, Gx: np.ndarray,
-                           Gv: np.ndarray, c_th: np.ndarray, st: LoopStack, lead: tuple
-                           ) -> np.ndarray:
-    """:func:`closed_loop_matrices` with the filter's matrices per time (their leading
-    axis on the plants' time axis): the same rows, each time its own sections."""
-    Af, Bf, Cf, Df = st.filt
+def _closed_loop_rows(Phi: np.ndarray, G0: np.ndarray, G1: np.ndarray, Gx: np.ndarray,
+                      Gv: np.ndarray, c_th: np.ndarray, st: LoopStack, lead: tuple
+                      ) -> np.ndarray:
+    """The rows of :func:`closed_loop_matrices`, the filter's matrices on the plants' time
+    axis: a scheduled filter's per time, a fixed one's as one time broadcast to all (the
+    same products, so the same bits as a fixed filter written alone)."""
+    Af, Bf, Cf, Df = (x if x.ndim == 3 else x[None] for x in st.filt)
     dt = st.dt
     na, nfl = Phi.shape[-1], Af.shape[-1]
     d = Df[:, 0, 0]  # (T,)
