@@ -13,6 +13,7 @@ from flexlv.flight.outcome import (
     Outcome,
     OutcomeCriteria,
     classify_flight,
+    sustained_growth,
     windowed_fraction,
 )
 from flexlv.flight.step import plant_substeps
@@ -421,3 +422,60 @@ def test_the_verdict_reads_the_fuel_schedule_on_the_burn_clock():
     # below 3e-4 of the tank over the 165-s schedule)
     assert got[-1] - plain[-1] == pytest.approx((1.0 - 8.0 / 9.0) * (p.fuel_start - p.fuel_end),
                                                 abs=3e-4)
+
+
+def _sustained_growth_loop(t_mid, amp, c):
+    """The stretch search of ``sustained_growth`` the long way (decision #100: one start
+    at a time, as it was written before the stretches were computed together)."""
+    n = t_mid.shape[0]
+    step = float(t_mid[1] - t_mid[0]) if n > 1 else 0.0
+    if n < 2 or t_mid[-1] - t_mid[0] + step < c.slow_min_window_s or not np.all(amp > 0.0):
+        return math.nan, math.nan, math.nan
+    y = np.log(amp)
+    min_len = int(math.ceil(c.slow_min_window_s / step))
+    stride = max(1, int(round(5.0 / step)))
+    S1, S2, Sy, Syy, Sty = (np.concatenate(([0.0], np.cumsum(v))) for v in
+                            (t_mid, t_mid * t_mid, y, y * y, t_mid * y))
+    best = (1.0, math.nan, math.nan)
+    for a in range(0, n - min_len + 1, stride):
+        b = np.arange(a + min_len, n + 1, stride)
+        if b[-1] != n:
+            b = np.append(b, n)
+        m = (b - a).astype(float)
+        st, stt = S1[b] - S1[a], S2[b] - S2[a]
+        sy, syy, sty = Sy[b] - Sy[a], Syy[b] - Syy[a], Sty[b] - Sty[a]
+        vt, vy, cov = stt - st * st / m, syy - sy * sy / m, sty - st * sy / m
+        with np.errstate(divide="ignore", invalid="ignore"):
+            slope = cov / vt
+            r2 = np.where(vy > 0.0, cov * cov / (vt * vy), 0.0)
+        factor = np.exp(slope * (t_mid[b - 1] - t_mid[a] + step))
+        good = (slope > 0.0) & (r2 >= c.slow_min_r2)
+        if np.any(good):
+            i = int(np.argmax(np.where(good, factor, 0.0)))
+            if factor[i] > best[0]:
+                best = (float(factor[i]), a, int(b[i]))
+    if not math.isfinite(best[1]) and best[0] == 1.0:
+        return best
+    factor, a, b = best
+    low = amp[a:b]
+    start = a + int(np.nonzero(low <= 1.2 * np.min(low))[0][-1])
+    if b - start >= 3:
+        slope = float(np.polyfit(t_mid[start:b], y[start:b], 1)[0])
+        factor = math.exp(slope * (t_mid[b - 1] - t_mid[start] + step))
+    return factor, float(t_mid[start] - 0.5 * step), float(t_mid[b - 1] + 0.5 * step)
+
+
+def test_sustained_growth_takes_every_stretch_at_once_to_the_bit():
+    """The stretches computed together (decision #100) give the loop's growth, start and
+    end to the bit, ties (rounded amplitudes) and flat or short records included."""
+    rng = np.random.default_rng(7)
+    for trial in range(400):
+        n = int(rng.integers(2, 200))
+        step = float(rng.choice([0.5, 1.0, 2.0, 0.37]))
+        t = 3.0 + step * np.arange(n)
+        amp = np.exp(np.cumsum(rng.normal(rng.normal(0.0, 0.05), 0.1 * rng.random(), n)))
+        if trial % 5 == 0:
+            amp = np.round(amp, 1) + 0.1
+        want = np.asarray(_sustained_growth_loop(t, amp, CRIT))
+        got = np.asarray(sustained_growth(t, amp, CRIT))
+        assert got.tobytes() == want.tobytes(), (trial, got, want)

@@ -330,15 +330,31 @@ def windowed_fraction(times: np.ndarray, flags: np.ndarray, window_s: float
     fraction : ndarray
         Fraction [-] of flagged samples in each window.
     """
+    ends, starts = _window_bounds(times, window_s)
+    return ends, _flagged_fraction(flags, ends, starts)
+
+
+def _window_bounds(times: np.ndarray, window_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The windows of :func:`windowed_fraction`: index of the last and of the first sample
+    of each (the whole record as one window if shorter than ``window_s``; none if empty).
+    They depend on the times only, so a flight's rate and position flags share them."""
     n = times.shape[0]
     if n == 0:
-        return np.zeros(0, dtype=int), np.zeros(0)
-    count = np.concatenate(([0], np.cumsum(flags.astype(np.int64))))
+        return np.zeros(0, dtype=int), np.zeros(0, dtype=int)
     if times[-1] - times[0] < window_s:
-        return np.array([n - 1]), np.array([count[-1] / n])
+        return np.array([n - 1]), np.array([0])
     ends = np.nonzero(times - times[0] >= window_s * (1.0 - 1e-9))[0]
     starts = np.searchsorted(times, times[ends] - window_s * (1.0 - 1e-9), side="right")
-    return ends, (count[ends + 1] - count[starts]) / (ends + 1 - starts)
+    return ends, starts
+
+
+def _flagged_fraction(flags: np.ndarray, ends: np.ndarray, starts: np.ndarray
+                      ) -> np.ndarray:
+    """Fraction of flagged samples between ``starts`` and ``ends`` (both included)."""
+    if ends.size == 0:
+        return np.zeros(0)
+    count = np.concatenate(([0], np.cumsum(flags.astype(np.int64))))
+    return (count[ends + 1] - count[starts]) / (ends + 1 - starts)
 
 
 def _riding_onset(times: np.ndarray, flags: np.ndarray, ends: np.ndarray, frac: np.ndarray,
@@ -412,6 +428,42 @@ def _onset_of_amplitude(times: np.ndarray, amp: np.ndarray, level: float, chunk_
     return float(t0 + (last + 1) * chunk_s)
 
 
+class _FlightSeries:
+    """Per-sample series of a flight's bending that :func:`classify_flight` needs over the
+    whole flight only to date a failure: the largest ``|xi|`` over the modes and the
+    bending rotation at the sensor [deg]. Each is computed over the rows asked for (the
+    same values, sample by sample, as over the whole flight), the whole flight's once."""
+
+    def __init__(self, xi: np.ndarray, fuel: np.ndarray, p: VehicleParams, nf: int) -> None:
+        self.xi, self.fuel, self.p, self.nf = xi, fuel, p, nf
+        self._sensor: np.ndarray | None = None
+        self._envelope: np.ndarray | None = None
+
+    def envelope(self) -> np.ndarray:
+        """``max_k |xi_k|`` at every sample."""
+        if self._envelope is None:
+            # per-sample reductions over the few modes, one column at a time (numpy's
+            # row reductions over a short axis cost several times more)
+            axi = np.abs(self.xi)
+            self._envelope = functools.reduce(np.maximum,
+                                              (axi[:, j] for j in range(self.nf)))
+        return self._envelope
+
+    def sensor(self, rows: slice | None = None) -> np.ndarray:
+        """Bending rotation at the sensor [deg] at the samples ``rows`` (default all)."""
+        if rows is None:
+            if self._sensor is None:
+                self._sensor = self.sensor(slice(None))
+            return self._sensor
+        xi, p = self.xi[rows], self.p
+        sig = _on_fuel(p.sigma_sensor[:, :, 1:3], p.mode_fuel_nodes, self.fuel[rows])
+        ry, rz = sig[:, 0, 0] * xi[:, 0], sig[:, 0, 1] * xi[:, 0]
+        for j in range(1, self.nf):
+            ry = ry + sig[:, j, 0] * xi[:, j]
+            rz = rz + sig[:, j, 1] * xi[:, j]
+        return np.hypot(ry, rz) * R2D
+
+
 @checked_arguments
 def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
                     criteria: OutcomeCriteria, engine_status: int,
@@ -462,8 +514,11 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
         states, ig_rate, IX_GIMBAL, n_ax, p.act_rate_limit * (1.0 - c.limit_tolerance),
         p.act_pos_limit * (1.0 - c.limit_tolerance))
     all_finite = bool(np.all(finite))
-    rate_ends, rate_frac = windowed_fraction(times, rate_on, c.window_s)
-    pos_ends, pos_frac = windowed_fraction(times, pos_on, c.window_s)
+    # one set of windows for both flags (the same times): a search of every sample saved
+    rate_ends, starts = _window_bounds(times, c.window_s)
+    pos_ends = rate_ends
+    rate_frac = _flagged_fraction(rate_on, rate_ends, starts)
+    pos_frac = _flagged_fraction(pos_on, pos_ends, starts)
     rate_limited = float(np.max(rate_frac)) if rate_frac.size else 0.0
     pos_limited = float(np.max(pos_frac)) if pos_frac.size else 0.0
 
@@ -472,11 +527,13 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
     freq = amp = amp_sensor = math.nan
     growth = math.nan
     still_growing = False
-    env_all = sensor_all = None
+    series = None
     if tf.size:
         span = tf[-1] - tf[0]
         length = min(c.trailing_window_s, c.trailing_max_fraction * span)
-        w = tf >= tf[-1] - length - 1e-9
+        # the trailing window is a suffix of the increasing times: a slice (a view), the
+        # same samples as the mask ``tf >= tf[-1] - length - 1e-9`` would copy
+        w = slice(int(np.searchsorted(tf, tf[-1] - length - 1e-9, side="left")), None)
         tw, xw = tf[w], xf[w]
         if nf > 0:
             fuel = fuel_fractions(np.ascontiguousarray(tf), p)  # on the burn clock, as flown
@@ -486,17 +543,10 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
             # the energy envelope of mode k, sqrt(xi^2 + (xi'/omega)^2), in the window
             omega_k = _on_fuel(p.mode_omega[:, k], p.mode_fuel_nodes, fuel[w])
             env_k = np.sqrt(xi[w, k] ** 2 + (xf[w, ix_xi + nf + k] / omega_k) ** 2)
-            # per-sample reductions over the few modes, one column at a time (numpy's
-            # row reductions over a short axis cost several times more)
-            axi = np.abs(xi)
-            env_all = functools.reduce(np.maximum, (axi[:, j] for j in range(nf)))
-            sig = _on_fuel(p.sigma_sensor[:, :, 1:3], p.mode_fuel_nodes, fuel)  # (n, nf, 2)
-            ry, rz = sig[:, 0, 0] * xi[:, 0], sig[:, 0, 1] * xi[:, 0]
-            for j in range(1, nf):
-                ry = ry + sig[:, j, 0] * xi[:, j]
-                rz = rz + sig[:, j, 1] * xi[:, j]
-            sensor_all = np.hypot(ry, rz) * R2D
-            amp_sensor = float(np.max(sensor_all[w]))
+            # the whole flight's largest |xi| and sensor rotation are needed only to date
+            # a failure: computed then (:class:`_FlightSeries`), the window's alone here
+            series = _FlightSeries(xi, fuel, p, nf)
+            amp_sensor = float(np.max(series.sensor(w)))
             freq = _dominant_frequency(tw, xi[w, k])
             growth, still_growing = _growth_rate(tw, env_k, int(c.envelope_chunks))
         else:
@@ -505,7 +555,7 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
                                                      axis=0)))
             freq = _dominant_frequency(tw, xw[:, j])
 
-    if env_all is not None:
+    if series is not None:
         chunk_t, chunk_amp = oscillation_chunks(tf, xf[:, ix_xi:ix_xi + nf], c.onset_chunk_s)
         slow = sustained_growth(chunk_t, chunk_amp, c)
         gimbal = _gimbal_oscillation(tw, xw[:, ig_rate:ig_rate + n_ax],
@@ -555,7 +605,7 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
         return outcome("limit_cycle",
                        f"gimbal position limit ridden ({100 * pos_limited:.0f} % of a "
                        f"{c.window_s:g}-s window)", onset_pos)
-    if nf == 0 or env_all is None:
+    if nf == 0 or series is None:
         return outcome("ok", "", math.nan)
     ref = reference_modal_amplitude
     has_ref = ref is not None and math.isfinite(ref) and ref > 0.0
@@ -569,8 +619,9 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
     if (math.isfinite(growth) and growth > c.growth_rate_per_s and big_enough
             and window >= c.growth_min_window_s * (1.0 - 1e-9)
             and growth * window > math.log(c.growth_min_factor) and still_growing):
-        onset = (_onset_of_amplitude(tf, env_all, c.growth_min_ratio * ref, c.onset_chunk_s,
-                                     trailing_start) if has_ref else trailing_start)
+        onset = (_onset_of_amplitude(tf, series.envelope(), c.growth_min_ratio * ref,
+                                     c.onset_chunk_s, trailing_start) if has_ref
+                 else trailing_start)
         text = f" ({ratio:.0f} x nominal)" if has_ref else ""
         return outcome("diverged",
                        f"bending oscillation growing at {growth:.3g} 1/s{text}", onset)
@@ -579,7 +630,7 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
     slow_factor, slow_t0, slow_t1 = slow
     if math.isfinite(slow_factor) and slow_factor > c.slow_growth_factor:
         at_end = float(chunk_amp[np.argmin(np.abs(chunk_t - (slow_t1 - 0.5 * c.onset_chunk_s)))])
-        sensor_end = float(np.max(sensor_all[(tf >= slow_t1 - c.onset_chunk_s)
+        sensor_end = float(np.max(series.sensor()[(tf >= slow_t1 - c.onset_chunk_s)
                                              & (tf <= slow_t1)]))
         large = (at_end > c.growth_min_ratio * ref) if has_ref else (
             sensor_end > c.growth_min_sensor_deg)
@@ -592,13 +643,13 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
                            f"{slow_t0:.0f}-{slow_t1:.0f} s", slow_t0)
     # 4. sustained bending oscillation well above the nominal, or large at the sensor
     if has_ref and ratio > c.amplitude_ratio:
-        onset = _onset_of_amplitude(tf, env_all, c.amplitude_ratio * ref, c.onset_chunk_s,
+        onset = _onset_of_amplitude(tf, series.envelope(), c.amplitude_ratio * ref, c.onset_chunk_s,
                                     trailing_start)
         return outcome("limit_cycle",
                        f"sustained bending oscillation ({ratio:.0f} x nominal amplitude)",
                        onset)
     if amp_sensor > c.sensor_limit_deg:
-        onset = _onset_of_amplitude(tf, sensor_all, c.sensor_limit_deg, c.onset_chunk_s,
+        onset = _onset_of_amplitude(tf, series.sensor(), c.sensor_limit_deg, c.onset_chunk_s,
                                     trailing_start)
         return outcome("limit_cycle",
                        f"sustained bending oscillation ({amp_sensor:.2g} deg at the sensor)",
@@ -738,26 +789,34 @@ def sustained_growth(t_mid: np.ndarray, amp: np.ndarray, c: OutcomeCriteria
     Sy = np.concatenate(([0.0], np.cumsum(y)))
     Syy = np.concatenate(([0.0], np.cumsum(y * y)))
     Sty = np.concatenate(([0.0], np.cumsum(t_mid * y)))
+    # every stretch at once, in the order a loop over the starts a (and, within a start,
+    # over the ends b, the record's end last) would take them: the same arithmetic on
+    # each stretch as that loop's, so the same bits, and the first largest growth kept
+    # as it kept it (6 -> 1 ms a flight; tests/flight/test_outcome.py compares the two)
+    starts = np.arange(0, n - min_len + 1, stride)
+    ends = starts[:, None] + min_len + stride * np.arange((n - min_len) // stride + 1)
+    on_grid = ends <= n
+    last = starts + min_len + stride * ((n - min_len - starts) // stride)
+    ends = np.concatenate((ends, np.full((starts.size, 1), n)), axis=1)
+    keep = np.concatenate((on_grid, (last != n)[:, None]), axis=1)
+    a = np.broadcast_to(starts[:, None], ends.shape)[keep]
+    b = ends[keep]
+    m = (b - a).astype(float)
+    st, stt = S1[b] - S1[a], S2[b] - S2[a]
+    sy, syy, sty = Sy[b] - Sy[a], Syy[b] - Syy[a], Sty[b] - Sty[a]
+    vt = stt - st * st / m
+    vy = syy - sy * sy / m
+    cov = sty - st * sy / m
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = cov / vt
+        r2 = np.where(vy > 0.0, cov * cov / (vt * vy), 0.0)
+    factor = np.exp(slope * (t_mid[b - 1] - t_mid[a] + step))
+    good = (slope > 0.0) & (r2 >= c.slow_min_r2)
     best = (1.0, math.nan, math.nan)
-    for a in range(0, n - min_len + 1, stride):
-        b = np.arange(a + min_len, n + 1, stride)
-        if b[-1] != n:
-            b = np.append(b, n)
-        m = (b - a).astype(float)
-        st, stt = S1[b] - S1[a], S2[b] - S2[a]
-        sy, syy, sty = Sy[b] - Sy[a], Syy[b] - Syy[a], Sty[b] - Sty[a]
-        vt = stt - st * st / m
-        vy = syy - sy * sy / m
-        cov = sty - st * sy / m
-        with np.errstate(divide="ignore", invalid="ignore"):
-            slope = cov / vt
-            r2 = np.where(vy > 0.0, cov * cov / (vt * vy), 0.0)
-        factor = np.exp(slope * (t_mid[b - 1] - t_mid[a] + step))
-        good = (slope > 0.0) & (r2 >= c.slow_min_r2)
-        if np.any(good):
-            i = int(np.argmax(np.where(good, factor, 0.0)))
-            if factor[i] > best[0]:
-                best = (float(factor[i]), a, int(b[i]))
+    if np.any(good):
+        i = int(np.argmax(np.where(good, factor, 0.0)))
+        if factor[i] > best[0]:
+            best = (float(factor[i]), int(a[i]), int(b[i]))
     if not math.isfinite(best[1]) and best[0] == 1.0:
         return best
     factor, a, b = best
