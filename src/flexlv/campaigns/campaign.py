@@ -39,7 +39,7 @@ from flexlv.campaigns.runs import (
     ERROR_HISTORY,
     KEEP_HISTORIES,
     campaign_flight_computer,
-    campaign_setup_of,
+    campaign_shape,
     campaign_vehicle,
     error_history,
     register_vehicle,
@@ -208,6 +208,36 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
     FlexlvInputError
         ``workers`` not an integer >= 1 (named).
     """
+    return campaign_on(None, spec, store_path, workers=workers, scheduler=scheduler,
+                       resume=resume, on_record=on_record, check_step=check_step,
+                       input_files=input_files, keep_histories=keep_histories,
+                       envelope_runs=envelope_runs)
+
+
+def campaign_on(started: WorkerPool | None, spec: CampaignSpec,
+                store_path: str | Path | None = None, *, workers: int = 1, scheduler=None,
+                resume: bool = False, on_record: Callable[[dict], None] | None = None,
+                check_step: bool = True, input_files: dict[str, str | Path] | None = None,
+                keep_histories: str | Path | None = None,
+                envelope_runs: int = 0) -> CampaignResult:
+    """:func:`run_campaign` on local workers the caller started beforehand
+    (:meth:`~flexlv.campaigns.execution.WorkerPool.start_early`: the command line starts
+    them before it prepares the vehicle, docs/decisions.md #100): seeded here with the
+    campaign's vehicle and flight computer, used for the runs and the step check, and
+    closed at the end. The records, the store and every file are those of
+    :func:`run_campaign`.
+
+    Parameters
+    ----------
+    started : WorkerPool or None
+        Workers started and not yet seeded, ``workers`` of them; None (or a pool of
+        another size, left to its caller): the campaign starts its own.
+    spec : CampaignSpec
+    store_path, workers, scheduler, resume, on_record
+        As :func:`run_campaign`.
+    check_step, input_files, keep_histories, envelope_runs
+        As :func:`run_campaign`.
+    """
     workers = count_argument(workers, "workers")
     if isinstance(spec.vehicle, Vehicle):
         register_vehicle(spec.vehicle)
@@ -233,9 +263,14 @@ def run_campaign(spec: CampaignSpec, store_path: str | Path | None = None, *,
             worker_start, worker_args = seed_worker, (
                 vehicle, spec.bending_filter,
                 campaign_flight_computer(vehicle, spec.bending_filter))
-        pool = (stack.enter_context(WorkerPool(workers, initializer=worker_start,
-                                               initargs=worker_args))
-                if workers > 1 and scheduler is None else None)
+        pool = None
+        if workers > 1 and scheduler is None:
+            if started is not None and started.waiting and started.workers == workers:
+                started.seed(worker_start, worker_args)
+                pool = stack.enter_context(started)
+            else:
+                pool = stack.enter_context(WorkerPool(workers, initializer=worker_start,
+                                                      initargs=worker_args))
         if store_path is None:
             records: dict[int, dict] = {}
 
@@ -357,8 +392,10 @@ def step_check_indices(spec: CampaignSpec, fraction: float = 0.03) -> list[int]:
     fraction : float, optional
         Fraction of the non-corner runs re-flown (default 0.03).
     """
-    setup = campaign_setup_of(spec)
-    n_corner_factors = len(corner_factors(spec, setup.n_modes_per_plane, setup.n_engines))
+    # the vehicle's mode count and engines, not its nominal flight: the driver of a
+    # campaign flies nothing itself (decision #100)
+    n_modes_per_plane, n_engines = campaign_shape(spec)
+    n_corner_factors = len(corner_factors(spec, n_modes_per_plane, n_engines))
     corners = list(range(min(spec.runs, 2 ** n_corner_factors))) if n_corner_factors else []
     rest = [i for i in range(len(corners), spec.runs)]
     k = min(len(rest), max(2, math.ceil(fraction * len(rest))))

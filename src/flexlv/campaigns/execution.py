@@ -146,6 +146,18 @@ def _init_worker(ppid: int, initializer: Callable[..., Any] | None, initargs: tu
         initializer(*initargs)
 
 
+def _await_seed(seeds: Any, modules: tuple[str, ...]) -> None:
+    """Initializer of a worker started early (:meth:`WorkerPool.start_early`): import
+    ``modules``, then take the initializer the driver sends and call it."""
+    import importlib
+
+    for name in modules:
+        importlib.import_module(name)
+    initializer, initargs = seeds.get()
+    if initializer is not None:
+        initializer(*initargs)
+
+
 def _unique(indices: Iterable[int]) -> list[int]:
     return list(dict.fromkeys(int(i) for i in indices))
 
@@ -267,6 +279,9 @@ class WorkerPool:
         self.initargs = tuple(initargs)
         self.start_method = start_method
         self.executor: ProcessPoolExecutor | None = None
+        #: Started by :meth:`start_early` and not yet given its initializer (:meth:`seed`).
+        self.waiting = False
+        self._seeds: Any = None
 
     def __enter__(self) -> WorkerPool:
         return self
@@ -274,10 +289,66 @@ class WorkerPool:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def close(self) -> None:
-        """Stop the worker processes (after the runs in flight, if any)."""
+    def start_early(self, modules: Iterable[str] = ()) -> WorkerPool:
+        """Start the worker processes now, before their initializer is known (returns at
+        once): each imports ``modules`` and then waits for :meth:`seed`. A command starts
+        them first thing, so that their start (interpreter, imports: about 1.5 s each)
+        runs beside its own (imports, preparing the vehicle) on the cores that would
+        otherwise wait (docs/decisions.md #100). A worker that dies is replaced by one
+        started with the seeded initializer, as in any pool.
+
+        Parameters
+        ----------
+        modules : iterable of str
+            Modules each worker imports while it waits (e.g. the run function's).
+
+        Returns
+        -------
+        WorkerPool
+            This pool, started.
+        """
         if self.executor is not None:
-            self.executor.shutdown(wait=True)
+            raise RuntimeError("the worker pool is started already")
+        context = multiprocessing.get_context(self.start_method)
+        self._seeds = context.SimpleQueue()
+        self.executor = ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=context, initializer=_init_worker,
+            initargs=(os.getpid(), _await_seed, (self._seeds, tuple(modules))))
+        self.waiting = True
+        # one probe per worker: spawn starts a process per pending task, so every worker
+        # starts now (nothing waits for these; a worker that cannot start breaks the pool,
+        # which the first runs then start again)
+        for _ in range(self.workers):
+            self.executor.submit(_probe, _probe)
+        return self
+
+    def seed(self, initializer: Callable[..., Any] | None, initargs: tuple = ()) -> None:
+        """Give the workers started by :meth:`start_early` their initializer: each calls
+        ``initializer(*initargs)`` once before its first run (a worker started later,
+        after a crash, gets it as any pool's worker does).
+
+        Parameters
+        ----------
+        initializer : callable or None
+            The worker initializer (picklable, top level).
+        initargs : tuple, optional
+            Its arguments (pickled once per worker).
+        """
+        self.initializer, self.initargs = initializer, tuple(initargs)
+        if self.waiting:
+            self.waiting = False
+            for _ in range(self.workers):
+                self._seeds.put((initializer, self.initargs))
+
+    def close(self) -> None:
+        """Stop the worker processes (after the runs in flight, if any; workers still
+        waiting for :meth:`seed` are stopped at once)."""
+        if self.executor is not None:
+            if self.waiting:
+                self.waiting = False
+                _PoolRunner._stop(self.executor)
+            else:
+                self.executor.shutdown(wait=True)
             self.executor = None
 
 

@@ -243,6 +243,21 @@ def fly_dispersed(setup: CampaignSetup, factors: dict[Factor, float], index: int
                            fcp, settings, x0, z0)
 
 
+def campaign_shape(spec: CampaignSpec) -> tuple[int, int]:
+    """The modes per plane and the engines of a campaign's vehicle, as
+    :func:`campaign_setup_of` has them (``n_modes_per_plane``, ``n_engines``), without its
+    nominal flight.
+
+    Parameters
+    ----------
+    spec : CampaignSpec
+        The campaign.
+    """
+    v = campaign_vehicle(spec)
+    numbers = mode_numbers(v.modes.planes if v.modes is not None else ())
+    return (int(numbers.max()) if numbers.size else 0), int(v.params.engine_lambda.shape[0])
+
+
 def campaign_setup_of(spec: dict | CampaignSpec) -> CampaignSetup:
     """The nominal records of a campaign, built once per process (:func:`campaign_setup`).
 

@@ -365,6 +365,26 @@ def write_runs_csv(records: Sequence[dict], path: str | os.PathLike) -> Path:
     return out
 
 
+def write_runs_parquet(records: Sequence[dict], path: str | os.PathLike) -> Path:
+    """The ``runs.parquet`` writer (pyarrow): one row per record in the given order, the
+    columns of :func:`record_columns`, a value a record lacks missing; the file is
+    replaced atomically. Returns its path.
+
+    Parameters
+    ----------
+    records : sequence of dict
+        Run records, in the order written.
+    path : str or os.PathLike
+        Path of the Parquet file written.
+    """
+    import pandas as pd
+
+    df = pd.DataFrame.from_records(list(records), columns=record_columns(records))
+    out = Path(path)
+    _atomic_write(out, lambda tmp: df.to_parquet(tmp, index=False, engine="pyarrow"), "wb")
+    return out
+
+
 def _csv_text(value: Any) -> str:
     """One CSV cell: floats by ``repr`` (round trip exact; nan, inf, -inf), missing empty."""
     if value is None:
@@ -680,7 +700,4 @@ class CampaignStore:
         pathlib.Path
             The file written.
         """
-        df = self.to_pandas()
-        out = Path(path)
-        _atomic_write(out, lambda tmp: df.to_parquet(tmp, index=False, engine="pyarrow"), "wb")
-        return out
+        return write_runs_parquet(self.records(), path)

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import threading
 from pathlib import Path
 from typing import Annotated
 
@@ -107,6 +109,38 @@ def montecarlo(
     """Monte-Carlo campaign of the nonlinear flexible flight: campaign.sqlite (one row per
     finished run), runs.csv, runs.parquet, summary.json and plots; with --method subset,
     the failure probability by subset simulation (summary.json)."""
+    refuse_options_a_campaign_sets(ctx, campaign, {
+        "vehicle": "--vehicle", "bending_filter": "--filter", "runs": "--runs",
+        "spread": "--spread", "seed": "--seed"})
+    # the local workers start first (interpreter, imports), beside this process's own
+    # start-up, and are handed the prepared vehicle when it is ready (decision #100)
+    # (not for input refused before any run: a missing or bad --spread)
+    n_workers = (worker_count(workers, runs) if method == "plain" and scheduler is None
+                 and campaign is None and not resume and spread is not None
+                 and 0.0 <= spread < 1.0 else None)
+    with contextlib.ExitStack() as early:
+        started = None
+        if n_workers is not None and n_workers > 1:
+            # start-up: imported when the command runs (flexlv starts in 0.44 s)
+            from flexlv.campaigns.execution import WorkerPool
+
+            started = early.enter_context(WorkerPool(n_workers).start_early(
+                ("flexlv.campaigns.runs",)))
+        _montecarlo(ctx, out, overwrite, spread, workers, scheduler, tls_ca, tls_cert,
+                    tls_key, resume, campaign, envelope_runs, confidence, percentile,
+                    keep_histories, method, turbulence, as_json, strict, vehicle,
+                    bending_filter, runs, seed, n_workers, started)
+
+
+def _montecarlo(ctx: typer.Context, out: Path, overwrite: bool, spread: float | None,  # noqa: PLR0913
+                workers: int | None, scheduler, tls_ca, tls_cert, tls_key,  # noqa: ANN001
+                resume: bool, campaign: Path | None, envelope_runs: int, confidence: float,
+                percentile: list[float] | None, keep_histories: bool, method: str,
+                turbulence: str | None, as_json: bool, strict: bool, vehicle: str,
+                bending_filter: str, runs: int, seed: int, n_workers: int | None,
+                started) -> None:  # noqa: ANN001
+    """The body of :func:`montecarlo` (its options; ``n_workers`` and the workers
+    ``started`` early, or None)."""
     from rich.progress import (
         BarColumn,
         MofNCompleteColumn,
@@ -116,19 +150,9 @@ def montecarlo(
     )
 
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
-    from flexlv.campaigns.campaign import run_campaign, stable_error_histories
+    from flexlv.campaigns.campaign import campaign_on, stable_error_histories
     from flexlv.campaigns.store import CampaignMismatchError
-    from flexlv.plots.campaign import (
-        ForkedFigures,
-        plot_error_envelope,
-        plot_metric_histograms,
-        plot_outcome_scatter,
-    )
-    from flexlv.plots.flight import save_figure
 
-    refuse_options_a_campaign_sets(ctx, campaign, {
-        "vehicle": "--vehicle", "bending_filter": "--filter", "runs": "--runs",
-        "spread": "--spread", "seed": "--seed"})
     spec = campaign_spec_from_options(vehicle, bending_filter, runs, spread, seed, campaign)
     if turbulence is not None:
         spec = _with_turbulence(spec, turbulence)
@@ -151,7 +175,8 @@ def montecarlo(
     out = out_dir(out, "montecarlo", overwrite, resume=resume)
     if store.exists() and not resume:
         fail(f"{store} exists: add --resume to continue that campaign, or use another --out")
-    n_workers = worker_count(workers, spec.runs) if scheduler is None else 1
+    if n_workers is None:
+        n_workers = worker_count(workers, spec.runs) if scheduler is None else 1
     extra_inputs = {"campaign": campaign} if campaign is not None else None
     done: list[dict] = []
     if store.exists():
@@ -176,17 +201,23 @@ def montecarlo(
         task = progress.add_task("runs", total=spec.runs, completed=len(done),
                                  stable=stable[0])
 
+        figure_modules = threading.Thread(target=_import_figure_modules, daemon=True)
+
         def tick(rec: dict) -> None:
             stable[0] += rec["status"] == "ok"
             progress.update(task, advance=1, stable=stable[0])
+            if not figure_modules.is_alive() and figure_modules.ident is None:
+                # the figures' modules (matplotlib, pandas: about 1 s) imported while the
+                # workers fly, not before they start nor after they end
+                figure_modules.start()
 
         try:
             # the first --envelope-runs runs that end ok send their error histories back
             # with their records: the envelope is drawn from them, not re-flown
-            result = run_campaign(spec, store, workers=n_workers, scheduler=cluster,
-                                  resume=resume, on_record=tick, input_files=extra_inputs,
-                                  keep_histories=(out / "histories" if keep_histories
-                                                  else None), envelope_runs=envelope_runs)
+            result = campaign_on(started, spec, store, workers=n_workers, scheduler=cluster,
+                                 resume=resume, on_record=tick, input_files=extra_inputs,
+                                 keep_histories=(out / "histories" if keep_histories
+                                                 else None), envelope_runs=envelope_runs)
         except KeyboardInterrupt:
             alert_console.print(f"interrupted: the finished runs are in {escape(str(store))}; "
                               "continue with --resume", highlight=False)
@@ -194,32 +225,39 @@ def montecarlo(
         except CampaignMismatchError as exc:
             fail(str(exc))
     try:
+        # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
+        from flexlv.campaigns.statistics import DEFAULT_PERCENTILES
+        from flexlv.campaigns.store import write_runs_csv, write_runs_parquet
+        from flexlv.plots.campaign import (
+            ForkedFigures,
+            plot_error_envelope,
+            plot_metric_histograms,
+            plot_outcome_scatter,
+        )
+        from flexlv.plots.flight import save_figure
+
         df = result.to_pandas()
         envelope = stable_error_histories(result, envelope_runs)
 
-        def draw_figures() -> None:
+        def draw_scatter_and_envelope() -> None:
             save_figure(plot_outcome_scatter(df), str(out / "outcome_scatter.png"))
-            save_figure(plot_metric_histograms(df), str(out / "metric_histograms.png"))
             if envelope is not None:
                 save_figure(plot_error_envelope(*envelope), str(out / "error_envelope.png"))
 
-        # the figures drawn by a forked process while this one writes the tables and the
-        # statistics (docs/decisions.md #91)
-        figures = ForkedFigures(draw_figures)
-        # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
-        from flexlv.campaigns.statistics import DEFAULT_PERCENTILES
-
+        # the figures drawn by two forked processes (about the same time each) while this
+        # one computes the statistics and writes the tables (decisions #91, #100)
+        figures = [ForkedFigures(lambda: save_figure(plot_metric_histograms(df), str(
+            out / "metric_histograms.png"))), ForkedFigures(draw_scatter_and_envelope)]
         summary = result.summary(confidence=confidence, percentiles=tuple(sorted(
             set(DEFAULT_PERCENTILES) | set(percentile or ()))))
         with writing(out):
-            # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
-            from flexlv.campaigns.store import CampaignStore
-
-            with CampaignStore.open(store, spec.to_dict()) as st:
-                st.export_csv(out / "runs.csv")
-                st.export_parquet(out / "runs.parquet")
+            # the tables from the records the campaign read back from its store (the
+            # store's rows in index order: the bytes of the store's own exports)
+            write_runs_csv(result.records, out / "runs.csv")
+            write_runs_parquet(result.records, out / "runs.parquet")
             (out / "summary.json").write_text(json_text(summary))
-            figures.finish()
+            for fig in figures:
+                fig.finish()
     except (KeyboardInterrupt, SystemError) as exc:
         # Ctrl-C inside compiled code (re-flying the envelope runs) surfaces as a
         # SystemError whose context is the KeyboardInterrupt
@@ -240,6 +278,12 @@ def montecarlo(
         _print_campaign_line(summary, n_workers, scheduler, out)
     if strict and summary["stable"] != summary["runs"]:
         raise typer.Exit(1)
+
+
+def _import_figure_modules() -> None:
+    """Import what the campaign's figures need (run in a thread while the workers fly)."""
+    import flexlv.plots.campaign  # noqa: F401
+    import flexlv.plots.flight  # noqa: F401
 
 
 def _print_campaign_line(summary: dict, n_workers: int, scheduler, out: Path) -> None:
