@@ -1,12 +1,13 @@
-"""The first run's pieces (docs/decisions.md #89): the CSV writer writes pandas' bytes, the
-cache check, the compile step on a warm cache."""
+"""The first run's pieces (docs/decisions.md #89, #99): the CSV writer writes pandas' bytes,
+the cache check, the compile step on a warm cache, the loop's early-started child."""
 
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
 
-from flexlv.flight.precompile import cache_is_cold, compile_flight
+import flexlv.flight.precompile as precompile
+from flexlv.flight.precompile import LoopCompiler, cache_is_cold, compile_flight
 from flexlv.flight.simulate import SimulationOptions, flight_records
 from flexlv.interop.csvfile import write_float_csv
 
@@ -34,3 +35,22 @@ def test_compile_flight_on_a_warm_cache_flies_nothing_twice():
     compile_flight(*records)  # compiles (or loads) in this process: the cache is then warm
     assert not cache_is_cold()
     assert compile_flight(*records) < 1.0  # everything loaded: no second compile
+
+
+def test_loop_compiler_child_takes_the_records_or_ends_without_them(monkeypatch):
+    records = flight_records("titan2", SimulationOptions(rigid=True, t_final=0.05))
+    compile_flight(*records)  # warm: the child below loads the loop, it compiles nothing
+    assert LoopCompiler().proc is None  # a warm cache starts no child
+    if not precompile._can_fork():
+        return
+    monkeypatch.setattr(precompile, "cache_is_cold", lambda: True)
+    idle = LoopCompiler()  # the command ended before its flight: the child is told so
+    assert idle.proc is not None
+    proc = idle.proc
+    idle.close()
+    assert proc.exitcode == 0 and idle.proc is None
+    loop = LoopCompiler()
+    child = loop.take(*records)  # records through the pipe: the child flies one period
+    child.join()
+    assert child.exitcode == 0
+    assert loop.take(*records) is None  # handed over once

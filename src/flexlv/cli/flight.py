@@ -75,7 +75,7 @@ def simulate(
 ) -> None:
     """Fly the nonlinear 6-DOF ascent and write timeseries.csv, summary.json and plots."""
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
-    from flexlv.flight.precompile import compile_flight
+    from flexlv.flight.precompile import LoopCompiler, compile_flight
     from flexlv.flight.simulate import SimulationOptions, flight_records
     from flexlv.flight.simulate import simulate as run_simulation
 
@@ -89,7 +89,10 @@ def simulate(
         fail(f"--delay-ms {delay_ms}: must be in [0, 10000] ms")
     if not (-60.0 <= loop_gain_db <= 60.0):
         fail(f"--loop-gain-db {loop_gain_db}: must be within +/-60 dB")
-    plotter = _Plotter()  # imports matplotlib on the other core from now on
+    # a cold numba cache: the loop's compile child starts now (numba's own start-up while
+    # the vehicle is prepared, decision #99); the figures' child imports matplotlib
+    loop = LoopCompiler()
+    plotter = _Plotter()
     try:
         v = prepare(vehicle)
         vf = v.file
@@ -120,7 +123,7 @@ def simulate(
             warn_rigid_loop(v, filt)
         with console.status(f"simulating {escape(vf.vehicle.name)} (compiling on first use)"):
             # a cold numba cache: the core compiled on two processes at once (decision #89)
-            compile_flight(*flight_records(v, opts), meanwhile=_import_writers)
+            compile_flight(*flight_records(v, opts), meanwhile=_import_writers, loop=loop)
             result = run_simulation(v, opts)
         # start-up: the writers imported once the flight is flown (xarray: 0.4 s)
         from flexlv.interop.csvfile import write_float_csv
@@ -142,6 +145,7 @@ def simulate(
         if strict and result.status != "ok":
             raise typer.Exit(1)
     finally:
+        loop.close()
         plotter.close()
 
 

@@ -5,10 +5,15 @@ numba compiles the core on first use and keeps the machine code in its on-disk c
 cache is cold, :func:`compile_flight` compiles what a flight needs on two processes that
 share the cache. A forked child compiles the flight loop
 (:func:`flexlv.core.engine.fly_kernel` with the plant step: the longest chain, each
-compiled after what it calls). This process meanwhile compiles the helpers that the
-child's plant step reaches last (the slosh solve, the propulsion loads...), so that the
-child loads them from the cache, then the functions around the flight (initial attitude,
-verdict, outputs), loading the helpers the child has written; then it loads the loop.
+compiled after what it calls). This process meanwhile compiles first the functions the
+child's loop reaches first (the burn clock, the modal tables, the scheduled filter's
+law: docs/decisions.md #99), then the helpers that the child's plant step reaches last
+(the slosh solve, the propulsion loads...), so that the child loads both from the cache,
+then the functions around the flight (initial attitude, verdict, outputs), loading the
+helpers the child has written; then it loads the loop. A command that creates a
+:class:`LoopCompiler` first thing has the child forked before the vehicle is prepared:
+the child then compiles the first helpers (they take no record) while this process
+prepares the vehicle, and waits for the records.
 Each function is compiled with the types and flags of the flight itself (the plant step,
 the slosh solve and the helpers are ``_nrt=False`` by their own decorators, whoever
 compiles them first), so the machine code, and every flight, is the one a single process
@@ -23,16 +28,22 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import pickle
 import sys
+import threading
 import time
 from collections.abc import Callable
 
 import numpy as np
-from numba import typeof
+from numba import typeof, types
 
 from flexlv.core import dynamics as dyn
 from flexlv.core import engine, outputs
-from flexlv.core.flight_computer import flight_computer_state_size, guidance_quaternion
+from flexlv.core.flight_computer import (
+    flight_computer_state_size,
+    guidance_quaternion,
+    scheduled_law_into,
+)
 from flexlv.core.params import IX_GIMBAL, IX_QUAT, state_size
 from flexlv.flight.simulate import SimulationOptions, effectiveness, flight_records
 
@@ -72,9 +83,117 @@ def _child(p, fcp, s) -> None:
     os._exit(code)  # no interpreter teardown in a forked child
 
 
+def _waiting_child(conn) -> None:  # noqa: ANN001
+    code = 1
+    try:
+        # while the parent prepares the vehicle: the loop's first helpers, whose types
+        # need no record (and with them numba's own start-up, its typing and target
+        # registries: about 0.6 s of CPU on a process's first compile); then the loop,
+        # on the records the parent sends
+        _compile_record_free_helpers()
+        job = pickle.loads(conn.recv_bytes())
+        if job is not None:  # None: the command ended before its flight
+            _compile_loop(*job)
+        code = 0
+    except BaseException:  # noqa: BLE001 - the parent compiles what is missing
+        code = 1
+    os._exit(code)  # no interpreter teardown in a forked child
+
+
+def _can_fork() -> bool:
+    return (os.cpu_count() or 1) > 1 and sys.platform != "win32"
+
+
+class LoopCompiler:
+    """The cold compile's child started before the flight's records exist (a command
+    creates it first thing, :func:`compile_flight` hands it the records): numba's own
+    start-up is paid on the other core while this process prepares the vehicle
+    (docs/decisions.md #99). Nothing is started when numba's cache is warm, on one core
+    or without fork; :meth:`close` ends a child that got no records."""
+
+    def __init__(self) -> None:
+        self.proc = self.conn = None
+        if not (_can_fork() and cache_is_cold()):
+            return
+        try:
+            ctx = multiprocessing.get_context("fork")
+            recv, self.conn = ctx.Pipe(duplex=False)
+            self.proc = ctx.Process(target=_waiting_child, args=(recv,), daemon=True)
+            self.proc.start()
+        except (OSError, ValueError):
+            self.proc = self.conn = None
+
+    def take(self, p, fcp, s):  # noqa: ANN201
+        """Send the flight's records to the child; returns the child process, or None
+        (none started, or the records do not pickle: the caller compiles the loop).
+
+        Parameters
+        ----------
+        p : VehicleParams
+            Plant record.
+        fcp : FlightComputerParams
+            Flight-computer record.
+        s : SimulationSettings
+            Settings of the flight.
+        """
+        proc, self.proc = self.proc, None
+        if proc is None:
+            return None
+        try:
+            data = pickle.dumps((p, fcp, s), protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception:  # noqa: BLE001 - records that do not pickle: compiled here
+            proc.terminate()
+            proc.join()
+            return None
+        # sent from a thread: the 2.6 MB wait in the pipe until the child has finished
+        # numba's start-up, and this process goes on meanwhile
+        threading.Thread(target=self._send, args=(data,), daemon=True).start()
+        return proc
+
+    def _send(self, data: bytes) -> None:
+        try:
+            self.conn.send_bytes(data)
+        except (OSError, ValueError):
+            pass  # the child is gone: the caller's join returns, it compiles the loop
+
+    def close(self) -> None:
+        """End a child that got no records (the command ended before its flight)."""
+        if self.proc is not None:
+            try:
+                self.conn.send_bytes(pickle.dumps(None))
+            except (OSError, ValueError):
+                self.proc.terminate()
+            self.proc.join()
+            self.proc = None
+
+
 def _compile(disp, *args) -> None:
     """Compile ``disp`` for the types of ``args`` (numba's ``typeof``), without running it."""
     disp.compile(tuple(typeof(a) for a in args))
+
+
+def _compile_record_free_helpers() -> None:
+    """Compile the first functions the child's flight loop reaches (the burn clock, the
+    fuel fraction, the modal tables: numba's compile events of a cold flight), with the
+    argument types of their calls in the loop; none of them takes a record, so this can
+    run before the vehicle is prepared."""
+    f64, i64 = types.float64, types.int64
+    table2, table3 = types.float64[:, ::1], types.float64[:, :, ::1]  # C-contiguous
+    dyn.burn_clock.compile((f64, table2))
+    dyn.fuel_fraction.compile((f64, f64, f64, f64))
+    for j in range(3):  # one specialisation per literal column index of the calls
+        dyn.modal_value.compile((table3, i64, f64, i64, types.literal(j)))
+
+
+def _compile_early_helpers(fcp) -> None:
+    """Compile the scheduled filter's law, which the child's flight loop reaches before
+    its plant step (about 1 s at idle, compiled for every flight as the slosh solve is),
+    with the argument types of its call in
+    :func:`flexlv.core.flight_computer.flight_computer_step_into`: the child loads it
+    from the cache when it gets there. A type that drifts costs time (the child compiles
+    its own), never a result."""
+    a1, f, i = np.zeros(1), 0.0, 0
+    _compile(scheduled_law_into, a1, a1, f, a1, a1, a1, i, f, i, fcp)
 
 
 def _compile_late_helpers(p) -> None:
@@ -112,7 +231,8 @@ def _compile_around(p, fcp) -> None:
     outputs.flight_outputs(times, states, p, fcp, effectiveness(p))
 
 
-def compile_flight(p, fcp, s, meanwhile: Callable[[], object] | None = None) -> float:
+def compile_flight(p, fcp, s, meanwhile: Callable[[], object] | None = None,
+                   loop: LoopCompiler | None = None) -> float:
     """Compile (or load from numba's cache) everything a flight of these records runs;
     with a cold cache, on two processes at once. Returns the seconds it took.
 
@@ -128,17 +248,24 @@ def compile_flight(p, fcp, s, meanwhile: Callable[[], object] | None = None) -> 
         Called once this process has compiled its share, while the child may still be
         compiling (the command's own imports: plots, netCDF), or at once when the cache
         is warm.
+    loop : LoopCompiler, optional
+        A child started earlier by the command: it compiles the flight loop on these
+        records (otherwise one is forked now when the cache is cold).
     """
     start = time.perf_counter()
-    child = None
-    if cache_is_cold() and (os.cpu_count() or 1) > 1 and sys.platform != "win32":
+    child = loop.take(p, fcp, s) if loop is not None else None
+    early = child is not None  # that child has compiled the record-free helpers
+    if child is None and cache_is_cold() and _can_fork():
         try:
             child = multiprocessing.get_context("fork").Process(
                 target=_child, args=(p, fcp, s), daemon=True)
             child.start()
         except (OSError, ValueError):
             child = None
-    if child is not None:
+    if child is not None:  # before the child's loop reaches them
+        if not early:
+            _compile_record_free_helpers()
+        _compile_early_helpers(fcp)
         _compile_late_helpers(p)  # before the child's plant step reaches them
     _compile_around(p, fcp)
     if meanwhile is not None:
