@@ -282,6 +282,7 @@ def _montecarlo(ctx: typer.Context, out: Path, overwrite: bool, spread: float | 
 
 def _import_figure_modules() -> None:
     """Import what the campaign's figures need (run in a thread while the workers fly)."""
+    # start-up: imported while the runs fly (matplotlib and pandas: about 1 s)
     import flexlv.plots.campaign  # noqa: F401
     import flexlv.plots.flight  # noqa: F401
 
