@@ -279,7 +279,11 @@ def compile_flight(p, fcp, s, meanwhile: Callable[[], object] | None = None,
 def main() -> None:
     """Fill numba's cache for a default flight and say how long it took."""
     start = time.perf_counter()
-    seconds = compile_flight(*flight_records("falcon9", SimulationOptions()))
+    loop = LoopCompiler()  # a cold cache: the loop's child starts while the records are built
+    try:
+        seconds = compile_flight(*flight_records("falcon9", SimulationOptions()), loop=loop)
+    finally:
+        loop.close()
     total = time.perf_counter() - start
     state = "compiled" if seconds > 2.0 else "loaded from numba's cache"
     print(f"flexlv's flight core {state} in {seconds:.1f} s ({total:.1f} s with the imports)")
