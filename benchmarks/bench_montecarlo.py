@@ -15,8 +15,9 @@ two ways, the numba cache warm (compilation excluded):
 Medians of ``--repeats``, the load average before each (the machine is shared). In the
 same run, the peer: JSBSim's J246 rocket flown 1000 times for 165 s, one process per
 core (its wall time as a campaign of the same size). The command's time outside the
-runs is its wall time less the campaign's own (summary.json's ``wall_time_s``: the runs,
-their store and the step check).
+campaign is its wall time less the campaign's own (summary.json's ``wall_time_s``: the
+runs, their store and the step check; the start of the workers too before decision
+#100, which starts them before the campaign, so compare the walls across that change).
 
 ``--code-peer REV`` (a git revision, exported and its numba cache filled by an untimed
 run) or ``--code-peer-src FOLDER`` (a source folder whose cache is warm) times the
@@ -91,7 +92,7 @@ def command_run(runs: int, workers: int, out: Path, src: Path | None = None) -> 
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     campaign = json.loads((out / "summary.json").read_text())["wall_time_s"]
     return {"wall_s": wall, "cpu_s": cpu, "campaign_wall_s": campaign,
-            "outside_runs_s": wall - campaign, "load_1min_before": load}
+            "outside_campaign_s": wall - campaign, "load_1min_before": load}
 
 
 def same_files(a: Path, b: Path) -> bool:
@@ -110,10 +111,10 @@ def same_files(a: Path, b: Path) -> bool:
 def _line(name: str, runs: list[dict], n: int, workers: int) -> str:
     walls = ", ".join(f"{r['wall_s']:.1f}" for r in runs)
     loads = ", ".join(f"{r['load_1min_before']:.1f}" for r in runs)
-    outside = ", ".join(f"{r['outside_runs_s']:.1f}" for r in runs)
+    outside = ", ".join(f"{r['outside_campaign_s']:.1f}" for r in runs)
     return (f"{name}: flexlv montecarlo --runs {n} --spread 0.34 --workers {workers} (process "
             f"start to exit): {statistics.median(r['wall_s'] for r in runs):6.1f} s (median "
-            f"of {len(runs)}: {walls} s; outside the runs {outside} s; CPU "
+            f"of {len(runs)}: {walls} s; outside the campaign {outside} s; CPU "
             f"{statistics.median(r['cpu_s'] for r in runs):.1f} s; load {loads}; target "
             "<= 10 s)")
 

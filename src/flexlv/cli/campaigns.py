@@ -300,10 +300,14 @@ _FREEZE_REGISTERED = False
 
 
 def _import_figure_modules() -> None:
-    """Import what the campaign's figures need (run in a thread while the workers fly)."""
-    # start-up: imported while the runs fly (matplotlib and pandas: about 1 s)
-    import flexlv.plots.campaign  # noqa: F401
-    import flexlv.plots.flight  # noqa: F401
+    """Import what the campaign's figures need (run in a thread while the workers fly;
+    an import that fails here is simply tried again where the figures are drawn)."""
+    try:
+        # start-up: imported while the runs fly (matplotlib and pandas: about 1 s)
+        import flexlv.plots.campaign  # noqa: F401
+        import flexlv.plots.flight  # noqa: F401
+    except Exception:  # noqa: BLE001, S110 - the command imports them again and reports
+        pass
 
 
 def _print_campaign_line(summary: dict, n_workers: int, scheduler, out: Path) -> None:
