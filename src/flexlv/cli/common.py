@@ -5,6 +5,8 @@ output folder, the worker count, the cluster, a campaign's options).
 
 from __future__ import annotations
 
+import atexit
+import gc
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -50,6 +52,23 @@ SchedulerOpt = Annotated[str | None, typer.Option(
     "docs/campaigns.md Security).")]
 WorkersOpt = Annotated[int | None, typer.Option(
     "--workers", min=1, help="Local worker processes (default: all cores).")]
+
+
+_FREEZE_AT_EXIT = False
+
+
+def skip_final_collections() -> None:
+    """At this process's exit, freeze the heap (``gc.freeze``, registered once with
+    ``atexit``) so that the interpreter's last garbage collections, which walk every
+    object of numba, matplotlib, pandas and xarray, skip it: the exit of ``flexlv
+    simulate`` 1.1-2.0 s -> 0.2 s at load 4-6 (docs/decisions.md #99; #100 did the same
+    for ``montecarlo``). Objects are still freed by their reference counts; only
+    reference cycles are left to the operating system, and the files a command writes
+    are closed by then (``with`` blocks, ``write_text``)."""
+    global _FREEZE_AT_EXIT
+    if not _FREEZE_AT_EXIT:
+        atexit.register(gc.freeze)
+        _FREEZE_AT_EXIT = True
 
 
 def fail(message: str) -> None:

@@ -26,6 +26,7 @@ from flexlv.cli.common import (
     out_dir,
     prepare,
     resolve_filter,
+    skip_final_collections,
     warn_rigid_loop,
     writing,
 )
@@ -89,6 +90,7 @@ def simulate(
         fail(f"--delay-ms {delay_ms}: must be in [0, 10000] ms")
     if not (-60.0 <= loop_gain_db <= 60.0):
         fail(f"--loop-gain-db {loop_gain_db}: must be within +/-60 dB")
+    skip_final_collections()  # the exit without the last collections: 1-2 s -> 0.2 s
     # a cold numba cache: the loop's compile child starts now (numba's own start-up while
     # the vehicle is prepared, decision #99); the figures' child imports matplotlib
     loop = LoopCompiler()
