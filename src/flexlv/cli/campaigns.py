@@ -3,9 +3,7 @@
 
 from __future__ import annotations
 
-import atexit
 import contextlib
-import gc
 import threading
 from pathlib import Path
 from typing import Annotated
@@ -35,6 +33,7 @@ from flexlv.cli.common import (
     prepare,
     refuse_options_a_campaign_sets,
     resolve_filter,
+    skip_final_collections,
     warn_step_check,
     worker_count,
     writing,
@@ -114,7 +113,7 @@ def montecarlo(
     refuse_options_a_campaign_sets(ctx, campaign, {
         "vehicle": "--vehicle", "bending_filter": "--filter", "runs": "--runs",
         "spread": "--spread", "seed": "--seed"})
-    _skip_final_collections()
+    skip_final_collections()  # the exit without the last collections (#100)
     # the local workers start first (interpreter, imports), beside this process's own
     # start-up, and are handed the prepared vehicle when it is ready (decision #100)
     # (not for input refused before any run: a missing or bad --spread)
@@ -281,22 +280,6 @@ def _montecarlo(ctx: typer.Context, out: Path, overwrite: bool, spread: float | 
         _print_campaign_line(summary, n_workers, scheduler, out)
     if strict and summary["stable"] != summary["runs"]:
         raise typer.Exit(1)
-
-
-def _skip_final_collections() -> None:
-    """At this process's exit, freeze the heap (``gc.freeze``, registered once with
-    ``atexit``) so that the interpreter's last garbage collections, which walk every
-    object of numba, matplotlib and pandas, skip it: the exit of a montecarlo process
-    0.7-1.2 s -> 0.1 s (decision #100). Objects are freed by their reference counts as
-    before; only reference cycles are left to the operating system, and every file the
-    command writes is closed by then."""
-    global _FREEZE_REGISTERED
-    if not _FREEZE_REGISTERED:
-        atexit.register(gc.freeze)
-        _FREEZE_REGISTERED = True
-
-
-_FREEZE_REGISTERED = False
 
 
 def _import_figure_modules() -> None:
