@@ -926,13 +926,14 @@ def derivatives(t: float, x: np.ndarray, u: np.ndarray, p: VehicleParams) -> np.
     """State derivative ``xdot = f(t, x, u, p)`` of the flexible 6-DOF vehicle (pure; see
     :func:`derivatives_into` for the equations)."""
     xdot = np.empty_like(x)
-    derivatives_into(xdot, t, x, u, p, derivative_scratch(p))
+    scratch = derivative_scratch(p)
+    derivatives_into(xdot, t, x, u, p, scratch, scratch)
     return xdot
 
 
 @njit(cache=True, inline="always")
 def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
-                     p: VehicleParams, scratch: np.ndarray) -> None:
+                     p: VehicleParams, scratch: np.ndarray, slosh: np.ndarray | None) -> None:
     """Write ``f(t, x, u, p)`` of the flexible 6-DOF vehicle into ``xdot``.
 
     The same function as :func:`derivatives` without allocating (the integrator calls it
@@ -959,6 +960,12 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
         Frozen vehicle parameters.
     scratch : ndarray
         Work array of :func:`derivative_scratch` (the slosh mass matrix).
+    slosh : ndarray or None
+        ``scratch`` again for a record that may carry slosh; None for one without
+        (``p.n_slosh == 0``). The slosh equations are taken only when ``slosh`` is an
+        array and ``p.n_slosh > 0``; with None numba prunes them before typing, so a
+        flight without slosh never compiles :func:`slosh_coupled_accelerations` (4.9 s
+        of a cold run's CPU, docs/decisions.md #102).
     """
     n_eng = p.engine_lambda.shape[0]
     ig_rate = IX_GIMBAL + 2 * n_eng
@@ -1020,7 +1027,7 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
     g = p.gravity
     Jx, Jy, Jz = J
     ns = p.n_slosh
-    if ns == 0:
+    if slosh is None or ns == 0:
         # m (Vdot + omega x V) = m g R_I^B e3 + F_aero + F_T
         xdot[IX_VEL] = g * C[6] + (Fa[0] + Ft[0]) / m - (qr * w_ - rr * v_)
         xdot[IX_VEL + 1] = g * C[7] + (Fa[1] + Ft[1]) / m - (rr * u_ - pr * w_)
@@ -1034,8 +1041,8 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
         force = (Fa[0] + Ft[0], Fa[1] + Ft[1], Fa[2] + Ft[2])
         slosh_coupled_accelerations(
             x, ix_s, ns, m, J, Jdot, xcg, (g * C[6], g * C[7], g * C[8]), force,
-            (Ma[0] + Mt[0], Ma[1] + Mt[1], Ma[2] + Mt[2]), force[0] / m, f, p, scratch)
-        acc = scratch[6 + 2 * ns]
+            (Ma[0] + Mt[0], Ma[1] + Mt[1], Ma[2] + Mt[2]), force[0] / m, f, p, slosh)
+        acc = slosh[6 + 2 * ns]
         xdot[IX_VEL] = acc[0] - (qr * w_ - rr * v_)
         xdot[IX_VEL + 1] = acc[1] - (rr * u_ - pr * w_)
         xdot[IX_VEL + 2] = acc[2] - (pr * v_ - qr * u_)

@@ -215,13 +215,14 @@ def modal_scratch(p: VehicleParams) -> np.ndarray:
 
 @njit(cache=True, _nrt=False)
 def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray,
-                    scratch: np.ndarray, t: float, x: np.ndarray, u: np.ndarray, h: float,
-                    p: VehicleParams, exact_modes: bool) -> None:
+                    scratch: np.ndarray, slosh: np.ndarray | None, t: float, x: np.ndarray,
+                    u: np.ndarray, h: float, p: VehicleParams, exact_modes: bool) -> None:
     """One plant step of ``xdot = f(t, x, u, p)`` with ``u`` held, written into ``xn``
     (``work``: (5, n) scratch; ``modal``: that of :func:`modal_scratch`, which also caches
     the propagators of the current slot; ``scratch``: that of
-    :func:`flexlv.core.dynamics.derivative_scratch`); the attitude quaternion is
-    renormalised. Allocates nothing.
+    :func:`flexlv.core.dynamics.derivative_scratch`; ``slosh``: that array again, or None
+    for a record without slosh, as :func:`flexlv.core.dynamics.derivatives_into` takes
+    it); the attitude quaternion is renormalised. Allocates nothing.
 
     ``exact_modes`` False: the classical fourth-order Runge-Kutta step on the whole state.
     ``exact_modes`` True: the integrating-factor (Lawson) fourth-order Runge-Kutta step
@@ -292,7 +293,7 @@ def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray,
         else:
             ts = t + 0.5 * h
         k = work[stage]
-        derivatives_into(k, ts, xs, u, p, scratch)
+        derivatives_into(k, ts, xs, u, p, scratch, slosh)
         for m in range(nf):  # N = f - L x on the modal rows (the displacement row is 0)
             k[iv + m] += modal[m, 8] * xs[ix + m] + modal[m, 9] * xs[iv + m]
             k[ix + m] = 0.0
@@ -333,7 +334,8 @@ def plant_step(t: float, x: np.ndarray, u: np.ndarray, h: float, p: VehicleParam
     :func:`plant_step_into` (classical RK4, or exact modes), the quaternion renormalised
     and the actuator states projected onto their limits (:func:`project_actuators`)."""
     xn = np.empty(x.shape[0])
-    plant_step_into(xn, np.empty((5, x.shape[0])), modal_scratch(p), derivative_scratch(p),
+    scratch = derivative_scratch(p)
+    plant_step_into(xn, np.empty((5, x.shape[0])), modal_scratch(p), scratch, scratch,
                     t, x, u, h, p, exact_modes)
     project_actuators(xn, 2 * p.engine_lambda.shape[0], p.act_rate_limit, p.act_pos_limit)
     return xn
@@ -413,6 +415,11 @@ def run_flight(x0: np.ndarray, z0: np.ndarray, p: VehicleParams, fcp: FlightComp
         Settings of the run (SI: final time [s], steps [s], limits).
     """
     n_steps = int(np.round(s.t_final / fcp.dt))
+    scratch = derivative_scratch.py_func(p)
+    # None where a feature is off: numba then compiles the loop without its code (the
+    # slosh solve, the scheduled filter's law), a specialisation of its own (#102)
+    slosh = scratch if p.n_slosh > 0 else None
+    scheduled = fcp.filter_times if fcp.n_filter_knots > 0 else None
     x0 = np.ascontiguousarray(x0, dtype=np.float64)
     z0 = np.ascontiguousarray(z0, dtype=np.float64)
     n_x = x0.shape[0]
@@ -424,10 +431,10 @@ def run_flight(x0: np.ndarray, z0: np.ndarray, p: VehicleParams, fcp: FlightComp
     errors = np.empty((n_steps + 1, 3))
     meas = np.empty((n_steps + 1, 7))
     status, n = fly_kernel(
-        x0.copy(), np.empty(n_x), np.empty((5, n_x)), modal_scratch.py_func(p),
-        derivative_scratch.py_func(p), z0.copy(), np.empty(z0.shape[0]), np.empty(n_u),
-        np.empty(3), np.empty(3), np.empty(4), np.empty(3), np.zeros(3), p, fcp, s, n_steps,
-        times, states, commands, virtual, errors, meas)
+        x0.copy(), np.empty(n_x), np.empty((5, n_x)), modal_scratch.py_func(p), scratch,
+        slosh, z0.copy(), np.empty(z0.shape[0]), np.empty(n_u), np.empty(3), np.empty(3),
+        np.empty(4), np.empty(3), np.zeros(3), p, fcp, scheduled, s, n_steps, times, states,
+        commands, virtual, errors, meas)
     return FlightLog(times[:n], states[:n], commands[:n], virtual[:n], errors[:n], meas[:n],
                      int(status))
 
@@ -435,16 +442,19 @@ def run_flight(x0: np.ndarray, z0: np.ndarray, p: VehicleParams, fcp: FlightComp
 @njit(cache=True, _nrt=False)
 def fly_kernel(
     x: np.ndarray, x_next: np.ndarray, work: np.ndarray, modal: np.ndarray,
-    scratch: np.ndarray, z: np.ndarray, z_next: np.ndarray, u: np.ndarray, v: np.ndarray,
-    err: np.ndarray, qm: np.ndarray, wm: np.ndarray, sensor_lag: np.ndarray,
-    p: VehicleParams, fcp: FlightComputerParams, s: SimulationSettings, n_steps: int,
+    scratch: np.ndarray, slosh: np.ndarray | None, z: np.ndarray, z_next: np.ndarray,
+    u: np.ndarray, v: np.ndarray, err: np.ndarray, qm: np.ndarray, wm: np.ndarray,
+    sensor_lag: np.ndarray, p: VehicleParams, fcp: FlightComputerParams,
+    scheduled: np.ndarray | None, s: SimulationSettings, n_steps: int,
     times: np.ndarray, states: np.ndarray, commands: np.ndarray, virtual: np.ndarray,
     errors: np.ndarray, meas: np.ndarray,
 ) -> tuple[int, int]:
     """The flight loop of :func:`run_flight`: sensors, flight computer, plant steps and
     divergence checks at each flight-computer sample, every array given (the state ``x``
     and flight-computer state ``z`` are advanced in place with ``x_next`` and ``z_next``;
-    the logs are written row by row).
+    the logs are written row by row). ``slosh`` and ``scheduled`` are None where the
+    record has no slosh and the filter is fixed (as :func:`run_flight` passes them): the
+    loop is then compiled without the slosh solve and the scheduled filter's law.
 
     Compiled without numba's reference counting (``_nrt=False``): the loop allocates
     nothing, and the reference counts that passing the parameter records to each inlined
@@ -470,7 +480,7 @@ def fly_kernel(
         sensor_measurement_into(qm, wm, t, x, p)
         if p.sensor_errors_on:
             sensor_errors(k, qm, wm, sensor_lag, p)
-        flight_computer_step_into(u, v, z_next, err, t, qm, wm, z, fcp)
+        flight_computer_step_into(u, v, z_next, err, t, qm, wm, z, fcp, scheduled)
         z, z_next = z_next, z
         times[k] = t
         for i in range(n_x):
@@ -505,7 +515,8 @@ def fly_kernel(
         if status != STATUS_OK or k >= n_steps:
             break
         for j in range(s.substeps):
-            plant_step_into(x_next, work, modal, scratch, t + j * h, x, u, h, p, exact_modes)
+            plant_step_into(x_next, work, modal, scratch, slosh, t + j * h, x, u, h, p,
+                            exact_modes)
             project_actuators(x_next, n_u, p.act_rate_limit, p.act_pos_limit)
             x, x_next = x_next, x
         k += 1

@@ -232,7 +232,8 @@ def flight_computer_step(
     v = np.empty(3)
     z_next = np.empty(z.shape[0])
     err = np.empty(3)
-    flight_computer_step_into(gimbal, v, z_next, err, t, q_meas, omega_meas, z, fcp)
+    flight_computer_step_into(gimbal, v, z_next, err, t, q_meas, omega_meas, z, fcp,
+                              fcp.filter_times)
     return gimbal, v, z_next, err
 
 
@@ -240,6 +241,7 @@ def flight_computer_step(
 def flight_computer_step_into(
     gimbal: np.ndarray, v: np.ndarray, z_next: np.ndarray, err: np.ndarray, t: float,
     q_meas: np.ndarray, omega_meas: np.ndarray, z: np.ndarray, fcp: FlightComputerParams,
+    scheduled: np.ndarray | None,
 ) -> None:
     """One flight-computer cycle at time ``t`` [s], written into ``gimbal``, ``v``,
     ``z_next`` and ``err`` (allocates nothing: the compiled flight loop runs without
@@ -273,6 +275,11 @@ def flight_computer_step_into(
         Flight-computer state (not modified; not the same array as ``z_next``).
     fcp : FlightComputerParams
         Frozen flight-computer parameters.
+    scheduled : ndarray or None
+        ``fcp.filter_times`` where the filter may be scheduled; None for a fixed filter
+        (``fcp.n_filter_knots == 0``). The scheduled law runs only when this is an array
+        and the record has knots; with None numba prunes it before typing, so a flight
+        with a fixed filter never compiles :func:`scheduled_law_into` (#102).
     """
     for i in range(z.shape[0]):
         z_next[i] = z[i]
@@ -282,7 +289,8 @@ def flight_computer_step_into(
     n_sec = fcp.filter_sos.shape[1]
     gi, gw = grid_index(fcp.gain_times, t)
     g1 = min(gi + 1, fcp.gain_times.shape[0] - 1)
-    if fcp.n_filter_knots > 0:  # a scheduled filter: the knots' sections blended in time
+    # a scheduled filter: the knots' sections blended in time
+    if scheduled is not None and fcp.n_filter_knots > 0:
         scheduled_law_into(v, z_next, t, err, omega_meas, z, gi, gw, g1, fcp)
     else:  # (the fixed filter's loop apart: the flight's hot path as it was)
         for c in range(3):

@@ -192,6 +192,8 @@ def _compile_early_helpers(fcp) -> None:
     :func:`flexlv.core.flight_computer.flight_computer_step_into`: the child loads it
     from the cache when it gets there. A type that drifts costs time (the child compiles
     its own), never a result."""
+    if fcp.n_filter_knots == 0:  # a fixed filter's loop does not compile it (#102)
+        return
     a1, f, i = np.zeros(1), 0.0, 0
     _compile(scheduled_law_into, a1, a1, f, a1, a1, a1, i, f, i, fcp)
 
@@ -202,8 +204,9 @@ def _compile_late_helpers(p) -> None:
     from the cache. Types that drift from those calls cost time (the child compiles its
     own), never a result."""
     a1, f, i, v3 = np.zeros(1), 0.0, 0, (0.0, 0.0, 0.0)
-    _compile(dyn.slosh_coupled_accelerations, a1, i, i, f, v3, v3, f, v3, v3, v3, f, f, p,
-             np.zeros((1, 1)))
+    if p.n_slosh > 0:  # a loop without slosh does not compile its solve (#102)
+        _compile(dyn.slosh_coupled_accelerations, a1, i, i, f, v3, v3, f, v3, v3, v3, f, f,
+                 p, np.zeros((1, 1)))
     _compile(dyn.jet_damping_moment, v3, f, p.engine_cos_lambda, p.engine_sin_lambda,
              p.engine_radius, p.gimbal_station, f)
     _compile(dyn.mass_flow_rate, f, f, p.fuel_nodes, p.mass_nodes)
