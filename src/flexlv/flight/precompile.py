@@ -198,6 +198,25 @@ def _compile_early_helpers(fcp) -> None:
     _compile(scheduled_law_into, a1, a1, f, a1, a1, a1, i, f, i, fcp)
 
 
+def _compile_plant_early_helpers(p) -> None:
+    """Compile the helpers the child's plant step reaches first (the modal frequencies,
+    the mass properties, the air data, the aerodynamic loads, the thrust: numba's compile
+    events of a cold flight, about 2.5 s at load 4), with the argument types of their
+    calls in :func:`flexlv.core.dynamics.derivatives_into` and the plant step: the child
+    reaches them some seconds after it gets the records (the loop's own translation
+    first) and then loads them from the cache. Worth it since #102 took the slosh solve
+    off this process's share (docs/decisions.md #99)."""
+    f, i = 0.0, 0
+    _compile(dyn.modal_frequency, p.mode_omega, i, f, i)
+    _compile(dyn.mass_properties, f, f, p.fuel_nodes, p.mass_nodes, p.xcg_nodes,
+             p.inertia_nodes)
+    _compile(dyn.air_data_t, np.zeros(1), (f,) * 9, p.wind_alt, p.wind_ned)
+    _compile(dyn.aerodynamic_loads, f, f, f, f, f, f, f, f, f, p.ref_area, p.ref_length,
+             p.roll_ref_length, p.aero_alpha, p.aero_mach, p.aero_ca, p.aero_cn,
+             p.aero_xcp, p.cmq, p.cnr, p.clp)
+    _compile(dyn.vehicle_thrust, f, f, f, p)
+
+
 def _compile_late_helpers(p) -> None:
     """Compile the helpers the child's plant step reaches last, with the argument types of
     their calls in :func:`flexlv.core.dynamics.derivatives_into`: the child then loads them
@@ -269,6 +288,7 @@ def compile_flight(p, fcp, s, meanwhile: Callable[[], object] | None = None,
         if not early:
             _compile_record_free_helpers()
         _compile_early_helpers(fcp)
+        _compile_plant_early_helpers(p)
         _compile_late_helpers(p)  # before the child's plant step reaches them
     _compile_around(p, fcp)
     if meanwhile is not None:
