@@ -933,7 +933,8 @@ def derivatives(t: float, x: np.ndarray, u: np.ndarray, p: VehicleParams) -> np.
 
 @njit(cache=True, inline="always")
 def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
-                     p: VehicleParams, scratch: np.ndarray, slosh: np.ndarray | None) -> None:
+                     p: VehicleParams, scratch: np.ndarray,
+                     couplings: np.ndarray | None) -> None:
     """Write ``f(t, x, u, p)`` of the flexible 6-DOF vehicle into ``xdot``.
 
     The same function as :func:`derivatives` without allocating (the integrator calls it
@@ -960,12 +961,15 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
         Frozen vehicle parameters.
     scratch : ndarray
         Work array of :func:`derivative_scratch` (the slosh mass matrix).
-    slosh : ndarray or None
-        ``scratch`` again for a record that may carry slosh; None for one without
-        (``p.n_slosh == 0``). The slosh equations are taken only when ``slosh`` is an
-        array and ``p.n_slosh > 0``; with None numba prunes them before typing, so a
-        flight without slosh never compiles :func:`slosh_coupled_accelerations` (4.9 s
-        of a cold run's CPU, docs/decisions.md #102).
+    couplings : ndarray or None
+        ``scratch`` again for a record that may carry a coupling beyond the paper; None
+        for one with none (no slosh, no tail-wags-dog, the paper's rotational equation:
+        :func:`flexlv.core.engine.couplings_argument`). Each coupling is taken only when
+        this is an array and the record switches it on; with None numba prunes them
+        before typing, so the paper's flight never compiles
+        :func:`slosh_coupled_accelerations` (4.9 s of a cold run's CPU),
+        :func:`tail_wags_dog_loads` or :func:`jet_damping_moment` (docs/decisions.md
+        #102).
     """
     n_eng = p.engine_lambda.shape[0]
     ig_rate = IX_GIMBAL + 2 * n_eng
@@ -1004,7 +1008,7 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
         xdot[IX_GIMBAL + j] = d_angle
         xdot[ig_rate + j] = d_rate
     # tail-wags-dog: the inertial reaction of the gimbal accelerations just computed
-    twd = p.engine_moving_mass > 0.0 or p.engine_inertia > 0.0
+    twd = couplings is not None and (p.engine_moving_mass > 0.0 or p.engine_inertia > 0.0)
     if twd:
         Ftw, Mtw, Ctw = tail_wags_dog_loads(xdot[ig_rate : ig_rate + 2 * n_eng],
                                             p.engine_cos_lambda, p.engine_sin_lambda,
@@ -1016,7 +1020,8 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
         Mt = (Mt[0] + Mtw[0], Mt[1] + Mtw[1], Mt[2] + Mtw[2])
     else:
         Ctw = (0.0, 0.0, 0.0)
-    if p.rotational_equation == ROTATION_VARIABLE_MASS and thrust > 0.0:
+    if (couplings is not None and p.rotational_equation == ROTATION_VARIABLE_MASS
+            and thrust > 0.0):
         mdot = mass_flow_rate(f, fdot, p.fuel_nodes, p.mass_nodes) / n_eng
         Mj = jet_damping_moment((pr, qr, rr), mdot, p.engine_cos_lambda, p.engine_sin_lambda,
                                 p.engine_radius, p.gimbal_station, xcg)
@@ -1027,7 +1032,7 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
     g = p.gravity
     Jx, Jy, Jz = J
     ns = p.n_slosh
-    if slosh is None or ns == 0:
+    if couplings is None or ns == 0:
         # m (Vdot + omega x V) = m g R_I^B e3 + F_aero + F_T
         xdot[IX_VEL] = g * C[6] + (Fa[0] + Ft[0]) / m - (qr * w_ - rr * v_)
         xdot[IX_VEL + 1] = g * C[7] + (Fa[1] + Ft[1]) / m - (rr * u_ - pr * w_)
@@ -1041,8 +1046,8 @@ def derivatives_into(xdot: np.ndarray, t: float, x: np.ndarray, u: np.ndarray,
         force = (Fa[0] + Ft[0], Fa[1] + Ft[1], Fa[2] + Ft[2])
         slosh_coupled_accelerations(
             x, ix_s, ns, m, J, Jdot, xcg, (g * C[6], g * C[7], g * C[8]), force,
-            (Ma[0] + Mt[0], Ma[1] + Mt[1], Ma[2] + Mt[2]), force[0] / m, f, p, slosh)
-        acc = slosh[6 + 2 * ns]
+            (Ma[0] + Mt[0], Ma[1] + Mt[1], Ma[2] + Mt[2]), force[0] / m, f, p, couplings)
+        acc = couplings[6 + 2 * ns]
         xdot[IX_VEL] = acc[0] - (qr * w_ - rr * v_)
         xdot[IX_VEL + 1] = acc[1] - (rr * u_ - pr * w_)
         xdot[IX_VEL + 2] = acc[2] - (pr * v_ - qr * u_)

@@ -36,6 +36,7 @@ from flexlv.core.params import (
     IX_OMEGA,
     IX_POS,
     IX_QUAT,
+    ROTATION_VARIABLE_MASS,
     FlightComputerParams,
     SimulationSettings,
     VehicleParams,
@@ -213,16 +214,36 @@ def modal_scratch(p: VehicleParams) -> np.ndarray:
     return modal
 
 
+def couplings_argument(p: VehicleParams, scratch: np.ndarray) -> np.ndarray | None:
+    """The ``couplings`` argument of :func:`plant_step_into` and :func:`fly_kernel` for
+    the record ``p``: ``scratch`` (its :func:`flexlv.core.dynamics.derivative_scratch`)
+    where it switches on slosh, the tail-wags-dog loads or the variable-mass rotational
+    equation, None where it flies the paper's equations only (numba then compiles the
+    loop without them, docs/decisions.md #102).
+
+    Parameters
+    ----------
+    p : VehicleParams
+        Plant parameter record.
+    scratch : numpy.ndarray
+        Its derivative scratch array.
+    """
+    on = (p.n_slosh > 0 or p.engine_moving_mass > 0.0 or p.engine_inertia > 0.0
+          or p.rotational_equation == ROTATION_VARIABLE_MASS)
+    return scratch if on else None
+
+
 @njit(cache=True, _nrt=False)
 def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray,
-                    scratch: np.ndarray, slosh: np.ndarray | None, t: float, x: np.ndarray,
+                    scratch: np.ndarray, couplings: np.ndarray | None, t: float, x: np.ndarray,
                     u: np.ndarray, h: float, p: VehicleParams, exact_modes: bool) -> None:
     """One plant step of ``xdot = f(t, x, u, p)`` with ``u`` held, written into ``xn``
     (``work``: (5, n) scratch; ``modal``: that of :func:`modal_scratch`, which also caches
     the propagators of the current slot; ``scratch``: that of
-    :func:`flexlv.core.dynamics.derivative_scratch`; ``slosh``: that array again, or None
-    for a record without slosh, as :func:`flexlv.core.dynamics.derivatives_into` takes
-    it); the attitude quaternion is renormalised. Allocates nothing.
+    :func:`flexlv.core.dynamics.derivative_scratch`; ``couplings``: that array again, or
+    None for a record without the couplings beyond the paper, as
+    :func:`flexlv.core.dynamics.derivatives_into` takes it); the attitude quaternion is
+    renormalised. Allocates nothing.
 
     ``exact_modes`` False: the classical fourth-order Runge-Kutta step on the whole state.
     ``exact_modes`` True: the integrating-factor (Lawson) fourth-order Runge-Kutta step
@@ -293,7 +314,7 @@ def plant_step_into(xn: np.ndarray, work: np.ndarray, modal: np.ndarray,
         else:
             ts = t + 0.5 * h
         k = work[stage]
-        derivatives_into(k, ts, xs, u, p, scratch, slosh)
+        derivatives_into(k, ts, xs, u, p, scratch, couplings)
         for m in range(nf):  # N = f - L x on the modal rows (the displacement row is 0)
             k[iv + m] += modal[m, 8] * xs[ix + m] + modal[m, 9] * xs[iv + m]
             k[ix + m] = 0.0
@@ -417,8 +438,9 @@ def run_flight(x0: np.ndarray, z0: np.ndarray, p: VehicleParams, fcp: FlightComp
     n_steps = int(np.round(s.t_final / fcp.dt))
     scratch = derivative_scratch.py_func(p)
     # None where a feature is off: numba then compiles the loop without its code (the
-    # slosh solve, the scheduled filter's law), a specialisation of its own (#102)
-    slosh = scratch if p.n_slosh > 0 else None
+    # couplings beyond the paper, the scheduled filter's law), a specialisation of its
+    # own (#102)
+    couplings = couplings_argument(p, scratch)
     scheduled = fcp.filter_times if fcp.n_filter_knots > 0 else None
     x0 = np.ascontiguousarray(x0, dtype=np.float64)
     z0 = np.ascontiguousarray(z0, dtype=np.float64)
@@ -432,7 +454,7 @@ def run_flight(x0: np.ndarray, z0: np.ndarray, p: VehicleParams, fcp: FlightComp
     meas = np.empty((n_steps + 1, 7))
     status, n = fly_kernel(
         x0.copy(), np.empty(n_x), np.empty((5, n_x)), modal_scratch.py_func(p), scratch,
-        slosh, z0.copy(), np.empty(z0.shape[0]), np.empty(n_u), np.empty(3), np.empty(3),
+        couplings, z0.copy(), np.empty(z0.shape[0]), np.empty(n_u), np.empty(3), np.empty(3),
         np.empty(4), np.empty(3), np.zeros(3), p, fcp, scheduled, s, n_steps, times, states,
         commands, virtual, errors, meas)
     return FlightLog(times[:n], states[:n], commands[:n], virtual[:n], errors[:n], meas[:n],
@@ -442,7 +464,7 @@ def run_flight(x0: np.ndarray, z0: np.ndarray, p: VehicleParams, fcp: FlightComp
 @njit(cache=True, _nrt=False)
 def fly_kernel(
     x: np.ndarray, x_next: np.ndarray, work: np.ndarray, modal: np.ndarray,
-    scratch: np.ndarray, slosh: np.ndarray | None, z: np.ndarray, z_next: np.ndarray,
+    scratch: np.ndarray, couplings: np.ndarray | None, z: np.ndarray, z_next: np.ndarray,
     u: np.ndarray, v: np.ndarray, err: np.ndarray, qm: np.ndarray, wm: np.ndarray,
     sensor_lag: np.ndarray, p: VehicleParams, fcp: FlightComputerParams,
     scheduled: np.ndarray | None, s: SimulationSettings, n_steps: int,
@@ -452,9 +474,10 @@ def fly_kernel(
     """The flight loop of :func:`run_flight`: sensors, flight computer, plant steps and
     divergence checks at each flight-computer sample, every array given (the state ``x``
     and flight-computer state ``z`` are advanced in place with ``x_next`` and ``z_next``;
-    the logs are written row by row). ``slosh`` and ``scheduled`` are None where the
-    record has no slosh and the filter is fixed (as :func:`run_flight` passes them): the
-    loop is then compiled without the slosh solve and the scheduled filter's law.
+    the logs are written row by row). ``couplings`` and ``scheduled`` are None where the
+    record has no coupling beyond the paper and the filter is fixed (as
+    :func:`run_flight` passes them): the loop is then compiled without the slosh solve,
+    the tail-wags-dog and jet-damping loads and the scheduled filter's law.
 
     Compiled without numba's reference counting (``_nrt=False``): the loop allocates
     nothing, and the reference counts that passing the parameter records to each inlined
@@ -515,7 +538,7 @@ def fly_kernel(
         if status != STATUS_OK or k >= n_steps:
             break
         for j in range(s.substeps):
-            plant_step_into(x_next, work, modal, scratch, slosh, t + j * h, x, u, h, p,
+            plant_step_into(x_next, work, modal, scratch, couplings, t + j * h, x, u, h, p,
                             exact_modes)
             project_actuators(x_next, n_u, p.act_rate_limit, p.act_pos_limit)
             x, x_next = x_next, x

@@ -223,15 +223,16 @@ def _compile_late_helpers(p) -> None:
     from the cache. Types that drift from those calls cost time (the child compiles its
     own), never a result."""
     a1, f, i, v3 = np.zeros(1), 0.0, 0, (0.0, 0.0, 0.0)
-    if p.n_slosh > 0:  # a loop without slosh does not compile its solve (#102)
+    # the paper's equations only: the loop is compiled without the couplings (#102)
+    if engine.couplings_argument(p, a1) is not None:
         _compile(dyn.slosh_coupled_accelerations, a1, i, i, f, v3, v3, f, v3, v3, v3, f, f,
                  p, np.zeros((1, 1)))
-    _compile(dyn.jet_damping_moment, v3, f, p.engine_cos_lambda, p.engine_sin_lambda,
-             p.engine_radius, p.gimbal_station, f)
-    _compile(dyn.mass_flow_rate, f, f, p.fuel_nodes, p.mass_nodes)
-    _compile(dyn.tail_wags_dog_loads, a1, p.engine_cos_lambda, p.engine_sin_lambda,
-             p.engine_radius, p.gimbal_station, f, p.engine_moving_mass, p.engine_cg_offset,
-             p.engine_inertia)
+        _compile(dyn.jet_damping_moment, v3, f, p.engine_cos_lambda, p.engine_sin_lambda,
+                 p.engine_radius, p.gimbal_station, f)
+        _compile(dyn.mass_flow_rate, f, f, p.fuel_nodes, p.mass_nodes)
+        _compile(dyn.tail_wags_dog_loads, a1, p.engine_cos_lambda, p.engine_sin_lambda,
+                 p.engine_radius, p.gimbal_station, f, p.engine_moving_mass,
+                 p.engine_cg_offset, p.engine_inertia)
     _compile(dyn.actuator_derivatives, f, f, f, p.act_wn, p.act_zeta, p.act_rate_limit,
              p.act_pos_limit)
     _compile(dyn.propulsion_loads, a1, a1, a1, f, f, p.engine_cos_lambda,
