@@ -175,14 +175,17 @@ def _compile(disp, *args) -> None:
 def _compile_record_free_helpers() -> None:
     """Compile the first functions the child's flight loop reaches (the burn clock, the
     fuel fraction, the modal tables: numba's compile events of a cold flight), with the
-    argument types of their calls in the loop; none of them takes a record, so this can
-    run before the vehicle is prepared."""
+    argument types of their calls in the loop, and the verdict's pass over the states
+    (:func:`flexlv.core.outputs.limit_flags`, about 1 s at load 2.5, which the parent
+    would otherwise compile after the loop's child is done: docs/decisions.md #99);
+    none of them takes a record, so this can run before the vehicle is prepared."""
     f64, i64 = types.float64, types.int64
     table2, table3 = types.float64[:, ::1], types.float64[:, :, ::1]  # C-contiguous
     dyn.burn_clock.compile((f64, table2))
     dyn.fuel_fraction.compile((f64, f64, f64, f64))
     for j in range(3):  # one specialisation per literal column index of the calls
         dyn.modal_value.compile((table3, i64, f64, i64, types.literal(j)))
+    outputs.limit_flags.compile((table2, i64, i64, i64, f64, f64))  # as _compile_around
 
 
 def _compile_early_helpers(fcp) -> None:
