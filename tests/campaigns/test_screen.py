@@ -317,6 +317,51 @@ def test_cli_screen_writes_screen_json_and_every_case(falcon9, tmp_path, monkeyp
     assert f"{d['stable_fraction']:.5f}" in frag
 
 
+class _InThisProcess:
+    """``ForkedCall`` without the fork: ``fn()`` computed when its result is asked for."""
+
+    def __init__(self, fn) -> None:  # noqa: ANN001
+        self.fn = fn
+
+    def cancel(self) -> None:
+        pass
+
+    def result(self):  # noqa: ANN201
+        return self.fn()
+
+
+def test_cli_screen_files_do_not_depend_on_the_forked_child(falcon9, tmp_path,
+                                                            monkeypatch) -> None:
+    """cases.parquet, the figures and screen.json (but its timings) are the same bytes
+    whether the forked child or the command itself writes the per-case products
+    (decision #103)."""
+    from typer.testing import CliRunner
+
+    import flexlv.cli.screen as cli_screen
+    import flexlv.linear.linearize as linearize
+    from flexlv.cli.main import app
+
+    _, lin = falcon9
+    monkeypatch.setattr(linearize, "linearize_trajectory", lambda *a, **k: lin)
+    args = ["screen", "--filter", "elliptic", "--cases", "400", "--spread", "0.37",
+            "--no-threshold", "--confirm-boundary", "1", "--confirm-random", "1"]
+    outs = []
+    for name in ("forked", "here"):
+        if name == "here":
+            monkeypatch.setattr(cli_screen, "ForkedCall", _InThisProcess)
+        out = tmp_path / name
+        r = CliRunner().invoke(app, [*args, "--out", str(out)])
+        assert r.exit_code == 0, r.output
+        outs.append(out)
+    a, b = (json.loads((o / "screen.json").read_text()) for o in outs)
+    for d in (a, b):
+        for key in ("timings_s", "job_timings_s", "wall_time_s"):
+            d.pop(key)
+    assert a == b
+    for f in ("cases.parquet", "screen_sensitivity.png", "screen_failure_boundary.png"):
+        assert (outs[0] / f).read_bytes() == (outs[1] / f).read_bytes(), f
+
+
 def test_kept_histories_are_the_flights_histories(tmp_path) -> None:
     spec = CampaignSpec(runs=2, t_final_s=2.0, dispersions=paper_dispersions(0.1))
     run_campaign(spec, check_step=False, keep_histories=tmp_path / "h")

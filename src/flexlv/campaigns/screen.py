@@ -970,7 +970,11 @@ def confirm(result: ScreenResult, *, boundary: int = 16, random: int = 8, seed: 
         ``disagreements`` (the indices).
     """
     b = [int(i) for i in result.boundary_cases(boundary)]
-    rest = np.setdiff1d(np.arange(result.cases), b)
+    # the other cases, ascending (as np.setdiff1d gives them, without its sort of a
+    # million indices: 0.6 s)
+    others = np.ones(result.cases, dtype=bool)
+    others[b] = False
+    rest = np.flatnonzero(others)
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), SCREEN_STREAM, 2]))
     r = [int(i) for i in rng.choice(rest, size=min(int(random), rest.size), replace=False)]
     kinds = {i: "boundary" for i in b} | {i: "random" for i in r}

@@ -14,12 +14,11 @@ from flexlv.cli.common import (
         err_console,
         fail,
         out_dir,
-        prepare,
         refuse_options_a_campaign_sets,
-        resolve_filter,
         worker_count,
         writing,
     )
+from flexlv.cli.forked import ForkedCall
 from flexlv.report.jsonfile import json_text
 
 __all__ = ["screen"]
@@ -74,6 +73,7 @@ def screen(
     and figures."""
     import dataclasses
     import time
+    from functools import partial
 
     from rich.markup import escape
 
@@ -82,9 +82,8 @@ def screen(
     refuse_options_a_campaign_sets(ctx, campaign, {
         "vehicle": "--vehicle", "bending_filter": "--filter", "spread": "--spread",
         "seed": "--seed"})
-    if campaign is None:
-        v = prepare(vehicle)
-        resolve_filter(v, bending_filter)
+    # campaign_spec_from_options prepares the vehicle and resolves the filter (bad input:
+    # one message, exit 2), once
     spec = campaign_spec_from_options(vehicle, bending_filter, cases, spread, seed, campaign)
     spec = dataclasses.replace(spec, runs=int(cases))
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
@@ -125,41 +124,37 @@ def screen(
     except ScreenInputError as exc:
         fail(f"{'--campaign ' + str(campaign) if campaign else 'screen'}: {exc}")
     t0 = lap("screen", t0)
-    th = None
-    if not no_threshold:
-        err_console.print("bisecting the threshold on the screen ...", highlight=False)
-        th = screen_threshold(v, spec.bending_filter, linearization=lin, seed=spec.seed,
-                              threads=n)
-    t0 = lap("threshold", t0)
-    conf = None
-    if confirm_boundary + confirm_random:
-        err_console.print(f"flying {confirm_boundary + confirm_random} confirmation cases ...",
-                          highlight=False)
-        # a few flights fly faster in this process (its flight code is loaded by the
-        # linearisation) than in a pool that pays its start-up (about 5 s)
-        flights = confirm_boundary + confirm_random
-        conf = confirm(result, boundary=confirm_boundary, random=confirm_random,
-                       seed=spec.seed, workers=1 if flights <= 32 else n)
-    t0 = lap("confirmation", t0)
+    # the per-case statistics, cases.parquet and the figures need neither the threshold
+    # nor the flights: a forked child works them out while this process bisects and flies
+    # (decision #103; computed here, the same files, where there is no fork or second core)
+    cases_work = ForkedCall(partial(_case_products, result, out, confidence))
+    try:
+        th = None
+        if not no_threshold:
+            err_console.print("bisecting the threshold on the screen ...", highlight=False)
+            th = screen_threshold(v, spec.bending_filter, linearization=lin, seed=spec.seed,
+                                  threads=n)
+        t0 = lap("threshold", t0)
+        conf = None
+        if confirm_boundary + confirm_random:
+            err_console.print(f"flying {confirm_boundary + confirm_random} confirmation "
+                              "cases ...", highlight=False)
+            # a few flights fly faster in this process (its flight code is loaded by the
+            # linearisation) than in a pool that pays its start-up (about 5 s)
+            flights = confirm_boundary + confirm_random
+            conf = confirm(result, boundary=confirm_boundary, random=confirm_random,
+                           seed=spec.seed, workers=1 if flights <= 32 else n)
+        t0 = lap("confirmation", t0)
+    except BaseException:
+        cases_work.cancel()
+        raise
     # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
-    from flexlv.plots.flight import save_figure
-    from flexlv.report.screen import screen_figures, screen_summary
+    from flexlv.report.screen import screen_summary
 
-    summary = screen_summary(result, threshold=th, confirmation=conf, confidence=confidence,
-                             spread=spread)
     with writing(out):
-        _write_cases(result, out / "cases.parquet")
-        # the figures need the two most influential factors and the verdicts only (not
-        # the 15 columns of a million rows, nor every factor)
-        import pandas as pd
-
-        drawn = {f["factor"] for f in summary["sensitivity"]["failure"][:2]}
-        df = pd.DataFrame({c: result.factors[:, j] for j, c in enumerate(result.columns)
-                           if c in drawn})
-        df["status"] = pd.Categorical.from_codes((~result.stable).astype("int8"),
-                                                 ["ok", "unstable"])
-        for name, fig in screen_figures(df, summary).items():
-            save_figure(fig, str(out / f"screen_{name}.png"))
+        statistics = cases_work.result()  # cases.parquet and the figures written with it
+        summary = screen_summary(result, threshold=th, confirmation=conf,
+                                 confidence=confidence, spread=spread, statistics=statistics)
         lap("write", t0)
         summary["job_timings_s"] = stages
         summary["wall_time_s"] = time.perf_counter() - start
@@ -188,6 +183,32 @@ def screen(
                       highlight=False, markup=False)
     if strict and conf and conf["disagreements"]:
         raise typer.Exit(1)
+
+
+def _case_products(result, out: Path, confidence: float) -> dict:  # noqa: ANN001
+    """What a screen's files need from its cases alone: cases.parquet and the figures
+    written into ``out``; returns :func:`flexlv.report.screen.screen_statistics` (at
+    ``confidence``) for screen.json."""
+    # start-up: imported when the command runs (flexlv starts in 0.44 s, not about 5 s)
+    import pandas as pd
+
+    from flexlv.plots.flight import save_figure
+    from flexlv.report.screen import screen_figures, screen_statistics
+
+    statistics = screen_statistics(result, confidence=confidence)
+    _write_cases(result, out / "cases.parquet")
+    # the figures need the two most influential factors and the verdicts only (not the 15
+    # columns of a million rows, nor every factor)
+    drawn = {f["factor"] for f in statistics["sensitivity"]["failure"][:2]}
+    df = pd.DataFrame({c: result.factors[:, j] for j, c in enumerate(result.columns)
+                       if c in drawn})
+    df["status"] = pd.Categorical.from_codes((~result.stable).astype("int8"),
+                                             ["ok", "unstable"])
+    drawing = {"sensitivity": statistics["sensitivity"],
+               "bending_filter": result.bending_filter}
+    for name, fig in screen_figures(df, drawing).items():
+        save_figure(fig, str(out / f"screen_{name}.png"))
+    return statistics
 
 
 #: Cases per row group of cases.parquet (the file is written a slice at a time: its memory

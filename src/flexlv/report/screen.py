@@ -18,9 +18,9 @@ from flexlv.campaigns.statistics import (
 )
 from flexlv.campaigns.statistics import stable_fraction_record as _sf
 from flexlv.flight.outcome import OutcomeCriteria
-from flexlv.plots.campaign import plot_failure_boundary, plot_sensitivity
 
-__all__ = ["explain_disagreement", "screen_figures", "screen_html", "screen_summary"]
+__all__ = ["explain_disagreement", "screen_figures", "screen_html", "screen_statistics",
+           "screen_summary"]
 
 
 def _fin(x):
@@ -35,39 +35,29 @@ def _json_stability(record: dict) -> dict:
     return out
 
 
-def screen_summary(result, *, threshold: dict | None = None, confirmation: dict | None =
-                   None, confidence: float = 0.95, spread: float | None = None,
-                   worst: int = 10, wall_time_s: float | None = None) -> dict:
-    """``screen.json`` content.
+def screen_statistics(result, *, confidence: float = 0.95, worst: int = 10) -> dict:
+    """The parts of ``screen.json`` that follow from the cases alone (the stable fraction
+    and its interval, the factors' sensitivity, the percentiles, the worst cases and the
+    critical times): what :func:`screen_summary` adds to the threshold and the
+    confirmation flights, so that a command can work them out while those run.
 
     Parameters
     ----------
     result : ScreenResult
         The screen (:func:`flexlv.campaigns.screen.run_screen`).
-    threshold : dict, optional
-        :func:`flexlv.campaigns.screen.screen_threshold`.
-    confirmation : dict, optional
-        :func:`flexlv.campaigns.screen.confirm`.
     confidence : float
         Confidence level of the intervals [-].
-    spread : float, optional
-        The paper box's spread screened [-] (recorded).
     worst : int
         Worst cases listed.
-    wall_time_s : float, optional
-        Wall time of the whole job [s] (default the screen's own).
 
     Returns
     -------
     dict
-        ``cases``, ``stable_fraction``, ``stable_fraction_ci``, ``threshold_fraction``,
-        ``critical_times_s``, ``worst_cases``, ``confirmation`` (``flown``, ``agreed``, ...),
-        ``wall_time_s``, and ``confidence``, ``runs_needed``, ``sensitivity``,
-        ``percentiles`` (growth and largest root modulus), ``definition``, the checks.
+        ``stable_fraction`` (:func:`flexlv.campaigns.statistics.stable_fraction_record`),
+        ``sensitivity``, ``percentiles``, ``worst_cases``, ``critical_times_s``.
     """
     n = result.cases
     k = int(result.stable.sum())
-    stats = _sf(k, n, confidence)
     failed = ~result.stable
     fail = failure_sensitivity(result.factors, failed, result.columns)
     metrics = {"growth": result.growth, "max_abs_z": result.max_abs_z}
@@ -94,6 +84,52 @@ def screen_summary(result, *, threshold: dict | None = None, confirmation: dict 
     crit_t, counts = np.unique(result.critical_time_s[failed], return_counts=True)
     o = np.argsort(-counts, kind="stable")[:10]
     critical = [{"time_s": float(crit_t[i]), "cases": int(counts[i])} for i in o]
+    return {"stable_fraction": _sf(k, n, confidence),
+            "sensitivity": {"failure": fail, "driving_factor": driving,
+                            "driving_factor_basis": basis, "metrics": by_metric},
+            "percentiles": {m: _percentiles(v, confidence, int(result.spec.seed))
+                            for m, v in metrics.items()},
+            "worst_cases": worst_cases, "critical_times_s": critical}
+
+
+def screen_summary(result, *, threshold: dict | None = None, confirmation: dict | None =
+                   None, confidence: float = 0.95, spread: float | None = None,
+                   worst: int = 10, wall_time_s: float | None = None,
+                   statistics: dict | None = None) -> dict:
+    """``screen.json`` content.
+
+    Parameters
+    ----------
+    result : ScreenResult
+        The screen (:func:`flexlv.campaigns.screen.run_screen`).
+    threshold : dict, optional
+        :func:`flexlv.campaigns.screen.screen_threshold`.
+    confirmation : dict, optional
+        :func:`flexlv.campaigns.screen.confirm`.
+    confidence : float
+        Confidence level of the intervals [-].
+    spread : float, optional
+        The paper box's spread screened [-] (recorded).
+    worst : int
+        Worst cases listed.
+    wall_time_s : float, optional
+        Wall time of the whole job [s] (default the screen's own).
+    statistics : dict, optional
+        :func:`screen_statistics` of ``result`` at this ``confidence`` and ``worst``,
+        already worked out (default: worked out here).
+
+    Returns
+    -------
+    dict
+        ``cases``, ``stable_fraction``, ``stable_fraction_ci``, ``threshold_fraction``,
+        ``critical_times_s``, ``worst_cases``, ``confirmation`` (``flown``, ``agreed``, ...),
+        ``wall_time_s``, and ``confidence``, ``runs_needed``, ``sensitivity``,
+        ``percentiles`` (growth and largest root modulus), ``definition``, the checks.
+    """
+    if statistics is None:
+        statistics = screen_statistics(result, confidence=confidence, worst=worst)
+    n = result.cases
+    stats = statistics["stable_fraction"]
     conf = None
     if confirmation is not None:
         conf = {key: confirmation[key] for key in ("flown", "agreed", "agreement",
@@ -102,19 +138,18 @@ def screen_summary(result, *, threshold: dict | None = None, confirmation: dict 
         conf["cases"] = [dict(c, explanation=explain_disagreement(c, result.amplitude_ratio))
                          if not c["agree"] else c for c in confirmation["cases"]]
     return {
-        "cases": n, "stable": k, "stable_fraction": stats["stable_fraction"],
+        "cases": n, "stable": int(result.stable.sum()),
+        "stable_fraction": stats["stable_fraction"],
         "stable_fraction_ci": stats["stable_fraction_ci"], "confidence": stats["confidence"],
         "demonstrated_reliability": stats["demonstrated_reliability"],
         "runs_needed": stats["runs_needed"],
         "threshold_fraction": None if threshold is None else threshold["threshold_fraction"],
         "threshold": threshold,
-        "critical_times_s": critical,
-        "worst_cases": worst_cases,
+        "critical_times_s": statistics["critical_times_s"],
+        "worst_cases": statistics["worst_cases"],
         "confirmation": conf,
-        "sensitivity": {"failure": fail, "driving_factor": driving,
-                        "driving_factor_basis": basis, "metrics": by_metric},
-        "percentiles": {m: _percentiles(v, confidence, int(result.spec.seed))
-                        for m, v in metrics.items()},
+        "sensitivity": statistics["sensitivity"],
+        "percentiles": statistics["percentiles"],
         "percentiles_ci_method": ("bootstrap" if n <= BOOTSTRAP_CASES
                                   else "order statistics"),
         "definition": {
@@ -250,6 +285,9 @@ def screen_figures(df, summary: dict) -> dict:
     -------
     dict of str to matplotlib.figure.Figure
     """
+    # start-up: imported when drawing (screen.json is written without pandas)
+    from flexlv.plots.campaign import plot_failure_boundary, plot_sensitivity
+
     fail = summary["sensitivity"]["failure"]
     figs = {"sensitivity": plot_sensitivity(
         fail, f"Linear screen, {summary['bending_filter']}: sensitivity of failure")}
