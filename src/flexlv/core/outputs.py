@@ -188,6 +188,241 @@ def limit_flags(states: np.ndarray, ix_rate: int, ix_angle: int, n_ax: int,
     return finite, rate_on, angle_on
 
 
+@njit(cache=True, inline="always")
+def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's pairwise sum of at most 128 terms ``a[lo:lo + n]`` (see
+    :func:`pairwise_sum`)."""
+    if n < 8:
+        res = -0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - n % 8:
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's pairwise sum of ``a[lo:lo + n]`` (1-D, contiguous), to the bit: below 8
+    terms a running sum, up to 128 eight partial sums combined as
+    ``((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))`` and the rest added in turn,
+    beyond that the two halves (split on a multiple of 8) summed so, then added
+    (``numpy/_core/src/umath/loops_utils.h.src``). A numpy reduction adds this to its
+    identity: ``np.add.reduce(x) == 0.0 + pairwise_sum(x, 0, x.size)``. The halves are
+    walked with a stack of their own, not by recursion (a recursive function loaded
+    from numba's cache crashed its caller).
+
+    Parameters
+    ----------
+    a : ndarray (m,)
+        Terms (any unit).
+    lo, n : int
+        First term and number of terms.
+    """
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    # post-order walk of numpy's halving: stage 1, the left half pending; 2, the right
+    los = np.empty(64, dtype=np.int64)
+    ns = np.empty(64, dtype=np.int64)
+    stage = np.zeros(64, dtype=np.int64)
+    left = np.empty(64)
+    d = 0
+    los[0], ns[0] = lo, n
+    while True:
+        cl, cn = los[d], ns[d]
+        if cn > 128:  # go down the left half
+            half = cn // 2
+            half -= half % 8
+            stage[d] = 1
+            d += 1
+            los[d], ns[d], stage[d] = cl, half, 0
+            continue
+        v = _block_sum(a, cl, cn)
+        d -= 1
+        while d >= 0 and stage[d] == 2:  # a right half done: add it to its left
+            v = left[d] + v
+            d -= 1
+        if d < 0:
+            return v
+        left[d] = v  # a left half done: the right one next
+        stage[d] = 2
+        half = ns[d] // 2
+        half -= half % 8
+        los[d + 1], ns[d + 1], stage[d + 1] = los[d] + half, ns[d] - half, 0
+        d += 1
+
+
+@njit(cache=True)
+def chunk_oscillation(times: np.ndarray, x: np.ndarray, row0: int, col0: int, n_cols: int,
+                      m: int, pick: bool) -> tuple[np.ndarray, np.ndarray, int]:
+    """The detrended oscillation of columns of ``x`` chunk by chunk (for
+    :func:`flexlv.flight.outcome.oscillation_chunks`), with numpy's arithmetic to the bit:
+    over the rows ``row0:`` in chunks of ``m`` samples (full chunks only), the chunk
+    mean-time and the largest ``|y - mean(y) - slope s|`` over the columns, ``s`` the
+    centred sample index and ``slope`` the least-squares one, the sums pairwise as numpy's
+    (:func:`pairwise_sum`).
+
+    Parameters
+    ----------
+    times : ndarray (n,)
+        Sample times [s].
+    x : ndarray (n, n_x)
+        Samples (any unit; C-contiguous).
+    row0 : int
+        First row taken.
+    col0, n_cols : int
+        The columns ``col0 .. col0 + n_cols - 1``.
+    m : int
+        Samples per chunk (>= 1).
+    pick : bool
+        Take only the one of those columns whose range (max - min) over the rows is the
+        largest (the first such), numpy's ``argmax(ptp(x, axis=0))``.
+
+    Returns
+    -------
+    t_mid : ndarray (n_chunks,)
+        Chunk mean-times [s].
+    amplitude : ndarray (n_chunks,)
+        Largest detrended deviation in each chunk [unit of ``x``] (NaN if any is NaN).
+    picked : int
+        Offset from ``col0`` of the column taken with ``pick`` (0 otherwise).
+    """
+    n = times.shape[0] - row0
+    k = n // m
+    picked = 0
+    if pick and n_cols > 1 and n > 0:
+        best = 0.0
+        for j in range(n_cols):
+            hi = lo = x[row0, col0 + j]
+            for r in range(row0 + 1, row0 + n):
+                v = x[r, col0 + j]
+                if v != v:  # numpy's max and min propagate a NaN
+                    hi = lo = v
+                    break
+                if v > hi:
+                    hi = v
+                elif v < lo:
+                    lo = v
+            spread = hi - lo
+            if j == 0 or spread > best or spread != spread:  # argmax: the first NaN
+                best = spread
+                picked = j
+            if best != best:
+                break
+    first, count = (col0 + picked, 1) if pick else (col0, n_cols)
+    s = np.empty(m)
+    buf = np.empty(m)
+    dev = np.empty(m)
+    for i in range(m):
+        s[i] = i - 0.5 * (m - 1)
+        buf[i] = s[i] * s[i]
+    s2 = 0.0 + pairwise_sum(buf, 0, m)
+    t_mid = np.empty(k)
+    amp = np.zeros(k)
+    for c in range(k):
+        base = row0 + c * m
+        for i in range(m):
+            buf[i] = times[base + i]
+        t_mid[c] = (0.0 + pairwise_sum(buf, 0, m)) / m
+        a = amp[c]
+        for j in range(first, first + count):
+            for i in range(m):
+                buf[i] = x[base + i, j]
+            mean = (0.0 + pairwise_sum(buf, 0, m)) / m
+            for i in range(m):
+                dev[i] = (buf[i] - mean) * s[i]
+            slope = (0.0 + pairwise_sum(dev, 0, m)) / s2
+            for i in range(m):
+                v = abs(buf[i] - mean - slope * s[i])
+                if v != v or a != a:
+                    a = np.nan
+                elif v > a:
+                    a = v
+        amp[c] = a
+    return t_mid, amp, picked
+
+
+@njit(cache=True)
+def window_fractions(times: np.ndarray, rate_on: np.ndarray, angle_on: np.ndarray,
+                     window: float
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool]:
+    """The sliding windows of :func:`flexlv.flight.outcome.windowed_fraction` and the
+    fraction of both flags in each, in one pass (increasing times; numpy's
+    ``nonzero(times - times[0] >= window)`` and ``searchsorted(times, times[ends] -
+    window, side="right")``, the count quotients as numpy's).
+
+    Parameters
+    ----------
+    times : ndarray (n,)
+        Sample times [s].
+    rate_on, angle_on : ndarray of bool (n,)
+        The flags (:func:`limit_flags`).
+    window : float
+        Window length [s] (with the caller's tolerance applied).
+
+    Returns
+    -------
+    ends, starts : ndarray of int
+        Last and first sample of each window.
+    rate_fraction, angle_fraction : ndarray
+        Fraction [-] of flagged samples in each window.
+    done : bool
+        False (and the arrays empty) when the times do not increase: the caller takes
+        numpy's search then.
+    """
+    n = times.shape[0]
+    none_i = np.zeros(0, dtype=np.int64)
+    none_f = np.zeros(0)
+    for i in range(n - 1):
+        if not times[i] <= times[i + 1]:
+            return none_i, none_i, none_f, none_f, False
+    if n == 0 or not times[n - 1] == times[n - 1]:
+        return none_i, none_i, none_f, none_f, False
+    e0 = n
+    for i in range(n):
+        if times[i] - times[0] >= window:
+            e0 = i
+            break
+    count_r = np.zeros(n + 1, dtype=np.int64)
+    count_a = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        count_r[i + 1] = count_r[i] + rate_on[i]
+        count_a[i + 1] = count_a[i] + angle_on[i]
+    ne = n - e0
+    ends = np.empty(ne, dtype=np.int64)
+    starts = np.empty(ne, dtype=np.int64)
+    frac_r = np.empty(ne)
+    frac_a = np.empty(ne)
+    j = 0
+    for q in range(ne):
+        e = e0 + q
+        key = times[e] - window
+        while j < n and times[j] <= key:
+            j += 1
+        ends[q] = e
+        starts[q] = j
+        width = float(e + 1 - j)
+        frac_r[q] = float(count_r[e + 1] - count_r[j]) / width
+        frac_a[q] = float(count_a[e + 1] - count_a[j]) / width
+    return ends, starts, frac_r, frac_a, True
+
+
 METRIC_NAMES = (
     "max_roll_error_deg", "max_pitch_error_deg", "max_yaw_error_deg", "max_gimbal_deg",
     "max_gimbal_rate_deg_s", "max_sensor_deflection_m", "max_qbar_alpha_pa_deg",

@@ -76,7 +76,12 @@ from typing import NamedTuple
 import numpy as np
 
 from flexlv.core.engine import STATUS_CAUSES, STATUS_NONFINITE, STATUS_OK
-from flexlv.core.outputs import fuel_fractions, limit_flags
+from flexlv.core.outputs import (
+    chunk_oscillation,
+    fuel_fractions,
+    limit_flags,
+    window_fractions,
+)
 from flexlv.core.params import IX_GIMBAL, IX_OMEGA, VehicleParams
 from flexlv.units import R2D
 from flexlv.validation import checked_arguments
@@ -377,6 +382,15 @@ def _riding_onset(times: np.ndarray, flags: np.ndarray, ends: np.ndarray, frac: 
     return math.nan
 
 
+@functools.lru_cache(maxsize=8)
+def _hann(n: int) -> np.ndarray:
+    """``np.hanning(n)`` (read-only), computed once per length: a campaign's trailing
+    windows all have the same number of samples."""
+    w = np.hanning(n)
+    w.flags.writeable = False
+    return w
+
+
 def _dominant_frequency(times: np.ndarray, signal: np.ndarray) -> float:
     """Frequency [Hz] of the largest peak of the detrended, Hann-windowed spectrum.
 
@@ -395,7 +409,7 @@ def _dominant_frequency(times: np.ndarray, signal: np.ndarray) -> float:
     if not np.any(y):
         return math.nan
     m = 1 << int(math.ceil(math.log2(8 * n)))
-    spec = np.abs(np.fft.rfft(y * np.hanning(n), m))
+    spec = np.abs(np.fft.rfft(y * _hann(n), m))
     k_min = int(math.ceil(2.0 * m * dt / (times[-1] - times[0])))
     spec[: min(k_min, spec.shape[0])] = 0.0
     if not np.any(spec):
@@ -500,8 +514,9 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
     """
     c = criteria
     free = math.nan if free_growth_factor is None else float(free_growth_factor)
-    times = np.asarray(times, dtype=float)
-    states = np.asarray(states, dtype=float)
+    # C-contiguous (no copy of a flight's logs): the compiled passes take one layout
+    times = np.ascontiguousarray(times, dtype=float)
+    states = np.ascontiguousarray(states, dtype=float)
     n = times.shape[0]
     if n == 0 or states.shape[0] != n:
         raise ValueError("times and states must be non-empty and of the same length")
@@ -514,11 +529,18 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
         states, ig_rate, IX_GIMBAL, n_ax, p.act_rate_limit * (1.0 - c.limit_tolerance),
         p.act_pos_limit * (1.0 - c.limit_tolerance))
     all_finite = bool(np.all(finite))
-    # one set of windows for both flags (the same times): a search of every sample saved
-    rate_ends, starts = _window_bounds(times, c.window_s)
+    # one set of windows for both flags (the same times), compiled: both fractions in
+    # one pass, the windows' starts by a merge, not a search of every sample (0.5 ->
+    # 0.05 ms a Falcon 9 flight; numpy's forms where the times do not increase)
+    done = False
+    if times[-1] - times[0] >= c.window_s:
+        rate_ends, _, rate_frac, pos_frac, done = window_fractions(
+            times, rate_on, pos_on, c.window_s * (1.0 - 1e-9))
+    if not done:
+        rate_ends, starts = _window_bounds(times, c.window_s)
+        rate_frac = _flagged_fraction(rate_on, rate_ends, starts)
+        pos_frac = _flagged_fraction(pos_on, rate_ends, starts)
     pos_ends = rate_ends
-    rate_frac = _flagged_fraction(rate_on, rate_ends, starts)
-    pos_frac = _flagged_fraction(pos_on, pos_ends, starts)
     rate_limited = float(np.max(rate_frac)) if rate_frac.size else 0.0
     pos_limited = float(np.max(pos_frac)) if pos_frac.size else 0.0
 
@@ -556,9 +578,10 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
             freq = _dominant_frequency(tw, xw[:, j])
 
     if series is not None:
-        chunk_t, chunk_amp = oscillation_chunks(tf, xf[:, ix_xi:ix_xi + nf], c.onset_chunk_s)
+        # the chunks of the modal coordinates read in place (no copy of the columns)
+        chunk_t, chunk_amp = _chunks_of_columns(tf, xf, 0, ix_xi, nf, c.onset_chunk_s)
         slow = sustained_growth(chunk_t, chunk_amp, c)
-        gimbal = _gimbal_oscillation(tw, xw[:, ig_rate:ig_rate + n_ax],
+        gimbal = _gimbal_oscillation(tf, xf, w.start, ig_rate, n_ax,
                                      float(np.min(p.act_rate_limit)), c)
         # the lowest bending frequency late in the flight [Hz], where the window is
         f_bend = float(np.min(_on_fuel(p.mode_omega, p.mode_fuel_nodes, fuel[w][-1:])))
@@ -665,20 +688,25 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
     return outcome("ok", "", math.nan)
 
 
-def _gimbal_oscillation(times: np.ndarray, rates: np.ndarray, rate_limit: float,
-                        c: OutcomeCriteria) -> tuple[float, float]:
-    """Oscillation amplitude of the gimbal rate that moves most over the trailing window,
-    as a fraction of the rate limit [-] (median over its chunks of the detrended
-    amplitude, so a steady manoeuvre does not count), and its dominant frequency [Hz]."""
-    if times.size < 8 or not rate_limit > 0.0:
+def _gimbal_oscillation(times: np.ndarray, states: np.ndarray, row0: int, ix_rate: int,
+                        n_ax: int, rate_limit: float, c: OutcomeCriteria
+                        ) -> tuple[float, float]:
+    """Oscillation amplitude of the gimbal rate that moves most over the trailing window
+    (the rows ``row0:`` of ``states``, rates from column ``ix_rate``), as a fraction of
+    the rate limit [-] (median over its chunks of the detrended amplitude, so a steady
+    manoeuvre does not count), and its dominant frequency [Hz]."""
+    tw = times[row0:]
+    if tw.size < 8 or not rate_limit > 0.0:
         return math.nan, math.nan
     # the gimbal rate that moves most (the engines of a channel move alike): one column
-    # detrended, not every engine's two (2.4 -> 0.3 ms a Falcon 9 flight)
-    j = int(np.argmax(np.ptp(rates, axis=0)))
-    _, amp = oscillation_chunks(times, rates[:, j:j + 1], c.onset_chunk_s)
-    if amp.size == 0:
+    # detrended, not every engine's two (2.4 -> 0.3 ms a Falcon 9 flight), picked and
+    # detrended in one compiled pass (0.3 -> 0.03 ms)
+    m = _chunk_samples(tw, c.onset_chunk_s)
+    if tw.shape[0] // m == 0:
         return math.nan, math.nan
-    return float(np.median(amp)) / rate_limit, _dominant_frequency(times, rates[:, j])
+    _, amp, j = chunk_oscillation(times, states, row0, ix_rate, n_ax, m, True)
+    return (float(np.median(amp)) / rate_limit,
+            _dominant_frequency(tw, states[row0:, ix_rate + j]))
 
 
 def _growth_rate(times: np.ndarray, envelope: np.ndarray, chunks: int) -> tuple[float, bool]:
@@ -687,9 +715,12 @@ def _growth_rate(times: np.ndarray, envelope: np.ndarray, chunks: int) -> tuple[
     whether it is still growing at the end (last chunk at least half the largest)."""
     if times.shape[0] < chunks:
         return math.nan, False
-    parts = np.array_split(np.arange(times.shape[0]), chunks)
-    tc = np.array([0.5 * (times[i[0]] + times[i[-1]]) for i in parts])
-    peak = np.array([np.max(envelope[i]) for i in parts])
+    # the chunks of ``np.array_split``, their maxima at once (the same maxima)
+    each, extra = divmod(times.shape[0], chunks)
+    bounds = np.concatenate(([0], np.cumsum([each + 1] * extra + [each] * (chunks - extra))))
+    first, last = bounds[:-1], bounds[1:] - 1
+    tc = 0.5 * (times[first] + times[last])
+    peak = np.maximum.reduceat(envelope, first)
     if not np.all(peak > 0.0):
         return math.nan, False
     slope = float(np.polyfit(tc - tc[0], np.log(peak), 1)[0])
@@ -736,21 +767,31 @@ def oscillation_chunks(times: np.ndarray, xi: np.ndarray, chunk_s: float
     t_mid, amplitude : ndarray (n_chunks,)
         Chunk mid-times [s] and oscillation amplitudes [m kg^0.5] (full chunks only).
     """
+    xi = np.ascontiguousarray(xi, dtype=float)  # a copy only of a strided view
+    return _chunks_of_columns(np.ascontiguousarray(times, dtype=float), xi, 0, 0,
+                              xi.shape[1], chunk_s)
+
+
+def _chunk_samples(times: np.ndarray, chunk_s: float) -> int:
+    """Samples per chunk of :func:`oscillation_chunks` (at least 4; the whole record if
+    the times do not advance)."""
     n = times.shape[0]
     dt = (times[-1] - times[0]) / max(n - 1, 1)
-    m = max(4, int(round(chunk_s / dt))) if dt > 0.0 else n
-    k = n // m
-    if k == 0:
+    return max(4, int(round(chunk_s / dt))) if dt > 0.0 else n
+
+
+def _chunks_of_columns(times: np.ndarray, x: np.ndarray, row0: int, col0: int, n_cols: int,
+                       chunk_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`oscillation_chunks` of the columns ``col0 .. col0 + n_cols - 1`` of ``x``
+    (C-contiguous) from row ``row0``, read in place: the compiled
+    :func:`flexlv.core.outputs.chunk_oscillation`, numpy's arithmetic to the bit (the
+    numpy form: tests/flight/test_outcome.py)."""
+    tt = times[row0:]
+    m = _chunk_samples(tt, chunk_s)
+    if tt.shape[0] // m == 0:
         return np.zeros(0), np.zeros(0)
-    tt = times[: k * m].reshape(k, m)
-    s = (np.arange(m) - 0.5 * (m - 1))[None, :]  # centred sample index
-    amp = np.zeros(k)
-    for j in range(xi.shape[1]):
-        y = xi[: k * m, j].reshape(k, m)
-        ym = y.mean(axis=1, keepdims=True)
-        slope = ((y - ym) * s).sum(axis=1, keepdims=True) / (s * s).sum()
-        amp = np.maximum(amp, np.max(np.abs(y - ym - slope * s), axis=1))
-    return tt.mean(axis=1), amp
+    t_mid, amp, _ = chunk_oscillation(times, x, row0, col0, n_cols, m, False)
+    return t_mid, amp
 
 
 def sustained_growth(t_mid: np.ndarray, amp: np.ndarray, c: OutcomeCriteria
