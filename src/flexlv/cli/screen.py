@@ -15,6 +15,7 @@ from flexlv.cli.common import (
         fail,
         out_dir,
         refuse_options_a_campaign_sets,
+        skip_final_collections,
         worker_count,
         writing,
     )
@@ -82,6 +83,7 @@ def screen(
     refuse_options_a_campaign_sets(ctx, campaign, {
         "vehicle": "--vehicle", "bending_filter": "--filter", "spread": "--spread",
         "seed": "--seed"})
+    skip_final_collections()  # the exit without the last collections (#99, #103)
     # campaign_spec_from_options prepares the vehicle and resolves the filter (bad input:
     # one message, exit 2), once
     spec = campaign_spec_from_options(vehicle, bending_filter, cases, spread, seed, campaign)
