@@ -5,6 +5,7 @@ application to the nominal vehicle record (a NamedTuple ``_replace``).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -125,25 +126,50 @@ def draw_factors(spec: CampaignSpec, index: int, n_modes_per_plane: int, n_engin
     ss = np.random.SeedSequence([int(spec.seed), int(index)])
     run_seed = int(ss.generate_state(1, dtype=np.uint32)[0])
     rng = np.random.default_rng(ss)
-    corner = corner_factors(spec, n_modes_per_plane, n_engines)
-    is_corner = index < 2 ** len(corner) if corner else False
+    plan, n_corner = draw_plan(spec.dispersions, n_modes_per_plane, n_engines)
+    is_corner = index < 2 ** n_corner if n_corner else False
     out: dict[Factor, float] = {}
-    for d in spec.dispersions:
-        for f in dispersion_factors(d, n_modes_per_plane, n_engines):
+    for d, factors in plan:
+        for f, bit in factors:
             if f.column == "engine_out_engine":  # the failing engine: uniform over all
                 out[f] = float(rng.integers(n_engines))
                 continue
             if d.distribution == "uniform":
                 u = float(rng.uniform(-d.half_width, d.half_width))  # always drawn: stable streams
                 if is_corner and d.corners:
-                    bit = (index >> corner.index(f)) & 1
-                    u = d.half_width if bit else -d.half_width
+                    u = d.half_width if (index >> bit) & 1 else -d.half_width
             elif d.distribution == "normal":
                 u = float(rng.normal(d.mean, d.sigma))
             else:
                 u = float(d.values[index % len(d.values)])
             out[f] = abs(u) if f.column == "engine_out_t_s" else u
     return run_seed, out
+
+
+@functools.lru_cache(maxsize=32)
+def draw_plan(dispersions: tuple[Dispersion, ...], n_modes_per_plane: int, n_engines: int
+              ) -> tuple[tuple[tuple[Dispersion, tuple[tuple[Factor, int], ...]], ...], int]:
+    """The factors :func:`draw_factors` draws, in draw order, expanded once per campaign
+    (not for every run): per dispersion its factors, each with the bit of the run index
+    that picks its corner (its place among :func:`corner_factors`; -1 for none), and the
+    number of corner factors.
+
+    Parameters
+    ----------
+    dispersions : tuple of Dispersion
+        The campaign's dispersions (``CampaignSpec.dispersions``).
+    n_modes_per_plane : int
+        Number of bending modes per lateral plane.
+    n_engines : int
+        Number of gimballed engines.
+    """
+    corner = [f for d in dispersions if d.distribution == "uniform" and d.corners
+              for f in dispersion_factors(d, n_modes_per_plane, n_engines)]
+    plan = tuple(
+        (d, tuple((f, corner.index(f) if d.distribution == "uniform" and d.corners else -1)
+                  for f in dispersion_factors(d, n_modes_per_plane, n_engines)))
+        for d in dispersions)
+    return plan, len(corner)
 
 
 def mode_numbers(planes: tuple[str, ...]) -> np.ndarray:

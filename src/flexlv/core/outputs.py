@@ -439,35 +439,86 @@ def run_metrics(times: np.ndarray, states: np.ndarray, errors: np.ndarray, p: Ve
     angle (deg) and rate (deg/s), lateral bending deflection at the sensor (m), dynamic
     pressure times total angle of attack (Pa deg) and dynamic pressure (Pa): the quantities
     a Monte-Carlo campaign keeps per run, without the full output table.
+
+    The maxima are those of the per-sample values, to the bit, taken the short way: a
+    maximum of ``|x|`` scaled to degrees once (``a -> a c``, ``c > 0``, and the square root
+    are monotone in floating point, so the largest scaled value is the scaled largest;
+    NaNs are passed over either way), the fuel fraction only for modal tables of more
+    than one node, and ``arctan2`` only where its bound ``r / v_x`` could still raise the
+    maximum (``atan(z) <= z``).
+
+    Parameters
+    ----------
+    times : ndarray (n,)
+        Sample times [s].
+    states : ndarray (n, n_x)
+        Plant states.
+    errors : ndarray (n, 3)
+        Measured attitude errors [rad].
+    p : VehicleParams
+        The record the flight was flown with.
+    check_after : float
+        Start [s] of the attitude-error maxima.
     """
     n = times.shape[0]
     n_eng = p.engine_lambda.shape[0]
-    ig_rate = IX_GIMBAL + 2 * n_eng
+    n_ax = 2 * n_eng
+    ig_rate = IX_GIMBAL + n_ax
     ix_xi = IX_GIMBAL + 4 * n_eng
     r2d = 180.0 / np.pi
-    out = np.zeros(len(METRIC_NAMES))
+    nodes = p.mode_fuel_nodes.shape[0]
+    # the largest |error|, |gimbal angle|, |gimbal rate|, squared deflection (unscaled)
+    e0 = e1 = e2 = ga0 = ga1 = gr0 = gr1 = dmax = 0.0
+    qa = qmax = 0.0
     for k in range(n):
         x = states[k]
         if times[k] >= check_after:
-            for j in range(3):
-                out[j] = max(out[j], abs(errors[k, j]) * r2d)
-        for j in range(2 * n_eng):
-            out[3] = max(out[3], abs(x[IX_GIMBAL + j]) * r2d)
-            out[4] = max(out[4], abs(x[ig_rate + j]) * r2d)
+            e0 = max(e0, abs(errors[k, 0]))
+            e1 = max(e1, abs(errors[k, 1]))
+            e2 = max(e2, abs(errors[k, 2]))
+        # two running maxima a kind: the comparisons of one chain do not wait on each other
+        j = 0
+        while j + 1 < n_ax:
+            ga0 = max(ga0, abs(x[IX_GIMBAL + j]))
+            ga1 = max(ga1, abs(x[IX_GIMBAL + j + 1]))
+            gr0 = max(gr0, abs(x[ig_rate + j]))
+            gr1 = max(gr1, abs(x[ig_rate + j + 1]))
+            j += 2
+        if j < n_ax:
+            ga0 = max(ga0, abs(x[IX_GIMBAL + j]))
+            gr0 = max(gr0, abs(x[ig_rate + j]))
         if p.n_modes > 0:
-            f, _, _ = vehicle_fuel(times[k], p)
-            mi, mw = grid_index(p.mode_fuel_nodes, f)
+            mi, mw = 0, 0.0  # grid_index of a one-node table, whatever the fuel
+            if nodes > 1:
+                f, _, _ = vehicle_fuel(times[k], p)
+                mi, mw = grid_index(p.mode_fuel_nodes, f)
             sy = sz = 0.0
             for j in range(p.n_modes):
                 sy += modal_value(p.phi_sensor, mi, mw, j, 1) * x[ix_xi + j]
                 sz += modal_value(p.phi_sensor, mi, mw, j, 2) * x[ix_xi + j]
-            out[5] = max(out[5], np.sqrt(sy * sy + sz * sz))
+            dmax = max(dmax, sy * sy + sz * sz)
         # the rotation as a tuple: no array allocated per sample
         c = dcm_tuple(x[IX_QUAT], x[IX_QUAT + 1], x[IX_QUAT + 2], x[IX_QUAT + 3])
         (vx, vy, vz), _, _, rho, _ = air_data_t(x, c, p.wind_alt, p.wind_ned)
         speed2 = vx * vx + vy * vy + vz * vz
         qbar = 0.5 * rho * speed2
-        alpha_t = np.arctan2(np.sqrt(vy * vy + vz * vz), vx) if speed2 > 1e-18 else 0.0
-        out[6] = max(out[6], qbar * alpha_t * r2d)
-        out[7] = max(out[7], qbar)
+        if speed2 > 1e-18:
+            r = np.sqrt(vy * vy + vz * vz)
+            # arctan2(r, vx) <= r / vx (vx > 0) within its rounding (1e-12 covers it a
+            # thousand times), so with qbar >= 0 a sample whose bound cannot raise the
+            # maximum cannot raise it: passed
+            if not (vx > 0.0 and qbar >= 0.0 and qbar * (r / vx * (1.0 + 1e-12)) * r2d <= qa):
+                qa = max(qa, qbar * np.arctan2(r, vx) * r2d)
+        else:
+            qa = max(qa, qbar * 0.0 * r2d)
+        qmax = max(qmax, qbar)
+    out = np.zeros(len(METRIC_NAMES))
+    out[0] = e0 * r2d
+    out[1] = e1 * r2d
+    out[2] = e2 * r2d
+    out[3] = max(ga0, ga1) * r2d
+    out[4] = max(gr0, gr1) * r2d
+    out[5] = np.sqrt(dmax)
+    out[6] = qa
+    out[7] = qmax
     return out

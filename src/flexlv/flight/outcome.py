@@ -55,6 +55,12 @@ The frequency reported for a failed flight (:attr:`Outcome.oscillation_frequency
 the oscillation that started it, measured around the onset; the late-flight one is
 :attr:`Outcome.trailing_frequency_hz`.
 
+Why one long module: the criteria share one pass over the flight (its limit flags, windows,
+trailing window, fuel fractions and chunked bending, the whole-flight series computed
+only to date a failure), and each measurement is pinned to the bit by the campaign's
+records (the compiled passes of :mod:`flexlv.core.outputs` repeat numpy's sums); split,
+the measurements would pass those arrays between modules for one caller.
+
 Measured on Falcon 9 (flight computer 100 Hz, step from :func:`flexlv.flight.step.plant_substeps`):
 the nominal flights (notch, elliptic) never touch the 15 deg/s limit (largest rate 1.3
 deg/s); their trailing-20-s modal amplitude is 2.18e-3 and their envelope decays at
@@ -70,6 +76,7 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -382,6 +389,27 @@ def _riding_onset(times: np.ndarray, flags: np.ndarray, ends: np.ndarray, frac: 
     return math.nan
 
 
+def _line_fit(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``np.polyfit(x, y, 1)`` (slope, intercept), numpy's operations one by one with its
+    design matrix written out: ``np.vander``'s accumulate over a single column cost 0.1
+    ms of each fit, for the copy of ``x`` it makes (the same matrix, the same bits)."""
+    x = np.asarray(x) + 0.0
+    y = np.asarray(y) + 0.0
+    if x.ndim != 1 or x.size == 0 or y.ndim != 1 or x.shape[0] != y.shape[0]:
+        return np.polyfit(x, y, 1)  # numpy's own errors
+    lhs = np.empty((x.shape[0], 2), dtype=np.promote_types(x.dtype, int))
+    lhs[:, 0] = x
+    lhs[:, 1] = 1
+    scale = np.sqrt((lhs * lhs).sum(axis=0))
+    lhs /= scale
+    c, _, rank, _ = np.linalg.lstsq(lhs, y, len(x) * np.finfo(x.dtype).eps)
+    c = (c.T / scale).T
+    if rank != 2:
+        warnings.warn("Polyfit may be poorly conditioned", np.exceptions.RankWarning,
+                      stacklevel=2)
+    return c
+
+
 @functools.lru_cache(maxsize=8)
 def _hann(n: int) -> np.ndarray:
     """``np.hanning(n)`` (read-only), computed once per length: a campaign's trailing
@@ -405,7 +433,7 @@ def _dominant_frequency(times: np.ndarray, signal: np.ndarray) -> float:
     if not dt > 0.0:
         return math.nan
     tt = times - times[0]
-    y = signal - np.polyval(np.polyfit(tt, signal, 1), tt)
+    y = signal - np.polyval(_line_fit(tt, signal), tt)
     if not np.any(y):
         return math.nan
     m = 1 << int(math.ceil(math.log2(8 * n)))
@@ -723,7 +751,7 @@ def _growth_rate(times: np.ndarray, envelope: np.ndarray, chunks: int) -> tuple[
     peak = np.maximum.reduceat(envelope, first)
     if not np.all(peak > 0.0):
         return math.nan, False
-    slope = float(np.polyfit(tc - tc[0], np.log(peak), 1)[0])
+    slope = float(_line_fit(tc - tc[0], np.log(peak))[0])
     return slope, bool(peak[-1] >= 0.5 * np.max(peak))
 
 
@@ -866,6 +894,6 @@ def sustained_growth(t_mid: np.ndarray, amp: np.ndarray, c: OutcomeCriteria
     low = amp[a:b]
     start = a + int(np.nonzero(low <= 1.2 * np.min(low))[0][-1])
     if b - start >= 3:  # the growth of the trimmed stretch, fitted again
-        slope = float(np.polyfit(t_mid[start:b], y[start:b], 1)[0])
+        slope = float(_line_fit(t_mid[start:b], y[start:b])[0])
         factor = math.exp(slope * (t_mid[b - 1] - t_mid[start] + step))
     return factor, float(t_mid[start] - 0.5 * step), float(t_mid[b - 1] + 0.5 * step)
