@@ -2,7 +2,8 @@
 definitions, to the bit, on real flights: a campaign's records must not change by a
 rounding when the arithmetic moves into :mod:`flexlv.core.outputs`.
 
-- :func:`flexlv.core.outputs.pairwise_sum` is numpy's pairwise sum;
+- :func:`flexlv.core.outputs.pairwise_sum` is numpy's pairwise sum (of a block: longer
+  chunks are numpy's own);
 - :func:`flexlv.flight.outcome.oscillation_chunks` (compiled
   :func:`flexlv.core.outputs.chunk_oscillation`) is its numpy form, the gimbal column's
   pick is ``argmax(ptp)``;
@@ -28,6 +29,7 @@ from flexlv.core.dynamics import air_data_t, modal_value, vehicle_fuel
 from flexlv.core.interpolation import grid_index
 from flexlv.core.outputs import (
     METRIC_NAMES,
+    PAIRWISE_BLOCK,
     chunk_oscillation,
     limit_flags,
     pairwise_sum,
@@ -120,9 +122,11 @@ def flights():
 
 def test_pairwise_sum_is_numpys():
     rng = np.random.default_rng(11)
-    for n in [*range(0, 140), 255, 256, 257, 1000, 1031, 4099]:
-        a = rng.standard_normal(n) * 10.0 ** rng.uniform(-8, 8) + rng.standard_normal()
-        assert 0.0 + pairwise_sum(a, 0, n) == np.add.reduce(a), n
+    for n in range(0, PAIRWISE_BLOCK + 1):
+        for _ in range(3):
+            a = rng.standard_normal(n) * 10.0 ** rng.uniform(-8, 8) + rng.standard_normal()
+            assert 0.0 + pairwise_sum(a, 0, n) == np.add.reduce(a), n
+            assert 0.0 + pairwise_sum(np.concatenate(([1.0], a)), 1, n) == np.add.reduce(a)
 
 
 def test_chunks_are_numpys_on_real_flights(flights):

@@ -188,10 +188,27 @@ def limit_flags(states: np.ndarray, ix_rate: int, ix_angle: int, n_ax: int,
     return finite, rate_on, angle_on
 
 
+#: Most terms :func:`pairwise_sum` (and so the chunks of :func:`chunk_oscillation`) takes:
+#: numpy's block, beyond which it sums halves (left to numpy: a walk of the halves cost
+#: 0.8 s of a cold compile for chunks of more than 1.28 s at 100 Hz, which no flight has).
+PAIRWISE_BLOCK = 128
+
+
 @njit(cache=True, inline="always")
-def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
-    """numpy's pairwise sum of at most 128 terms ``a[lo:lo + n]`` (see
-    :func:`pairwise_sum`)."""
+def pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
+    """numpy's pairwise sum of ``a[lo:lo + n]`` (1-D, contiguous; ``n <=
+    PAIRWISE_BLOCK``), to the bit: below 8 terms a running sum, else eight partial sums
+    combined as ``((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))`` and the rest added
+    in turn (``numpy/_core/src/umath/loops_utils.h.src``). A numpy reduction adds this to
+    its identity: ``np.add.reduce(x) == 0.0 + pairwise_sum(x, 0, x.size)``.
+
+    Parameters
+    ----------
+    a : ndarray (m,)
+        Terms (any unit).
+    lo, n : int
+        First term and number of terms (at most ``PAIRWISE_BLOCK``).
+    """
     if n < 8:
         res = -0.0
         for i in range(lo, lo + n):
@@ -217,58 +234,7 @@ def _block_sum(a: np.ndarray, lo: int, n: int) -> float:
     return res
 
 
-@njit(cache=True)
-def pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
-    """numpy's pairwise sum of ``a[lo:lo + n]`` (1-D, contiguous), to the bit: below 8
-    terms a running sum, up to 128 eight partial sums combined as
-    ``((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))`` and the rest added in turn,
-    beyond that the two halves (split on a multiple of 8) summed so, then added
-    (``numpy/_core/src/umath/loops_utils.h.src``). A numpy reduction adds this to its
-    identity: ``np.add.reduce(x) == 0.0 + pairwise_sum(x, 0, x.size)``. The halves are
-    walked with a stack of their own, not by recursion (a recursive function loaded
-    from numba's cache crashed its caller).
-
-    Parameters
-    ----------
-    a : ndarray (m,)
-        Terms (any unit).
-    lo, n : int
-        First term and number of terms.
-    """
-    if n <= 128:
-        return _block_sum(a, lo, n)
-    # post-order walk of numpy's halving: stage 1, the left half pending; 2, the right
-    los = np.empty(64, dtype=np.int64)
-    ns = np.empty(64, dtype=np.int64)
-    stage = np.zeros(64, dtype=np.int64)
-    left = np.empty(64)
-    d = 0
-    los[0], ns[0] = lo, n
-    while True:
-        cl, cn = los[d], ns[d]
-        if cn > 128:  # go down the left half
-            half = cn // 2
-            half -= half % 8
-            stage[d] = 1
-            d += 1
-            los[d], ns[d], stage[d] = cl, half, 0
-            continue
-        v = _block_sum(a, cl, cn)
-        d -= 1
-        while d >= 0 and stage[d] == 2:  # a right half done: add it to its left
-            v = left[d] + v
-            d -= 1
-        if d < 0:
-            return v
-        left[d] = v  # a left half done: the right one next
-        stage[d] = 2
-        half = ns[d] // 2
-        half -= half % 8
-        los[d + 1], ns[d + 1], stage[d + 1] = los[d] + half, ns[d] - half, 0
-        d += 1
-
-
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # a zero divisor gives inf/NaN, as numpy
 def chunk_oscillation(times: np.ndarray, x: np.ndarray, row0: int, col0: int, n_cols: int,
                       m: int, pick: bool) -> tuple[np.ndarray, np.ndarray, int]:
     """The detrended oscillation of columns of ``x`` chunk by chunk (for
@@ -289,7 +255,7 @@ def chunk_oscillation(times: np.ndarray, x: np.ndarray, row0: int, col0: int, n_
     col0, n_cols : int
         The columns ``col0 .. col0 + n_cols - 1``.
     m : int
-        Samples per chunk (>= 1).
+        Samples per chunk, 1 to ``PAIRWISE_BLOCK``.
     pick : bool
         Take only the one of those columns whose range (max - min) over the rows is the
         largest (the first such), numpy's ``argmax(ptp(x, axis=0))``.

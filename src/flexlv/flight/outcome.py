@@ -84,6 +84,7 @@ import numpy as np
 
 from flexlv.core.engine import STATUS_CAUSES, STATUS_NONFINITE, STATUS_OK
 from flexlv.core.outputs import (
+    PAIRWISE_BLOCK,
     chunk_oscillation,
     fuel_fractions,
     limit_flags,
@@ -732,7 +733,12 @@ def _gimbal_oscillation(times: np.ndarray, states: np.ndarray, row0: int, ix_rat
     m = _chunk_samples(tw, c.onset_chunk_s)
     if tw.shape[0] // m == 0:
         return math.nan, math.nan
-    _, amp, j = chunk_oscillation(times, states, row0, ix_rate, n_ax, m, True)
+    if m <= PAIRWISE_BLOCK:
+        _, amp, j = chunk_oscillation(times, states, row0, ix_rate, n_ax, m, True)
+    else:
+        rates = states[row0:, ix_rate:ix_rate + n_ax]
+        j = int(np.argmax(np.ptp(rates, axis=0)))
+        _, amp = _numpy_chunks(tw, rates[:, j:j + 1], m)
     return (float(np.median(amp)) / rate_limit,
             _dominant_frequency(tw, states[row0:, ix_rate + j]))
 
@@ -818,8 +824,25 @@ def _chunks_of_columns(times: np.ndarray, x: np.ndarray, row0: int, col0: int, n
     m = _chunk_samples(tt, chunk_s)
     if tt.shape[0] // m == 0:
         return np.zeros(0), np.zeros(0)
+    if m > PAIRWISE_BLOCK:
+        return _numpy_chunks(tt, x[row0:, col0:col0 + n_cols], m)
     t_mid, amp, _ = chunk_oscillation(times, x, row0, col0, n_cols, m, False)
     return t_mid, amp
+
+
+def _numpy_chunks(times: np.ndarray, xi: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The chunks of :func:`oscillation_chunks` in numpy, ``m`` samples each (at least
+    one chunk): the form of chunks longer than the compiled pass takes."""
+    k = times.shape[0] // m
+    tt = times[: k * m].reshape(k, m)
+    s = (np.arange(m) - 0.5 * (m - 1))[None, :]  # centred sample index
+    amp = np.zeros(k)
+    for j in range(xi.shape[1]):
+        y = xi[: k * m, j].reshape(k, m)
+        ym = y.mean(axis=1, keepdims=True)
+        slope = ((y - ym) * s).sum(axis=1, keepdims=True) / (s * s).sum()
+        amp = np.maximum(amp, np.max(np.abs(y - ym - slope * s), axis=1))
+    return tt.mean(axis=1), amp
 
 
 def sustained_growth(t_mid: np.ndarray, amp: np.ndarray, c: OutcomeCriteria
