@@ -194,7 +194,7 @@ def limit_flags(states: np.ndarray, ix_rate: int, ix_angle: int, n_ax: int,
 PAIRWISE_BLOCK = 128
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)  # called, not inlined: four inlined copies cost 0.8 s of compile
 def pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
     """numpy's pairwise sum of ``a[lo:lo + n]`` (1-D, contiguous; ``n <=
     PAIRWISE_BLOCK``), to the bit: below 8 terms a running sum, else eight partial sums
