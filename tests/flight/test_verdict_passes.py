@@ -125,8 +125,8 @@ def test_pairwise_sum_is_numpys():
     for n in range(0, PAIRWISE_BLOCK + 1):
         for _ in range(3):
             a = rng.standard_normal(n) * 10.0 ** rng.uniform(-8, 8) + rng.standard_normal()
-            assert 0.0 + pairwise_sum(a, 0, n) == np.add.reduce(a), n
-            assert 0.0 + pairwise_sum(np.concatenate(([1.0], a)), 1, n) == np.add.reduce(a)
+            assert 0.0 + pairwise_sum(a, n) == np.add.reduce(a), n
+            assert 0.0 + pairwise_sum(np.concatenate((a, [1.0])), n) == np.add.reduce(a)
 
 
 def test_chunks_are_numpys_on_real_flights(flights):

@@ -195,41 +195,40 @@ PAIRWISE_BLOCK = 128
 
 
 @njit(cache=True)  # called, not inlined: four inlined copies cost 0.8 s of compile
-def pairwise_sum(a: np.ndarray, lo: int, n: int) -> float:
-    """numpy's pairwise sum of ``a[lo:lo + n]`` (1-D, contiguous; ``n <=
-    PAIRWISE_BLOCK``), to the bit: below 8 terms a running sum, else eight partial sums
+def pairwise_sum(a: np.ndarray, n: int) -> float:
+    """numpy's pairwise sum of ``a[:n]`` (1-D, contiguous; ``n <= PAIRWISE_BLOCK``), to
+    the bit: below 8 terms a running sum, else eight partial sums
     combined as ``((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))`` and the rest added
     in turn (``numpy/_core/src/umath/loops_utils.h.src``). A numpy reduction adds this to
-    its identity: ``np.add.reduce(x) == 0.0 + pairwise_sum(x, 0, x.size)``.
+    its identity: ``np.add.reduce(x) == 0.0 + pairwise_sum(x, x.size)``.
 
     Parameters
     ----------
     a : ndarray (m,)
         Terms (any unit).
-    lo, n : int
-        First term and number of terms (at most ``PAIRWISE_BLOCK``).
+    n : int
+        Number of terms (at most ``PAIRWISE_BLOCK``).
     """
     if n < 8:
         res = -0.0
-        for i in range(lo, lo + n):
+        for i in range(n):
             res += a[i]
         return res
-    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
-    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    r0, r1, r2, r3, r4, r5, r6, r7 = a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]
     i = 8
     while i < n - n % 8:
-        r0 += a[lo + i]
-        r1 += a[lo + i + 1]
-        r2 += a[lo + i + 2]
-        r3 += a[lo + i + 3]
-        r4 += a[lo + i + 4]
-        r5 += a[lo + i + 5]
-        r6 += a[lo + i + 6]
-        r7 += a[lo + i + 7]
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
         i += 8
     res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
     while i < n:
-        res += a[lo + i]
+        res += a[i]
         i += 1
     return res
 
@@ -298,22 +297,22 @@ def chunk_oscillation(times: np.ndarray, x: np.ndarray, row0: int, col0: int, n_
     for i in range(m):
         s[i] = i - 0.5 * (m - 1)
         buf[i] = s[i] * s[i]
-    s2 = 0.0 + pairwise_sum(buf, 0, m)
+    s2 = 0.0 + pairwise_sum(buf, m)
     t_mid = np.empty(k)
     amp = np.zeros(k)
     for c in range(k):
         base = row0 + c * m
         for i in range(m):
             buf[i] = times[base + i]
-        t_mid[c] = (0.0 + pairwise_sum(buf, 0, m)) / m
+        t_mid[c] = (0.0 + pairwise_sum(buf, m)) / m
         a = amp[c]
         for j in range(first, first + count):
             for i in range(m):
                 buf[i] = x[base + i, j]
-            mean = (0.0 + pairwise_sum(buf, 0, m)) / m
+            mean = (0.0 + pairwise_sum(buf, m)) / m
             for i in range(m):
                 dev[i] = (buf[i] - mean) * s[i]
-            slope = (0.0 + pairwise_sum(dev, 0, m)) / s2
+            slope = (0.0 + pairwise_sum(dev, m)) / s2
             for i in range(m):
                 v = abs(buf[i] - mean - slope * s[i])
                 if v != v or a != a:
@@ -353,8 +352,8 @@ def window_fractions(times: np.ndarray, rate_on: np.ndarray, angle_on: np.ndarra
         numpy's search then.
     """
     n = times.shape[0]
-    none_i = np.zeros(0, dtype=np.int64)
-    none_f = np.zeros(0)
+    none_i = np.empty(0, dtype=np.int64)
+    none_f = np.empty(0)
     for i in range(n - 1):
         if not times[i] <= times[i + 1]:
             return none_i, none_i, none_f, none_f, False
@@ -365,8 +364,9 @@ def window_fractions(times: np.ndarray, rate_on: np.ndarray, angle_on: np.ndarra
         if times[i] - times[0] >= window:
             e0 = i
             break
-    count_r = np.zeros(n + 1, dtype=np.int64)
-    count_a = np.zeros(n + 1, dtype=np.int64)
+    count_r = np.empty(n + 1, dtype=np.int64)  # one allocation form: less to compile
+    count_a = np.empty(n + 1, dtype=np.int64)
+    count_r[0] = count_a[0] = 0
     for i in range(n):
         count_r[i + 1] = count_r[i] + rate_on[i]
         count_a[i + 1] = count_a[i] + angle_on[i]
