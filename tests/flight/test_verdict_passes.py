@@ -137,7 +137,7 @@ def test_chunks_are_numpys_on_real_flights(flights):
     for fl in fls:
         xi = fl.states[:, ix_xi:ix_xi + nf]
         want = numpy_chunks(fl.times, xi, CRIT.onset_chunk_s)
-        got = oscillation_chunks(fl.times, xi, CRIT.onset_chunk_s)
+        got = oscillation_chunks(fl.times, xi, CRIT.onset_chunk_s, compiled=True)
         assert all(g.tobytes() == w.tobytes() for g, w in zip(got, want, strict=True))
         # in place from a row on, and the gimbal rate that moves most (argmax of ptp)
         row0 = fl.times.shape[0] - 2001
@@ -159,7 +159,7 @@ def test_chunks_are_numpys_at_other_lengths_and_with_nans():
             x[int(rng.integers(0, n)), 3] = np.nan
         chunk = float(rng.choice([1.0, 2.0, 0.37]))
         want = numpy_chunks(t, x[:, 2:6], chunk)
-        got = oscillation_chunks(t, x[:, 2:6], chunk)
+        got = oscillation_chunks(t, x[:, 2:6], chunk, compiled=True)
         assert all(g.tobytes() == w.tobytes() for g, w in zip(got, want, strict=True)), trial
 
 
@@ -226,6 +226,23 @@ def test_the_verdict_does_not_depend_on_the_layout(flights):
                           setup.reference_modal_amplitude)
     for a, b in zip(got, want, strict=True):
         assert a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b))
+
+
+def test_the_compiled_passes_give_numpys_verdict(flights):
+    """A campaign's runs (``compiled_passes=True``) and a single flight (numpy's passes)
+    get the same verdict to the bit, on an ok flight, a limit cycle and a slow
+    divergence (decision #105)."""
+    setup, fls = flights
+    statuses = set()
+    for fl in fls:
+        args = (fl.times, fl.states, fl.params, CRIT, fl.status,
+                setup.reference_modal_amplitude)
+        want = classify_flight(*args)
+        got = classify_flight(*args, compiled_passes=True)
+        statuses.add(want.status)
+        for a, b in zip(got, want, strict=True):
+            assert a == b or (isinstance(a, float) and math.isnan(a) and math.isnan(b))
+    assert statuses == {"ok", "limit_cycle", "diverged"}
 
 
 def test_draw_factors_draws_as_the_loop_did():

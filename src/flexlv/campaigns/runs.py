@@ -175,9 +175,10 @@ def dispersed_outcome(setup: CampaignSetup, fl: DispersedFlight) -> Outcome:
     fl : DispersedFlight
         The run (:func:`fly_dispersed`).
     """
+    # the compiled passes: 2 ms less a run, the same verdict (compiled once per cache)
     return judge_flight(fl.times, fl.states, fl.status, fl.x0, fl.z0, fl.params,
                         fl.flight_computer, fl.settings, setup.options.outcome,
-                        setup.reference_modal_amplitude)
+                        setup.reference_modal_amplitude, compiled_passes=True)
 
 
 def disturbance_options(spec: CampaignSpec, factors: dict[Factor, float], index: int,

@@ -148,7 +148,8 @@ def judge_flight(times: np.ndarray, states: np.ndarray, engine_status: int,
                  x0: np.ndarray, z0: np.ndarray, p: VehicleParams,
                  fcp: FlightComputerParams, settings: SimulationSettings,
                  criteria: OutcomeCriteria,
-                 reference_modal_amplitude: float | None = None) -> Outcome:
+                 reference_modal_amplitude: float | None = None,
+                 compiled_passes: bool = False) -> Outcome:
     """The verdict of a flight (:func:`flexlv.flight.outcome.classify_flight`), a slow
     divergence confirmed by the loop's response to a probe first (module docstring):
     flown once more, only when criterion 3b fires.
@@ -171,9 +172,11 @@ def judge_flight(times: np.ndarray, states: np.ndarray, engine_status: int,
         Thresholds.
     reference_modal_amplitude : float, optional
         The nominal flight's trailing modal amplitude [m kg^0.5].
+    compiled_passes : bool, optional
+        :func:`flexlv.flight.outcome.classify_flight`'s (a campaign's runs: True).
     """
     out = classify_flight(times, states, p, criteria, engine_status,
-                          reference_modal_amplitude)
+                          reference_modal_amplitude, compiled_passes=compiled_passes)
     if out.status != "diverged" or not out.cause.startswith(SLOW_DIVERGENCE):
         return out
     free = free_response_growth(x0, z0, p, fcp, settings, times, states,
@@ -181,4 +184,5 @@ def judge_flight(times: np.ndarray, states: np.ndarray, engine_status: int,
     if math.isnan(free):
         return out
     return classify_flight(times, states, p, criteria, engine_status,
-                           reference_modal_amplitude, free_growth_factor=free)
+                           reference_modal_amplitude, free_growth_factor=free,
+                           compiled_passes=compiled_passes)

@@ -511,7 +511,8 @@ class _FlightSeries:
 def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
                     criteria: OutcomeCriteria, engine_status: int,
                     reference_modal_amplitude: float | None = None,
-                    free_growth_factor: float | None = None) -> Outcome:
+                    free_growth_factor: float | None = None,
+                    compiled_passes: bool = False) -> Outcome:
     """Judge a flown trajectory: ``ok``, ``limit_cycle`` or ``diverged`` (pure).
 
     Parameters
@@ -535,6 +536,12 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
         (:func:`flexlv.flight.free_response.free_response_growth`); at most
         ``criteria.slow_growth_factor``, the stretch is a forced response and not a slow
         divergence (criterion 3b). None: not tested (criterion 3b as the growth alone).
+    compiled_passes : bool, optional
+        Take the limit windows and the detrended chunks by the compiled passes of
+        :mod:`flexlv.core.outputs` (about 2 ms less a flight, compiled on first use: 1-3
+        s with numba's cache empty) instead of numpy (default): the same verdict to the
+        bit either way (tests/flight/test_verdict_passes.py). A campaign's runs take
+        them; a single flight does not, so that its first run compiles nothing more.
 
     Returns
     -------
@@ -562,7 +569,7 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
     # one pass, the windows' starts by a merge, not a search of every sample (0.5 ->
     # 0.05 ms a Falcon 9 flight; numpy's forms where the times do not increase)
     done = False
-    if times[-1] - times[0] >= c.window_s:
+    if compiled_passes and times[-1] - times[0] >= c.window_s:
         rate_ends, _, rate_frac, pos_frac, done = window_fractions(
             times, rate_on, pos_on, c.window_s * (1.0 - 1e-9))
     if not done:
@@ -608,10 +615,11 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
 
     if series is not None:
         # the chunks of the modal coordinates read in place (no copy of the columns)
-        chunk_t, chunk_amp = _chunks_of_columns(tf, xf, 0, ix_xi, nf, c.onset_chunk_s)
+        chunk_t, chunk_amp = _chunks_of_columns(tf, xf, 0, ix_xi, nf, c.onset_chunk_s,
+                                                compiled_passes)
         slow = sustained_growth(chunk_t, chunk_amp, c)
         gimbal = _gimbal_oscillation(tf, xf, w.start, ig_rate, n_ax,
-                                     float(np.min(p.act_rate_limit)), c)
+                                     float(np.min(p.act_rate_limit)), c, compiled_passes)
         # the lowest bending frequency late in the flight [Hz], where the window is
         f_bend = float(np.min(_on_fuel(p.mode_omega, p.mode_fuel_nodes, fuel[w][-1:])))
         f_bend /= 2.0 * math.pi
@@ -718,12 +726,13 @@ def classify_flight(times: np.ndarray, states: np.ndarray, p: VehicleParams,
 
 
 def _gimbal_oscillation(times: np.ndarray, states: np.ndarray, row0: int, ix_rate: int,
-                        n_ax: int, rate_limit: float, c: OutcomeCriteria
-                        ) -> tuple[float, float]:
+                        n_ax: int, rate_limit: float, c: OutcomeCriteria,
+                        compiled: bool = False) -> tuple[float, float]:
     """Oscillation amplitude of the gimbal rate that moves most over the trailing window
     (the rows ``row0:`` of ``states``, rates from column ``ix_rate``), as a fraction of
     the rate limit [-] (median over its chunks of the detrended amplitude, so a steady
-    manoeuvre does not count), and its dominant frequency [Hz]."""
+    manoeuvre does not count), and its dominant frequency [Hz]; ``compiled``: by
+    :func:`flexlv.core.outputs.chunk_oscillation` (the same bits)."""
     tw = times[row0:]
     if tw.size < 8 or not rate_limit > 0.0:
         return math.nan, math.nan
@@ -733,7 +742,7 @@ def _gimbal_oscillation(times: np.ndarray, states: np.ndarray, row0: int, ix_rat
     m = _chunk_samples(tw, c.onset_chunk_s)
     if tw.shape[0] // m == 0:
         return math.nan, math.nan
-    if m <= PAIRWISE_BLOCK:
+    if compiled and m <= PAIRWISE_BLOCK:
         _, amp, j = chunk_oscillation(times, states, row0, ix_rate, n_ax, m, True)
     else:
         rates = states[row0:, ix_rate:ix_rate + n_ax]
@@ -780,8 +789,8 @@ def _onset_oscillation(times: np.ndarray, states: np.ndarray, ix_xi: int, n_mode
     return _dominant_frequency(times[w], rates[:, j]), 0.0
 
 
-def oscillation_chunks(times: np.ndarray, xi: np.ndarray, chunk_s: float
-                       ) -> tuple[np.ndarray, np.ndarray]:
+def oscillation_chunks(times: np.ndarray, xi: np.ndarray, chunk_s: float,
+                       compiled: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """The oscillating part of the bending, chunk by chunk: in each ``chunk_s`` chunk the
     largest ``|xi_k - (a_k + b_k t)|`` over the modes (each coordinate detrended by its
     own least-squares line), so that the quasi-static deflection, which follows the
@@ -795,6 +804,9 @@ def oscillation_chunks(times: np.ndarray, xi: np.ndarray, chunk_s: float
         Modal coordinates [m kg^0.5].
     chunk_s : float
         Chunk length [s].
+    compiled : bool, optional
+        By :func:`flexlv.core.outputs.chunk_oscillation` (compiled on first use) instead
+        of numpy (default); the same bits.
 
     Returns
     -------
@@ -803,7 +815,7 @@ def oscillation_chunks(times: np.ndarray, xi: np.ndarray, chunk_s: float
     """
     xi = np.ascontiguousarray(xi, dtype=float)  # a copy only of a strided view
     return _chunks_of_columns(np.ascontiguousarray(times, dtype=float), xi, 0, 0,
-                              xi.shape[1], chunk_s)
+                              xi.shape[1], chunk_s, compiled)
 
 
 def _chunk_samples(times: np.ndarray, chunk_s: float) -> int:
@@ -815,16 +827,16 @@ def _chunk_samples(times: np.ndarray, chunk_s: float) -> int:
 
 
 def _chunks_of_columns(times: np.ndarray, x: np.ndarray, row0: int, col0: int, n_cols: int,
-                       chunk_s: float) -> tuple[np.ndarray, np.ndarray]:
+                       chunk_s: float, compiled: bool) -> tuple[np.ndarray, np.ndarray]:
     """:func:`oscillation_chunks` of the columns ``col0 .. col0 + n_cols - 1`` of ``x``
     (C-contiguous) from row ``row0``, read in place: the compiled
     :func:`flexlv.core.outputs.chunk_oscillation`, numpy's arithmetic to the bit (the
-    numpy form: tests/flight/test_outcome.py)."""
+    numpy form: tests/flight/test_outcome.py); ``compiled`` False: numpy's form."""
     tt = times[row0:]
     m = _chunk_samples(tt, chunk_s)
     if tt.shape[0] // m == 0:
         return np.zeros(0), np.zeros(0)
-    if m > PAIRWISE_BLOCK:
+    if not compiled or m > PAIRWISE_BLOCK:
         return _numpy_chunks(tt, x[row0:, col0:col0 + n_cols], m)
     t_mid, amp, _ = chunk_oscillation(times, x, row0, col0, n_cols, m, False)
     return t_mid, amp
