@@ -34,8 +34,8 @@ run: $(STAMP)
 # CI=1: the property tests run derandomised (tests/conftest.py), whoever runs the target.
 # Two pytest workers, one test file each at a time (module fixtures stay in one process):
 # Files as tests/conftest.py orders them (longest first); on a fresh clone, 2 cores,
-# 2026-12-24, 1,240 tests: 8 min 43 s (.ci/run with the install: 10 min 11 s; an earlier
-# clone 12 min 40 s with other work running): near the 15-min budget, trim before adding.
+# 2026-12-24, 1,240 tests: 8 min 43 s to 11 min 34 s on two clones of the same code
+# (.ci/run with the install: 10 min 11 s to 13 min 12 s): near the 15-min budget, trim first.
 test: $(TEST_STAMP)
 	CI=1 $(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
