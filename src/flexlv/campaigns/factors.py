@@ -99,8 +99,15 @@ def corner_factors(spec: CampaignSpec, n_modes_per_plane: int, n_engines: int
     n_engines : int
         Number of gimballed engines.
     """
-    return [f for d in spec.dispersions if d.distribution == "uniform" and d.corners
-            for f in dispersion_factors(d, n_modes_per_plane, n_engines)]
+    return list(_corners(spec.dispersions, n_modes_per_plane, n_engines))
+
+
+def _corners(dispersions: tuple[Dispersion, ...], n_modes_per_plane: int, n_engines: int
+             ) -> tuple[Factor, ...]:
+    """:func:`corner_factors` of these dispersions (the one definition :func:`draw_plan`
+    shares)."""
+    return tuple(f for d in dispersions if d.distribution == "uniform" and d.corners
+                 for f in dispersion_factors(d, n_modes_per_plane, n_engines))
 
 
 def draw_factors(spec: CampaignSpec, index: int, n_modes_per_plane: int, n_engines: int
@@ -163,8 +170,7 @@ def draw_plan(dispersions: tuple[Dispersion, ...], n_modes_per_plane: int, n_eng
     n_engines : int
         Number of gimballed engines.
     """
-    corner = [f for d in dispersions if d.distribution == "uniform" and d.corners
-              for f in dispersion_factors(d, n_modes_per_plane, n_engines)]
+    corner = _corners(dispersions, n_modes_per_plane, n_engines)
     plan = tuple(
         (d, tuple((f, corner.index(f) if d.distribution == "uniform" and d.corners else -1)
                   for f in dispersion_factors(d, n_modes_per_plane, n_engines)))
