@@ -831,7 +831,7 @@ def _chunks_of_columns(times: np.ndarray, x: np.ndarray, row0: int, col0: int, n
     """:func:`oscillation_chunks` of the columns ``col0 .. col0 + n_cols - 1`` of ``x``
     (C-contiguous) from row ``row0``, read in place: the compiled
     :func:`flexlv.core.outputs.chunk_oscillation`, numpy's arithmetic to the bit (the
-    numpy form: tests/flight/test_outcome.py); ``compiled`` False: numpy's form."""
+    numpy form: tests/flight/test_verdict_passes.py); ``compiled`` False: numpy's form."""
     tt = times[row0:]
     m = _chunk_samples(tt, chunk_s)
     if tt.shape[0] // m == 0:
@@ -844,7 +844,8 @@ def _chunks_of_columns(times: np.ndarray, x: np.ndarray, row0: int, col0: int, n
 
 def _numpy_chunks(times: np.ndarray, xi: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
     """The chunks of :func:`oscillation_chunks` in numpy, ``m`` samples each (at least
-    one chunk): the form of chunks longer than the compiled pass takes."""
+    one chunk): the form without ``compiled`` (a single flight's), and of chunks longer
+    than the compiled pass takes."""
     k = times.shape[0] // m
     tt = times[: k * m].reshape(k, m)
     s = (np.arange(m) - 0.5 * (m - 1))[None, :]  # centred sample index
